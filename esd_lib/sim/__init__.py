@@ -1,0 +1,30 @@
+"""The embedded simulator: procedural AI2-THOR-style rooms and a batched torch ray caster.
+
+room -> viewpoints -> renders:
+
+>>> room = load_room("FloorPlan201")
+>>> views = room.all_viewpoints()          # (P * 8, 3) x, z, heading
+>>> frames = render(room, views[:16])      # rgb, class_ids, instance_ids, depth
+"""
+from .classes import CLASS_ID, CLASS_NAMES, NUM_CLASSES, STRUCTURAL, segmentation_palette
+from .room import (
+    AGENT_RADIUS,
+    CATEGORY_RANGES,
+    GRID_STEP,
+    HEADING_STEP,
+    NUM_HEADINGS,
+    ROOM_IDS,
+    Room,
+    check_viewpoints,
+    room_category,
+)
+
+try:  # the generator and renderer are filled in by their own modules
+    from .generate import GENERATOR_VERSION, load_room
+except ImportError:  # pragma: no cover - during bootstrap only
+    pass
+try:
+    from .camera import Camera, camera_rays
+    from .render import RENDERER_VERSION, render
+except ImportError:  # pragma: no cover - during bootstrap only
+    pass
