@@ -1,0 +1,182 @@
+"""The viewpoint cache: every viewpoint of a room rendered once, one file per room.
+
+room -> viewpoints (reachable positions x 8 headings) -> renders. ``build_views`` renders the
+rooms that are not cached yet, in parallel through any ``concurrent.futures.Executor`` (a
+process pool by default), with a progress bar; ``load_views`` reads one room back. Files are
+keyed by the room id, the generator and renderer versions, the render size and the camera, so
+changing any of them rebuilds instead of silently reusing old pixels. A killed build resumes:
+finished rooms are complete files, unfinished ones do not exist.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import warnings
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .cache import CacheError, atomic_savez, cache_root, content_key, key_hash, load_npz
+from .sim import GENERATOR_VERSION, RENDERER_VERSION, Camera, load_room, render
+
+VIEWS_FORMAT = 1  # bump when the file layout changes
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """How the viewpoints are rendered: image side in pixels and the camera."""
+
+    size: int = 64
+    camera: Camera = Camera()
+
+
+@dataclass
+class RoomViews:
+    """All rendered viewpoints of one room; viewpoint index ``v = p * 8 + h``.
+
+    Attributes:
+        room_id: the room.
+        viewpoints: float32 (V, 3), (x, z, heading) of each viewpoint.
+        rgb: uint8 (V, S, S, 3).
+        class_ids: uint8 (V, S, S), ids into ``esd_lib.sim.CLASS_NAMES``.
+        instance_ids: uint16 (V, S, S), ids into ``room.instance_class``.
+        depth: float16 (V, S, S), metres along the camera's forward axis.
+    """
+
+    room_id: str
+    viewpoints: np.ndarray
+    rgb: np.ndarray
+    class_ids: np.ndarray
+    instance_ids: np.ndarray
+    depth: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.viewpoints)
+
+
+def views_key(room_id: str, spec: RenderSpec) -> str:
+    return content_key(
+        kind="views", format=VIEWS_FORMAT, room_id=room_id, generator=GENERATOR_VERSION,
+        renderer=RENDERER_VERSION, size=spec.size, camera=dataclasses.asdict(spec.camera),
+    )
+
+
+def views_path(room_id: str, spec: RenderSpec, root: Path | None = None) -> Path:
+    root = cache_root() if root is None else Path(root)
+    return root / "views" / f"{room_id}-{spec.size}px-{key_hash(views_key(room_id, spec))}.npz"
+
+
+def render_room(room_id: str, spec: RenderSpec, batch: int = 512) -> dict[str, np.ndarray]:
+    """Render every viewpoint of a room in batches; arrays as stored in the cache."""
+    room = load_room(room_id)
+    viewpoints = room.all_viewpoints()
+    chunks = [render(room, viewpoints[i:i + batch], size=spec.size, camera=spec.camera)
+              for i in range(0, len(viewpoints), batch)]
+    return {
+        "viewpoints": viewpoints,
+        "rgb": np.concatenate([c["rgb"] for c in chunks]),
+        "class_ids": np.concatenate([c["class_ids"] for c in chunks]).astype(np.uint8),
+        "instance_ids": np.concatenate([c["instance_ids"] for c in chunks]).astype(np.uint16),
+        "depth": np.concatenate([c["depth"] for c in chunks]).astype(np.float16),
+    }
+
+
+def _build_one(room_id: str, spec: RenderSpec, root: str, threads: int | None) -> str:
+    """Worker: render one room and write its cache file (runs in a pool process)."""
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+    path = views_path(room_id, spec, Path(root))
+    atomic_savez(path, views_key(room_id, spec), render_room(room_id, spec))
+    return room_id
+
+
+def is_cached(room_id: str, spec: RenderSpec, root: Path | None = None) -> bool:
+    """True when a readable, up-to-date cache file exists for the room."""
+    try:
+        _check_file(views_path(room_id, spec, root), views_key(room_id, spec))
+        return True
+    except CacheError:
+        return False
+
+
+def _check_file(path: Path, key: str) -> None:
+    """Cheap validity check: open the zip, compare the key; CacheError otherwise."""
+    import zipfile
+
+    if not path.exists():
+        raise CacheError(f"{path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            stored = str(data["_key"])
+            names = set(data.files)
+    except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError) as err:
+        raise CacheError(f"{path} is corrupt: {err}") from err
+    if stored != key or not {"viewpoints", "rgb", "class_ids", "instance_ids", "depth"} <= names:
+        raise CacheError(f"{path} is stale")
+
+
+def build_views(
+    room_ids, spec: RenderSpec = RenderSpec(), executor: Executor | None = None,
+    root: Path | None = None, progress: bool = True,
+) -> dict[str, Path]:
+    """Render and cache every room of ``room_ids`` that is not cached yet; returns their paths.
+
+    Rooms already cached (readable, same key) are skipped, so a killed build resumes. A corrupt
+    or stale file is reported and rebuilt. ``executor`` may be any ``concurrent.futures``
+    Executor (e.g. a dask.distributed Client's executor); by default a process pool with one
+    worker per CPU core, each torch-single-threaded.
+    """
+    room_ids = list(dict.fromkeys(room_ids))
+    for rid in room_ids:
+        load_room(rid)  # fail fast on bad ids, before any work starts
+    root = cache_root() if root is None else Path(root)
+    todo = []
+    for rid in room_ids:
+        path = views_path(rid, spec, root)
+        try:
+            _check_file(path, views_key(rid, spec))
+        except CacheError as err:
+            if path.exists():
+                warnings.warn(f"rebuilding {rid}: {err}", stacklevel=2)
+            todo.append(rid)
+    if todo:
+        own = executor is None
+        workers = min(len(todo), os.cpu_count() or 1)
+        if own and workers > 1:
+            executor = ProcessPoolExecutor(max_workers=workers)
+        try:
+            bar = tqdm(total=len(todo), desc=f"rendering {len(todo)} rooms", disable=not progress)
+            if executor is None:  # one room or one core: no pool needed
+                for rid in todo:
+                    _build_one(rid, spec, str(root), None)
+                    bar.update()
+            else:
+                futures = [executor.submit(_build_one, rid, spec, str(root), 1 if own else None) for rid in todo]
+                for fut in futures:
+                    fut.result()
+                    bar.update()
+            bar.close()
+        finally:
+            if own and executor is not None:
+                executor.shutdown(cancel_futures=True)
+    return {rid: views_path(rid, spec, root) for rid in room_ids}
+
+
+def load_views(room_id: str, spec: RenderSpec = RenderSpec(), root: Path | None = None,
+               build: bool = True) -> RoomViews:
+    """The cached renders of one room; renders it first when missing or stale and ``build``."""
+    path = views_path(room_id, spec, root)
+    key = views_key(room_id, spec)
+    try:
+        arrays = load_npz(path, key)
+    except CacheError:
+        if not build:
+            raise
+        build_views([room_id], spec, root=root, progress=False)
+        arrays = load_npz(path, key)
+    return RoomViews(room_id=room_id, **arrays)
