@@ -108,9 +108,10 @@ show_views(frames["rgb"][pick], frames["class_ids"][pick], [f"{counts[i]} object
 plt.figure(figsize=(5, 3))
 plt.hist(counts, bins=np.arange(counts.max() + 2) - 0.5)
 plt.xlabel("objects covering >= 1% of the view"); plt.ylabel("viewpoints"); plt.title(room.room_id);
-share_bare = float((counts == 0).mean())
-print(f"{len(views)} viewpoints; {share_bare:.0%} see no object at all, the richest sees {counts.max()}")
-assert counts.max() >= 3 and share_bare > 0.05, "rooms should mix bare walls and rich views"
+share_poor = float((counts <= 1).mean())
+print(f"{len(views)} viewpoints; {(counts == 0).mean():.0%} see no object at all, {share_poor:.0%} at most one; "
+      f"the richest sees {counts.max()}")
+assert counts.max() >= 4 and share_poor > 0.1, "rooms should mix bare walls and rich views"
 """),
 ("md", r"""
 ## The viewpoint cache
