@@ -19,12 +19,6 @@ from .room import (
     room_category,
 )
 
-try:  # the generator and renderer are filled in by their own modules
-    from .generate import GENERATOR_VERSION, load_room
-except ImportError:  # pragma: no cover - during bootstrap only
-    pass
-try:
-    from .camera import Camera, camera_rays
-    from .render import RENDERER_VERSION, render
-except ImportError:  # pragma: no cover - during bootstrap only
-    pass
+from .camera import Camera, camera_rays
+from .generate import GENERATOR_VERSION, load_room
+from .render import RENDERER_VERSION, render
