@@ -78,7 +78,9 @@ def mistakes(corpus: CaptionCorpus, candidates: list[str], limit: int = 8) -> li
     from .text import caption_nouns
 
     out = {"hallucination": [], "omission": []}
-    for (rid, v), refs, cand in zip(corpus.index, corpus.references, candidates):
+    order = np.random.default_rng(0).permutation(len(corpus))  # examples from all rooms, not the first one
+    for i in order:
+        (rid, v), refs, cand = corpus.index[i], corpus.references[i], candidates[i]
         ref_nouns = {n for r in refs for n in caption_nouns(r)}
         cand_nouns = set(caption_nouns(cand))
         extra = sorted(cand_nouns - ref_nouns)

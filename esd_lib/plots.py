@@ -108,3 +108,52 @@ def show_views(rgb, class_ids=None, titles=None, ncols=8, size=1.8):
 def heading_label(heading: float) -> str:
     names = ["+z", "+x+z", "+x", "+x-z", "-z", "-x-z", "-x", "-x+z"]
     return f"{int(heading)}° ({names[int(round(heading / HEADING_STEP)) % 8]})"
+
+
+def draw_matching(matching, ax=None, title=None):
+    """The bipartite graph of a :class:`esd_lib.scoring.Matching`: object words on the left,
+    caption nouns on the right, every edge's cosine R in grey, the chosen one-to-one matching
+    in red with its weight."""
+    ax = ax or plt.subplots(figsize=(5, 0.5 + 0.45 * max(len(matching.object_words), len(matching.noun_words), 1)))[1]
+    n, m = len(matching.object_words), len(matching.noun_words)
+    yo = np.linspace(1, 0, n) if n > 1 else np.array([0.5])
+    yn = np.linspace(1, 0, m) if m > 1 else np.array([0.5])
+    chosen = set(matching.pairs)
+    for i in range(n):
+        for j in range(m):
+            r = float(matching.R[i, j])
+            if (i, j) in chosen:
+                ax.plot([0, 1], [yo[i], yn[j]], color="red", lw=1 + 3 * r, zorder=3)
+                ax.text(0.5, (yo[i] + yn[j]) / 2, f"{r:.2f}", color="red", fontsize=8, ha="center",
+                        va="bottom", zorder=4, bbox=dict(fc="white", ec="none", pad=0.5))
+            elif r > 0:
+                ax.plot([0, 1], [yo[i], yn[j]], color="0.8", lw=0.5 + r, zorder=1)
+    for i, w in enumerate(matching.object_words):
+        ax.text(-0.03, yo[i], w, ha="right", va="center", fontsize=9)
+    for j, w in enumerate(matching.noun_words):
+        ax.text(1.03, yn[j], w, ha="left", va="center", fontsize=9)
+    ax.scatter(np.zeros(n), yo, c="#3a6ea5", zorder=5)
+    ax.scatter(np.ones(m), yn, c="#d98c1f", zorder=5)
+    ax.set_xlim(-0.6, 1.6)
+    ax.set_ylim(-0.15, 1.15)
+    ax.axis("off")
+    ax.set_title(title or f"O(I) (detected) vs W(U(I)) (caption nouns): sim = {matching.similarity:.3f}", fontsize=9)
+    return ax
+
+
+def best_per_position(values: np.ndarray) -> np.ndarray:
+    """(P * 8,) per-viewpoint values -> (P,) the best over the 8 headings of each position."""
+    return np.asarray(values).reshape(-1, 8).max(axis=1)
+
+
+def plot_score_curves(history: dict, keys, ax=None, xlabel="epoch", title=None):
+    """Lines of ``history[k]`` for each key, e.g. train and val loss."""
+    ax = ax or plt.subplots(figsize=(5, 3))[1]
+    for k in keys:
+        if history.get(k):
+            ax.plot(np.arange(1, len(history[k]) + 1), history[k], marker="o", label=k)
+    ax.set_xlabel(xlabel)
+    ax.legend()
+    if title:
+        ax.set_title(title)
+    return ax
