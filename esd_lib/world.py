@@ -112,12 +112,15 @@ class RoomWorld:
 
 
 def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), vocab: BowVocabulary | None = None,
-               **score_kw) -> RoomWorld:
-    """Assemble a room's world from the caches (building missing parts)."""
+               root=None, **score_kw) -> RoomWorld:
+    """Assemble a room's world from the caches under ``root`` (building missing parts).
+
+    ``score_kw`` (``detector=``, ``config=``) pass through to :func:`esd_lib.scores.load_scores`.
+    """
     vocab = default_bow_vocabulary() if vocab is None else vocab
     room = load_room(room_id)
-    views = load_views(room_id, spec)
-    scores = load_scores(room_id, describer, spec, **score_kw)
+    views = load_views(room_id, spec, root=root)
+    scores = load_scores(room_id, describer, spec, root=root, **score_kw)
     bow = np.stack([vocab.encode(c) for c in scores.captions])
     return RoomWorld(room=room, rgb=views.rgb, class_ids=views.class_ids, bow=bow,
                      score=scores.score.astype(np.float32), transitions=transition_table(room), scores=scores)

@@ -3,35 +3,14 @@ import numpy as np
 import pytest
 
 from esd_lib.dataset import RenderSpec, load_views
-from esd_lib.describe import Description
 from esd_lib.detector import DetectorConfig
 from esd_lib.scores import build_scores, load_scores, scores_path, scores_key
 from esd_lib.scoring import ScoreConfig
 
+from conftest import MeanColourDescriber
+
 ROOM = "FloorPlan401"
 SPEC = RenderSpec(size=16)
-
-
-class MeanColourDescriber:
-    """A stand-in captioner: bright views are 'a toilet and a sink', dark ones 'a white wall'."""
-
-    name = "mean-colour"
-
-    def __init__(self, key="mean-colour-v1", regions=False):
-        self.key = key
-        self.regions = regions
-        self.calls = 0
-
-    def describe(self, images):
-        self.calls += 1
-        out = []
-        for img in images:
-            if img.mean() > 120:
-                regions = [((0, 0, img.shape[1], img.shape[0]), "a toilet", 0.9)] if self.regions else []
-                out.append(Description("a bathroom with a toilet and a sink", regions))
-            else:
-                out.append(Description("a white wall"))
-        return out
 
 
 def test_scores_cover_every_view_and_are_consistent(tmp_path):
