@@ -21,12 +21,22 @@ class Preset:
         train_per_category: train rooms per category (None = all 25).
         valtest_per_category: val/test rooms per category (None = all 5).
         render_size: side of the square renders in pixels (the cache and the captioner use it).
+        demos_per_room: demonstration trajectories per train room (notebook 03).
+        il_epochs: imitation-learning epochs per variant (notebook 04).
+        rl_updates: REINFORCE updates (notebook 05).
+        rl_episodes: episodes per REINFORCE update.
+        seeds: training seeds of the learned rows (the table reports mean and std over them).
     """
 
     name: str
     train_per_category: int | None
     valtest_per_category: int | None
     render_size: int = 64
+    demos_per_room: int = 100
+    il_epochs: int = 12
+    rl_updates: int = 100
+    rl_episodes: int = 64
+    seeds: tuple[int, ...] = (0, 1, 2)
 
     def rooms(self, split: str) -> tuple[str, ...]:
         """Room ids of ``split`` ("train" or "valtest"), category by category."""
@@ -38,7 +48,8 @@ class Preset:
 
 
 PRESETS = {
-    "quick": Preset("quick", train_per_category=2, valtest_per_category=1),
+    "quick": Preset("quick", train_per_category=2, valtest_per_category=1, demos_per_room=40, il_epochs=4,
+                    rl_updates=12, rl_episodes=32, seeds=(0,)),
     "paper": Preset("paper", train_per_category=None, valtest_per_category=None),
 }
 
