@@ -12,6 +12,7 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--preset", default="quick", choices=["quick", "paper"])
     rep.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
     rep.add_argument("--only", nargs="*", default=None, help="run only notebooks whose names start so, e.g. 00 01")
+    rep.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: the preset's)")
     build = sub.add_parser("build-views", help="render the viewpoint cache of a preset")
     build.add_argument("--preset", default="quick", choices=["quick", "paper"])
     args = parser.parse_args(argv)
@@ -20,7 +21,7 @@ def main(argv: list[str] | None = None) -> int:
         from .reproduce import NotebookFailed, reproduce
 
         try:
-            out = reproduce(args.preset, args.out, args.only)
+            out = reproduce(args.preset, args.out, args.only, args.seeds)
         except NotebookFailed as err:
             print(f"[reproduce] FAILED: {err}", file=sys.stderr)
             return 1

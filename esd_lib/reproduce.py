@@ -62,8 +62,13 @@ def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Pa
     return out
 
 
-def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: list[str] | None = None) -> Path:
-    """Run the whole series (or the notebooks whose names start with ``only``) for a preset."""
+def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: list[str] | None = None,
+              seeds: list[int] | None = None) -> Path:
+    """Run the whole series (or the notebooks whose names start with ``only``) for a preset.
+
+    ``seeds`` overrides the preset's training seeds of the learned rows. After a full run the
+    results table is in ``DIR/results.json``, ``results.csv`` and ``results.md`` (notebook 06).
+    """
     from .presets import get_preset
 
     get_preset(preset)  # fail fast on a bad preset name
@@ -77,9 +82,26 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     if not series:
         raise NotebookFailed(f"no notebooks to run in {NOTEBOOKS}")
     params = {"preset": preset, "run_dir": str(out_dir)}
+    started = time.perf_counter()
     for path in series:
         start = time.perf_counter()
         print(f"[reproduce] {path.name} ...", flush=True)
-        run_notebook(path, out_dir, params, kernel)
+        run_notebook(path, out_dir, {**params, "seeds": list(seeds)} if seeds and _takes(path, "seeds") else params,
+                     kernel)
         print(f"[reproduce] {path.name} done in {time.perf_counter() - start:.1f} s", flush=True)
+    print(f"[reproduce] {len(series)} notebooks in {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+    if any(p.name.startswith("06") for p in series):
+        missing = [n for n in ("results.json", "results.csv", "results.md") if not (out_dir / n).exists()]
+        if missing:
+            raise NotebookFailed(f"06_results_table.ipynb ran but did not write {missing} into {out_dir}")
+        print((out_dir / "results.md").read_text(), flush=True)
     return out_dir
+
+
+def _takes(path: Path, name: str) -> bool:
+    """Whether a notebook's parameters cell defines ``name``."""
+    import nbformat
+
+    nb = nbformat.read(str(path), as_version=4)
+    cells = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
+    return any(line.split("=")[0].strip() == name for c in cells for line in c.source.splitlines())

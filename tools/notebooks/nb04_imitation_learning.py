@@ -1,0 +1,127 @@
+"""Source of notebooks/04_imitation_learning.ipynb (run this file to rewrite the notebook)."""
+from pathlib import Path
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from nbtools import write_notebook  # noqa: E402
+
+CELLS = [
+("md", r"""
+# 04 · Imitation learning: three input variants
+
+room → viewpoints → renders → descriptions and detections → scores → demonstrations → **policy** → episodes → metrics → table
+
+The navigation model of the paper: a ResNet-18 shrunk to 10 weighted layers (one basic block
+per stage, halved channels 32-64-128-256) reads the image, with 3 channels (RGB), 3 (the class
+segmentation, colourised) or 6 (both); the caption's bag of words $L_t$ goes through a trainable
+embedding $W_L$; the state is
+
+$$s_t = [\mathrm{ResNet}(\bm I_t, \tilde{\bm I}_t);\ W_L L_t],$$
+
+and an LSTM over the episode outputs the 72 action logits, unavailable actions masked. Imitation
+learning minimises, over batches of $K$ demonstration trajectories (about 100 in the paper),
+
+$$\mathcal L_\theta = \sum_{k=1}^{K}\sum_{t=1}^{T_k} -\log \pi_\theta(\hat a_{k,t} \mid \hat s_{k,0}, \hat a_{k,0}, \dots, \hat s_{k,t}).$$
+
+Training is resumable: every epoch writes `last.pt` atomically, and the best epoch by validation
+SoL (greedy episodes from the validation starts of the val/test rooms) is kept as `best.pt`.
+"""),
+("code", r"""
+# parameters
+preset = "quick"
+run_dir = "runs/quick"
+seeds = None   # training seeds of the learned rows; None = the preset's
+"""),
+("code", r"""
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from esd_lib.demonstrations import DemoConfig, load_demonstrations
+from esd_lib.episodes import all_starts, random_baseline, run_episodes
+from esd_lib.evaluate import evaluation_starts
+from esd_lib.il import ILConfig, assert_beats_random, assert_loss_fell, load_policy, train_il
+from esd_lib.pipeline import IL_VARIANTS, best_checkpoint, checkpoint_dir, preset_worlds
+from esd_lib.plots import best_per_position, plot_room_map, plot_score_curves
+from esd_lib.presets import get_preset
+
+preset = get_preset(preset)
+seeds = tuple(seeds) if seeds else preset.seeds
+run_dir = Path(run_dir); run_dir.mkdir(parents=True, exist_ok=True)
+train_worlds = preset_worlds(preset, "train")
+val_worlds = preset_worlds(preset, "valtest")
+demos = load_demonstrations(train_worlds, DemoConfig(per_room=preset.demos_per_room))
+val_starts = evaluation_starts(val_worlds, "val")
+print(f"{len(demos)} demonstrations in {len(train_worlds)} train rooms; {len(val_starts)} validation starts "
+      f"in {len(val_worlds)} val/test rooms; seeds {seeds}")
+"""),
+("md", r"""
+## Training the three variants
+
+One model class, parameterised by its input. The preset sets the epochs; the curves show the
+training and held-out demonstration loss and the validation SoL after each epoch.
+"""),
+("code", r"""
+histories = {}
+for method, variant in IL_VARIANTS.items():
+    for seed in seeds:
+        config = ILConfig(variant=variant, epochs=preset.il_epochs, seed=seed)
+        policy, history = train_il(train_worlds, demos, val_worlds, val_starts, config,
+                                   run_dir=checkpoint_dir(run_dir, method, seed))
+        assert_loss_fell(history)
+        histories[(method, seed)] = history
+        print(f"{method:16s} seed {seed}: loss {history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}, "
+              f"best val SoL {max(x for x in history['val_SoL'] if x is not None):.4f}")
+"""),
+("code", r"""
+fig, axes = plt.subplots(1, 2, figsize=(11, 3.5))
+for (method, seed), h in histories.items():
+    axes[0].plot(h["epoch"], h["train_loss"], marker="o", label=f"{method} s{seed} train")
+    axes[0].plot(h["epoch"], h["val_loss"], ls="--", label=f"{method} s{seed} held-out")
+    axes[1].plot(h["epoch"], h["val_SoL"], marker="o", label=f"{method} s{seed}")
+rand = random_baseline(val_worlds, val_starts, seed=0).summary()
+axes[1].axhline(rand["SoL"], color="k", ls=":", label="Random")
+axes[0].set_xlabel("epoch"); axes[0].set_ylabel("cross-entropy"); axes[0].legend(fontsize=6)
+axes[1].set_xlabel("epoch"); axes[1].set_ylabel("validation SoL"); axes[1].legend(fontsize=6)
+fig.tight_layout()
+"""),
+("md", r"""
+## Does it beat chance?
+
+The library asserts on results: the RGB+Segm. policy must beat the random policy's SoL on the
+starts of its own training rooms (a sanity check that it learned the demonstrations); the
+comparison on unseen val/test rooms is what notebook 06 reports.
+"""),
+("code", r"""
+best = load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0]))
+train_starts = all_starts(train_worlds, "train")
+sample = train_starts[np.random.default_rng(0).choice(len(train_starts), size=min(400, len(train_starts)), replace=False)]
+check = assert_beats_random(best, train_worlds, sample, margin=0.0)
+print(json.dumps(check, indent=1))
+"""),
+("md", r"""
+## The trained agent in an unseen room
+
+Greedy episodes of IL (RGB+Segm.) from a few validation starts of a val/test room, drawn on
+the score map (red: the path, star: the best viewpoint).
+"""),
+("code", r"""
+w_idx = min(1, len(val_worlds) - 1)
+w = val_worlds[w_idx]
+starts = val_starts[val_starts[:, 0] == w_idx][:3]
+ep = run_episodes(best, val_worlds, starts)
+fig, axes = plt.subplots(1, len(starts), figsize=(5 * len(starts), 5), squeeze=False)
+for i, ax in enumerate(axes[0]):
+    traj = ep.trajectory(i)
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score), trajectory=w.viewpoint(traj),
+                  best=w.viewpoint(w.best), label_objects=False)
+    ax.set_title(f"NoS {ep.nos[i]}, SoL {ep.sol[i]:.3f} (s_max {w.s_max:.3f})")
+    print(f"start v{starts[i, 1]}: ends at {w.scores.captions[traj[-1]]!r}")
+fig.tight_layout()
+"""),
+]
+
+if __name__ == "__main__":
+    write_notebook(Path(__file__).resolve().parents[2] / "notebooks" / "04_imitation_learning.ipynb", CELLS)
