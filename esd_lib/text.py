@@ -108,7 +108,7 @@ IRREGULAR_PLURALS: dict[str, str] = {
     "geese": "goose", "dishes": "dish", "potatoes": "potato", "tomatoes": "tomato",
     "benches": "bench", "couches": "couch", "boxes": "box", "glasses": "glass",
     "buses": "bus", "stairs": "stairs", "blinds": "blinds", "scissors": "scissors",
-    "clothes": "clothes",
+    "clothes": "clothes", "tvs": "tv", "pcs": "pc",  # short words the length rule below skips
 }
 
 

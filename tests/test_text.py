@@ -56,3 +56,10 @@ def test_scene_nouns_optional():
     assert caption_nouns("a living room with a couch", include_scene=True) == ["living room", "couch"]
     assert caption_noun_words("a living room with a couch", include_scene=True) == [
         "living", "room", "couch"]
+
+
+def test_short_plurals():
+    from esd_lib.text import caption_nouns, singularize
+
+    assert singularize("tvs") == "tv"
+    assert caption_nouns("two tvs on a shelf") == ["tv", "shelf"]
