@@ -3,14 +3,16 @@
 room -> viewpoints (reachable positions x 8 headings) -> renders. ``build_views`` renders the
 rooms that are not cached yet, in parallel through any ``concurrent.futures.Executor`` (a
 process pool by default), with a progress bar; ``load_views`` reads one room back. Files are
-keyed by the room id, the generator and renderer versions, the render size and the camera, so
-changing any of them rebuilds instead of silently reusing old pixels. A killed build resumes:
-finished rooms are complete files, unfinished ones do not exist.
+keyed by the room id, the backend (procedural by default, see :mod:`esd_lib.sim.backends`) and
+its versions, the render size and the camera, so changing any of them rebuilds instead of
+silently reusing old pixels. A killed build resumes: finished rooms are complete files,
+unfinished ones do not exist.
 """
 from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import warnings
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -20,17 +22,22 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .cache import CacheError, atomic_savez, cache_root, content_key, key_hash, load_npz
-from .sim import GENERATOR_VERSION, RENDERER_VERSION, Camera, load_room, render
+from .sim import DEFAULT_BACKEND, Camera, get_backend
 
 VIEWS_FORMAT = 1  # bump when the file layout changes
 
 
 @dataclass(frozen=True)
 class RenderSpec:
-    """How the viewpoints are rendered: image side in pixels and the camera."""
+    """How the viewpoints are rendered: image side in pixels, the camera, and the backend.
+
+    ``backend`` names a simulator registered in :data:`esd_lib.sim.BACKENDS` (``"procedural"``,
+    ``"ai2thor"``, or one added with :func:`esd_lib.sim.register_backend`).
+    """
 
     size: int = 64
     camera: Camera = Camera()
+    backend: str = DEFAULT_BACKEND
 
 
 @dataclass
@@ -44,6 +51,7 @@ class RoomViews:
         class_ids: uint8 (V, S, S), ids into ``esd_lib.sim.CLASS_NAMES``.
         instance_ids: uint16 (V, S, S), ids into ``room.instance_class``.
         depth: float16 (V, S, S), metres along the camera's forward axis.
+        backend: name of the backend that rendered them (its ``load_room`` gives the room).
     """
 
     room_id: str
@@ -52,28 +60,39 @@ class RoomViews:
     class_ids: np.ndarray
     instance_ids: np.ndarray
     depth: np.ndarray
+    backend: str = DEFAULT_BACKEND
 
     def __len__(self) -> int:
         return len(self.viewpoints)
 
 
 def views_key(room_id: str, spec: RenderSpec) -> str:
+    fields = get_backend(spec.backend).cache_fields()
+    if spec.backend != DEFAULT_BACKEND:  # procedural keys stay as they were before backends
+        fields = {"backend": spec.backend, **fields}
     return content_key(
-        kind="views", format=VIEWS_FORMAT, room_id=room_id, generator=GENERATOR_VERSION,
-        renderer=RENDERER_VERSION, size=spec.size, camera=dataclasses.asdict(spec.camera),
+        kind="views", format=VIEWS_FORMAT, room_id=room_id, size=spec.size,
+        camera=dataclasses.asdict(spec.camera), **fields,
     )
 
 
 def views_path(room_id: str, spec: RenderSpec, root: Path | None = None) -> Path:
     root = cache_root() if root is None else Path(root)
-    return root / "views" / f"{room_id}-{spec.size}px-{key_hash(views_key(room_id, spec))}.npz"
+    tag = "" if spec.backend == DEFAULT_BACKEND else "-" + re.sub(r"[^A-Za-z0-9_.-]", "_", spec.backend)
+    return root / "views" / f"{room_id}{tag}-{spec.size}px-{key_hash(views_key(room_id, spec))}.npz"
+
+
+def load_spec_room(room_id: str, spec: RenderSpec = RenderSpec()):
+    """The room of ``room_id`` in the spec's backend (a :class:`esd_lib.sim.Room` or Room-like)."""
+    return get_backend(spec.backend).load_room(room_id)
 
 
 def render_room(room_id: str, spec: RenderSpec, batch: int = 512) -> dict[str, np.ndarray]:
     """Render every viewpoint of a room in batches; arrays as stored in the cache."""
-    room = load_room(room_id)
+    backend = get_backend(spec.backend)
+    room = backend.load_room(room_id)
     viewpoints = room.all_viewpoints()
-    chunks = [render(room, viewpoints[i:i + batch], size=spec.size, camera=spec.camera)
+    chunks = [backend.render(room, viewpoints[i:i + batch], size=spec.size, camera=spec.camera)
               for i in range(0, len(viewpoints), batch)]
     return {
         "viewpoints": viewpoints,
@@ -129,11 +148,13 @@ def build_views(
     Rooms already cached (readable, same key) are skipped, so a killed build resumes. A corrupt
     or stale file is reported and rebuilt. ``executor`` may be any ``concurrent.futures``
     Executor (e.g. a dask.distributed Client's executor); by default a process pool with one
-    worker per CPU core, each torch-single-threaded.
+    worker per CPU core, each torch-single-threaded. Backends that hold a simulator process
+    (``parallel = False``, e.g. AI2-THOR) always render in this process, one room after another.
     """
     room_ids = list(dict.fromkeys(room_ids))
+    backend = get_backend(spec.backend)
     for rid in room_ids:
-        load_room(rid)  # fail fast on bad ids, before any work starts
+        backend.check_room_id(rid)  # fail fast on bad ids, before any work starts
     root = cache_root() if root is None else Path(root)
     todo = []
     for rid in room_ids:
@@ -145,9 +166,13 @@ def build_views(
                 warnings.warn(f"rebuilding {rid}: {err}", stacklevel=2)
             todo.append(rid)
     if todo:
+        if executor is not None and not backend.parallel:
+            warnings.warn(f"backend {spec.backend!r} holds one simulator process: rendering in this "
+                          "process, the executor is not used", stacklevel=2)
+            executor = None
         own = executor is None
         workers = min(len(todo), os.cpu_count() or 1)
-        if own and workers > 1:
+        if own and workers > 1 and backend.parallel:
             executor = ProcessPoolExecutor(max_workers=workers)
         try:
             bar = tqdm(total=len(todo), desc=f"rendering {len(todo)} rooms", disable=not progress)
@@ -179,4 +204,4 @@ def load_views(room_id: str, spec: RenderSpec = RenderSpec(), root: Path | None 
             raise
         build_views([room_id], spec, root=root, progress=False)
         arrays = load_npz(path, key)
-    return RoomViews(room_id=room_id, **arrays)
+    return RoomViews(room_id=room_id, backend=spec.backend, **arrays)

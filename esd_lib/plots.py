@@ -45,6 +45,8 @@ def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", trajectory=N
             if int(cls) in STRUCTURAL:
                 continue
             b = room.boxes[room.box_instance == inst]
+            if not len(b):  # e.g. an AI2-THOR instance without a bounding box
+                continue
             lo, hi = b[:, 0].min(0), b[:, 1].max(0)
             ax.text((lo[0] + hi[0]) / 2, (lo[2] + hi[2]) / 2, CLASS_NAMES[cls], fontsize=6,
                     ha="center", va="center", zorder=4, color="#222")

@@ -24,7 +24,7 @@ from .cache import CacheError, atomic_savez, cache_root, content_key, key_hash, 
 from .dataset import RenderSpec, RoomViews, load_views, views_key
 from .detector import Detection, DetectorConfig, detect_views, object_words, pack_detections, unpack_detections
 from .scoring import ScoreConfig, dense_weights
-from .sim import load_room
+from .sim import get_backend
 from .text import caption_noun_words
 
 SCORES_FORMAT = 1
@@ -69,9 +69,13 @@ class RoomScores:
 
 def score_views(views: RoomViews, describer, detector: DetectorConfig = DetectorConfig(),
                 config: ScoreConfig = ScoreConfig(), vectors=None, batch: int = 1024) -> dict[str, np.ndarray]:
-    """Describe, detect and score every view of a room; arrays as stored in the cache."""
+    """Describe, detect and score every view of a room; arrays as stored in the cache.
+
+    The room (its instance classes, for the detector) comes from the backend that rendered the
+    views (``views.backend``).
+    """
     vectors = vec.load_default() if vectors is None else vectors
-    room = load_room(views.room_id)
+    room = get_backend(views.backend).load_room(views.room_id)
     detections = detect_views(views, room, detector)
     descriptions = []
     for i in range(0, len(views), batch):

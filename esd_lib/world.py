@@ -13,10 +13,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .dataset import RenderSpec, load_views
+from .dataset import RenderSpec, load_spec_room, load_views
 from .navigation import nav_graph, transition_table
 from .scores import GAMMA, RoomScores, load_scores
-from .sim import Room, load_room
+from .sim import Room
 from .text import bag_of_words, singularize
 
 MAX_BOW = 12  # longest bag of words kept per caption
@@ -116,9 +116,10 @@ def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), vocab: 
     """Assemble a room's world from the caches under ``root`` (building missing parts).
 
     ``score_kw`` (``detector=``, ``config=``) pass through to :func:`esd_lib.scores.load_scores`.
+    The room comes from ``spec.backend`` (procedural by default, or e.g. AI2-THOR).
     """
     vocab = default_bow_vocabulary() if vocab is None else vocab
-    room = load_room(room_id)
+    room = load_spec_room(room_id, spec)
     views = load_views(room_id, spec, root=root)
     scores = load_scores(room_id, describer, spec, root=root, **score_kw)
     bow = np.stack([vocab.encode(c) for c in scores.captions])
