@@ -11,8 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import RenderSpec, load_views
-from .sim import load_room
+from .dataset import RenderSpec, load_spec_room, load_views
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 DEFAULT_CAPTIONER = DATA_DIR / "captioner" / "show_and_tell.pt"
@@ -49,7 +48,7 @@ def caption_corpus(room_ids, spec: RenderSpec = RenderSpec(), n_refs: int = 5, s
     images, refs, index = [], [], []
     for rid in room_ids:
         views = load_views(rid, spec)
-        room_refs = references_for_views(views, load_room(rid), n=n_refs, seed=seed)
+        room_refs = references_for_views(views, load_spec_room(rid, spec), n=n_refs, seed=seed)
         keep = np.arange(0, len(views), stride)
         images.append(views.rgb[keep])
         refs.extend(room_refs[v] for v in keep)
