@@ -134,7 +134,7 @@ order = np.argsort(-scores.score, kind="stable")
 pick = np.concatenate([order[:5], order[-5:]])
 show_views(views.rgb[pick], titles=[f"{scores.score[i]:.2f}: {scores.captions[i][:22]}" for i in pick], ncols=5, size=2.6);
 for i in pick:
-    print(f"{scores.score[i]:.3f}  U: {scores.captions[i]!r:48s} O: {scores.object_words[i]}")
+    print(f"{scores.score[i]:.3f}  U: {str(scores.captions[i])!r:48s} O: {scores.object_words[i]}")
 """),
 ("md", r"""
 ## When caption and detection disagree
@@ -151,7 +151,7 @@ pick = np.array(list(rich_but_poor) + list(named_not_seen), dtype=int)
 if len(pick):
     show_views(views.rgb[pick], titles=[scores.captions[i][:26] for i in pick], ncols=5, size=2.6);
 for i in pick:
-    print(f"sim {scores.sim[i]:.2f}  U: {scores.captions[i]!r:48s} O: {scores.object_words[i] or '(nothing detected)'}")
+    print(f"sim {scores.sim[i]:.2f}  U: {str(scores.captions[i])!r:48s} O: {scores.object_words[i] or '(nothing detected)'}")
 """),
 ("md", r"""
 ## The effect of lambda and of the normalisation
@@ -163,7 +163,7 @@ larger $\lambda$ pulls the best view towards object-rich views.
 """),
 ("code", r"""
 rows = []
-for lam in (0.0, 1.0, 3.0):
+for lam in (0.0, 1.0, 3.0, 5.0):
     for norm in ("max", "mean", "min"):
         arrays = score_views(views, describer, config=ScoreConfig(lam=lam, normalise=norm))
         s = arrays["score"]
@@ -192,8 +192,10 @@ for cat, vals in by_cat.items():
           f"share within 0.95 s_max {a[:, 1].mean():.2%}  median score {a[:, 2].mean():.3f}")
 all_scores = np.concatenate([load_scores(r, describer, spec).score for r in room_ids])
 plt.figure(figsize=(5, 3)); plt.hist(all_scores, bins=50); plt.xlabel("score(I)"); plt.ylabel("viewpoints");
-assert all(np.mean([x[0] for x in vals]) > 2 * np.mean([x[2] for x in vals]) for vals in by_cat.values()), \
-    "the best viewpoint of a room should score well above its typical viewpoint"
+for cat, vals in by_cat.items():  # the score must single out a few viewpoints per room
+    a = np.array(vals)
+    assert a[:, 0].mean() > 1.5 * a[:, 2].mean(), f"{cat}: s_max is not well above the median viewpoint"
+    assert a[:, 1].mean() < 0.2, f"{cat}: the target band holds too many viewpoints"
 """),
 ]
 

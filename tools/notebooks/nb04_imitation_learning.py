@@ -118,7 +118,7 @@ for i, ax in enumerate(axes[0]):
     plot_room_map(w.room, ax=ax, values=best_per_position(w.score), trajectory=w.viewpoint(traj),
                   best=w.viewpoint(w.best), label_objects=False)
     ax.set_title(f"NoS {ep.nos[i]}, SoL {ep.sol[i]:.3f} (s_max {w.s_max:.3f})")
-    print(f"start v{starts[i, 1]}: ends at {w.scores.captions[traj[-1]]!r}")
+    print(f"start v{starts[i, 1]}: ends at {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()
 """),
 ]

@@ -104,7 +104,7 @@ for i, ax in enumerate(axes[0]):
     ax.set_title(f"SoL {ep.sol[i]:.3f} / s_max {w.s_max:.3f}")
     steps = [describe_action(int(a)) for a in ep.actions[i][ep.step_mask[i]]]
     print(f"episode {i}: " + "; ".join(steps))
-    print(f"   first view: {w.scores.captions[traj[0]]!r} -> last view: {w.scores.captions[traj[-1]]!r}")
+    print(f"   first view: {str(w.scores.captions[traj[0]])!r} -> last view: {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()
 """),
 ("md", r"""
