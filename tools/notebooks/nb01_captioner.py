@@ -31,6 +31,7 @@ preset = "quick"
 run_dir = "runs/quick"
 epochs = 3              # a short demonstration run; the shipped weights trained much longer
 stride = 2              # every n-th viewpoint of the train rooms
+max_train_views = 6000  # cap on the demonstration run's images, whatever the preset
 """),
 ("code", r"""
 import json
@@ -78,7 +79,9 @@ references at random. This run is short; the weights the kit ships (`data/captio
 trained by `tools/train_captioner.py` on all 100 train rooms of the paper preset.
 """),
 ("code", r"""
-train = caption_corpus(preset.rooms("train"), spec, stride=stride)
+rooms = preset.rooms("train")
+stride = max(stride, int(np.ceil(sum(len(load_views(r, spec)) for r in rooms) / max_train_views)))
+train = caption_corpus(rooms, spec, stride=stride)
 val = caption_corpus(preset.rooms("valtest"), spec, stride=4)
 print(f"{len(train)} train views, {len(val)} val/test views")
 model, history = train_captioner(train.images, train.references, CaptionerConfig(epochs=epochs),
