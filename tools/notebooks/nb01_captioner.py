@@ -80,7 +80,7 @@ trained by `tools/train_captioner.py` on all 100 train rooms of the paper preset
 """),
 ("code", r"""
 rooms = preset.rooms("train")
-stride = max(stride, int(np.ceil(sum(len(load_views(r, spec)) for r in rooms) / max_train_views)))
+stride = max(stride, int(np.ceil(sum(len(load_room(r).all_viewpoints()) for r in rooms) / max_train_views)))
 train = caption_corpus(rooms, spec, stride=stride)
 val = caption_corpus(preset.rooms("valtest"), spec, stride=4)
 print(f"{len(train)} train views, {len(val)} val/test views")
