@@ -48,9 +48,10 @@ class Preset:
 
 
 PRESETS = {
-    "quick": Preset("quick", train_per_category=2, valtest_per_category=1, demos_per_room=40, il_epochs=4,
+    "quick": Preset("quick", train_per_category=2, valtest_per_category=1, demos_per_room=60, il_epochs=8,
                     rl_updates=12, rl_episodes=32, seeds=(0,)),
-    "paper": Preset("paper", train_per_category=None, valtest_per_category=None),
+    # IL: 10 epochs x ~80k images ~ 10 min per variant here (benchmarks/bench_il.py)
+    "paper": Preset("paper", train_per_category=None, valtest_per_category=None, il_epochs=10, rl_updates=60),
 }
 
 
