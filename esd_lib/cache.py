@@ -40,18 +40,18 @@ def key_hash(key: str, n: int = 12) -> str:
     return hashlib.sha256(key.encode()).hexdigest()[:n]
 
 
-def atomic_savez(path: Path, key: str, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:
-    """Write arrays and their key to ``path`` through a temporary file and ``os.replace``.
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, fsync it, then ``os.replace`` it.
 
-    A run killed mid-write leaves at most a stray ``*.tmp`` file, never a half-written cache
-    file under the real name.
+    A run killed mid-write leaves at most a stray ``*.tmp`` file, never a half-written file
+    under the real name. Every cache file and checkpoint of the kit is written through here.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            (np.savez_compressed if compress else np.savez)(f, _key=np.array(key), **arrays)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -59,6 +59,12 @@ def atomic_savez(path: Path, key: str, arrays: dict[str, np.ndarray], compress: 
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def atomic_savez(path: Path, key: str, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:
+    """Write arrays and their key to ``path`` atomically (see :func:`atomic_write`)."""
+    save = np.savez_compressed if compress else np.savez
+    return atomic_write(path, lambda f: save(f, _key=np.array(key), **arrays))
 
 
 def load_npz(path: Path, key: str) -> dict[str, np.ndarray]:

@@ -27,9 +27,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import os
 import re
-import tempfile
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, fields
@@ -42,7 +40,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
-from .cache import CacheError
+from .cache import CacheError, atomic_write
 
 PAD, BOS, EOS, UNK = "<pad>", "<bos>", "<eos>", "<unk>"
 SPECIALS = (PAD, BOS, EOS, UNK)
@@ -481,7 +479,6 @@ def save_captioner(path, model: ShowAndTell, vocab: Vocabulary, config: Captione
     if len(vocab) != model.out.out_features:
         raise ValueError(f"vocabulary of {len(vocab)} words, but the model predicts {model.out.out_features}")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "vocab": vocab.to_json(),
             "config": config.to_json(), "report": report or {}}
     blob = json.dumps(meta, sort_keys=True, default=_json_default).encode()
@@ -490,17 +487,7 @@ def save_captioner(path, model: ShowAndTell, vocab: Vocabulary, config: Captione
         t = t.detach().cpu()
         state[name] = t.half() if half and t.is_floating_point() else t.clone()
     state[_META_KEY] = torch.frombuffer(bytearray(blob), dtype=torch.uint8)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(state, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(path, lambda f: torch.save(state, f))
 
 
 def _json_default(obj):

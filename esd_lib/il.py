@@ -20,8 +20,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +29,7 @@ import torch
 import torch.nn.functional as F
 from tqdm.auto import tqdm
 
+from .cache import atomic_write
 from .demonstrations import Demonstrations
 from .episodes import random_baseline, run_episodes
 from .policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig, default_device
@@ -157,23 +156,11 @@ def demo_loss(net: NavPolicy, demos: Demonstrations, bank: ObservationBank, tabl
 
 
 def save_checkpoint(path: Path, net: NavPolicy, meta: dict, optimizer=None) -> Path:
-    """torch.save state dicts + JSON ``meta`` (as a uint8 tensor) to a temp file, then os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """torch.save state dicts + JSON ``meta`` (as a uint8 tensor), atomically."""
     obj = {"model": net.state_dict(), "meta": torch.tensor(list(json.dumps(meta).encode()), dtype=torch.uint8)}
     if optimizer is not None:
         obj["optimizer"] = optimizer.state_dict()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(path, lambda f: torch.save(obj, f))
 
 
 def load_checkpoint(path: Path, device=None) -> tuple[dict, dict]:

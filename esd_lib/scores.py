@@ -31,8 +31,26 @@ SCORES_FORMAT = 1
 GAMMA = 0.95  # the paper's target band [gamma * s_max, s_max]
 
 
+class ScoreBand:
+    """s_max, the best viewpoint and the paper's target band of anything with a ``score`` (V,) array
+    (a mixin of RoomScores and RoomWorld)."""
+
+    @property
+    def s_max(self) -> float:
+        return float(self.score.max())
+
+    @property
+    def best(self) -> int:
+        """Index of the best viewpoint (the first one on ties)."""
+        return int(np.argmax(self.score))
+
+    def targets(self, gamma: float = GAMMA) -> np.ndarray:
+        """Viewpoint indices with score in [gamma * s_max, s_max] (the paper's target candidates)."""
+        return np.nonzero(self.score >= gamma * self.s_max)[0]
+
+
 @dataclass
-class RoomScores:
+class RoomScores(ScoreBand):
     """Descriptions, detections and scores of every viewpoint of one room (index v = p * 8 + h).
 
     Attributes:
@@ -52,19 +70,6 @@ class RoomScores:
     richness: np.ndarray
     score: np.ndarray
     detections: list[list[Detection]]
-
-    @property
-    def s_max(self) -> float:
-        return float(self.score.max())
-
-    @property
-    def best(self) -> int:
-        """Index of the best viewpoint (the first one on ties)."""
-        return int(np.argmax(self.score))
-
-    def targets(self, gamma: float = GAMMA) -> np.ndarray:
-        """Viewpoint indices with score in [gamma * s_max, s_max] (the paper's target candidates)."""
-        return np.nonzero(self.score >= gamma * self.s_max)[0]
 
 
 def score_views(views: RoomViews, describer, detector: DetectorConfig = DetectorConfig(),

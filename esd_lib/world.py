@@ -15,7 +15,7 @@ import numpy as np
 
 from .dataset import RenderSpec, load_spec_room, load_views
 from .navigation import nav_graph, transition_table
-from .scores import GAMMA, RoomScores, load_scores
+from .scores import RoomScores, ScoreBand, load_scores
 from .sim import Room
 from .text import bag_of_words, singularize
 
@@ -57,7 +57,7 @@ def default_bow_vocabulary() -> BowVocabulary:
 
 
 @dataclass
-class RoomWorld:
+class RoomWorld(ScoreBand):
     """One room's viewpoints as arrays (V = 8 * reachable positions).
 
     Attributes:
@@ -85,18 +85,6 @@ class RoomWorld:
     @property
     def num_viewpoints(self) -> int:
         return len(self.score)
-
-    @property
-    def s_max(self) -> float:
-        return float(self.score.max())
-
-    @property
-    def best(self) -> int:
-        return int(np.argmax(self.score))
-
-    def targets(self, gamma: float = GAMMA) -> np.ndarray:
-        """Viewpoints with score in [gamma * s_max, s_max]."""
-        return np.nonzero(self.score >= gamma * self.s_max)[0]
 
     def viewpoint(self, v) -> np.ndarray:
         """(x, z, heading) of viewpoint index v (scalar or array)."""
