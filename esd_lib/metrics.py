@@ -22,46 +22,42 @@ What it does, in order:
    references passed in, so scoring images one at a time is meaningless: a corpus of a
    single image always scores CIDEr 0 (its idf is log(1) = 0).
 
+This module holds that orchestration, the input checks and :func:`simple_tokenize`.
 Java (8 or later) is needed for METEOR and for PTB tokenisation; BLEU, ROUGE_L and CIDEr
-are pure Python.  pycocoevalcap's own Java wrappers are not used because they hard-code
-their command (no locale, no timeout), keep a lock that stays held after any exception
-(so the interpreter can hang at exit), and write temporary files into site-packages.
-Instead this module talks to the jars that ship with pycocoevalcap directly:
+are pure Python.  The Java side lives in two modules whose public names are re-exported
+here (so ``from esd_lib.metrics import meteor_score`` and the like keep working):
 
-* METEOR: ONE long-lived ``java -jar meteor-1.5.jar - - -stdio -l en -norm`` process per
-  Python process, started lazily, reused, killed at exit (``atexit``), after a fork in
-  the child, and on any error or timeout (the next call starts a fresh one).  Every
-  write and read is bounded by a watchdog that kills the process when it does not
-  answer in time, so no call can block forever.
-* PTBTokenizer: one short ``java ... edu.stanford.nlp.process.PTBTokenizer`` run per
-  call, fed on stdin, with a timeout.
-
-Both run with an English locale (``-Duser.language=en -Duser.country=US``) because
-Java parses numbers by locale: under e.g. a German locale METEOR's ``EVAL`` parser
-(java.util.Scanner) rejects its own ``2.0`` statistics and the process dies.
+* :mod:`esd_lib.java_helpers` -- Java detection (:class:`JavaNotFoundError`),
+  :func:`sanitise_caption`, :func:`ptb_tokenize`, :func:`meteor_score` and
+  :func:`close_meteor` with the one persistent METEOR process;
+* :mod:`esd_lib.helper_process` -- the plumbing under them: a line-based child process
+  with a watchdog (timeouts, kill, ``atexit``), and :class:`MetricProcessError` /
+  :class:`MetricTimeoutError`.
 """
 
 from __future__ import annotations
 
-import atexit
-import collections
-import math
-import os
 import re
-import shutil
-import subprocess
-import threading
-import time
 import warnings
-from collections.abc import Callable, Hashable, Iterable, Mapping
-from pathlib import Path
+from collections.abc import Hashable, Iterable, Mapping
 
 from pycocoevalcap.bleu.bleu import Bleu
 from pycocoevalcap.cider.cider import Cider
 from pycocoevalcap.rouge.rouge import Rouge
-from pycocoevalcap.meteor import meteor as _pkg_meteor
-from pycocoevalcap.tokenizer import ptbtokenizer as _pkg_ptb
 from pycocoevalcap.tokenizer.ptbtokenizer import PUNCTUATIONS as _PTB_PUNCTUATIONS
+
+from .java_helpers import (  # re-exported: the public Java-side names stay importable from here
+    DEFAULT_TIMEOUT,
+    JavaNotFoundError,
+    MetricProcessError,
+    MetricTimeoutError,
+    _java_available,
+    _require_java,
+    close_meteor,
+    meteor_score,
+    ptb_tokenize,
+    sanitise_caption,
+)
 
 __all__ = [
     "ALL_METRICS",
@@ -80,46 +76,6 @@ __all__ = [
 ALL_METRICS: tuple[str, ...] = ("BLEU-1", "BLEU-2", "BLEU-3", "BLEU-4", "METEOR", "ROUGE_L", "CIDEr")
 _BLEU_METRICS = ALL_METRICS[:4]
 _TOKENIZERS = ("ptb", "simple", "auto")
-
-#: Seconds to wait for each answer of a Java helper (default of every ``timeout=``).
-#: METEOR's first answer includes JVM start-up and loading its tables (about 9 s on an
-#: idle core), so this is generous on purpose.
-DEFAULT_TIMEOUT = 120.0
-
-# The jars shipped with pycocoevalcap (importing its modules starts no Java).
-_METEOR_JAR = Path(_pkg_meteor.__file__).parent / _pkg_meteor.METEOR_JAR
-_CORENLP_JAR = Path(_pkg_ptb.__file__).parent / _pkg_ptb.STANFORD_CORENLP_3_4_1_JAR
-
-# English locale so METEOR reads and writes "0.25", never "0,25"; UTF-8 so non-ASCII captions
-# survive whatever locale the machine runs under (Java 17 still derives its default
-# charset from the locale).
-_JAVA_FLAGS = ("-Duser.language=en", "-Duser.country=US", "-Dfile.encoding=UTF-8")
-
-
-# ---------------------------------------------------------------------------------------
-# Errors
-# ---------------------------------------------------------------------------------------
-
-
-class JavaNotFoundError(RuntimeError):
-    """Java is needed (METEOR, PTB tokenisation) but is missing or does not start."""
-
-
-class MetricProcessError(RuntimeError):
-    """A helper process (METEOR, PTBTokenizer) failed, died or answered out of step."""
-
-
-class MetricTimeoutError(MetricProcessError, TimeoutError):
-    """A helper process did not answer in time; it has been killed."""
-
-
-_INSTALL_HINT = (
-    "{purpose} needs Java 8 or later (`java` on PATH). Install it with e.g. "
-    "`sudo apt-get install default-jre-headless` (Debian/Ubuntu) or "
-    "`conda install -c conda-forge openjdk`. BLEU, ROUGE_L and CIDEr work without Java: "
-    "pass metrics=('BLEU-1', 'BLEU-2', 'BLEU-3', 'BLEU-4', 'ROUGE_L', 'CIDEr') and "
-    "tokenizer='simple' (or 'auto')."
-)
 
 
 # ---------------------------------------------------------------------------------------
@@ -261,51 +217,9 @@ def _validate(references: Mapping, candidates: Mapping) -> None:
             raise ValueError(f"candidates[{i!r}] must be a string, got {type(cand).__name__}")
 
 
-def sanitise_caption(caption: str) -> str:
-    """Caption made safe for the line-based Java protocols.
-
-    Removes the METEOR field separator ``|||`` and turns every line break (and any other
-    whitespace run) into a single space.  Tokens are unchanged: PTB splits on whitespace
-    anyway, and pycocoevalcap's own wrappers already replace newlines (PTB) and drop
-    ``|||`` from candidates (METEOR).
-    """
-    return " ".join(caption.replace("|||", " ").split())
-
-
 # ---------------------------------------------------------------------------------------
-# Java discovery
+# Tokenisers
 # ---------------------------------------------------------------------------------------
-
-_WORKING_JAVAS: set[str] = set()  # paths that already ran `java -version` successfully
-
-
-def _require_java(purpose: str) -> str:
-    """Path of a working ``java`` executable, or raise JavaNotFoundError."""
-    java = shutil.which("java")
-    if java is None:
-        raise JavaNotFoundError("Java was not found on PATH. " + _INSTALL_HINT.format(purpose=purpose))
-    if java not in _WORKING_JAVAS:
-        # Catch a broken install (e.g. a stub or wrong architecture) with a clear message
-        # here rather than as an obscure failure of the METEOR protocol later.
-        try:
-            run = subprocess.run([java, "-version"], capture_output=True, timeout=60)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise JavaNotFoundError(f"{java} does not start ({exc}). " + _INSTALL_HINT.format(purpose=purpose)) from exc
-        if run.returncode != 0:
-            err = run.stderr.decode(errors="replace").strip()[-500:]
-            raise JavaNotFoundError(
-                f"`{java} -version` failed (exit {run.returncode}): {err} " + _INSTALL_HINT.format(purpose=purpose)
-            )
-        _WORKING_JAVAS.add(java)
-    return java
-
-
-def _java_available() -> bool:
-    try:
-        _require_java("PTB tokenisation")
-    except JavaNotFoundError:
-        return False
-    return True
 
 
 def _resolve_tokenizer(tokenizer: str) -> str:
@@ -322,50 +236,6 @@ def _resolve_tokenizer(tokenizer: str) -> str:
         )
         return "simple"
     return tokenizer
-
-
-# ---------------------------------------------------------------------------------------
-# Tokenisers
-# ---------------------------------------------------------------------------------------
-
-
-def ptb_tokenize(
-    captions: Mapping[Hashable, list[str]], *, timeout: float = DEFAULT_TIMEOUT
-) -> dict[Hashable, list[str]]:
-    """Tokenise like ``pycocoevalcap.tokenizer.PTBTokenizer`` (same jar, same options).
-
-    ``captions`` maps an id to a list of raw strings (not pycocoevalcap's
-    ``[{"caption": ...}]`` records); the result maps the same ids to lists of
-    space-joined, lower-cased tokens with PTB punctuation removed.  Captions are
-    sanitised first (see :func:`sanitise_caption`) so that output lines stay aligned.
-    Unlike the package's wrapper this feeds Java on stdin (no temporary file inside
-    site-packages), forces an English locale and UTF-8, and kills Java after
-    ``timeout`` seconds.
-    """
-    java = _require_java("PTB tokenisation")
-    flat = [(key, sanitise_caption(c)) for key, caps in captions.items() for c in caps]
-    if not flat:
-        return {key: [] for key in captions}
-    cmd = [java, *_JAVA_FLAGS, "-cp", str(_CORENLP_JAR), "edu.stanford.nlp.process.PTBTokenizer",
-           "-preserveLines", "-lowerCase"]
-    text = "\n".join(c for _, c in flat) + "\n"
-    try:
-        run = subprocess.run(cmd, input=text.encode("utf-8"), capture_output=True, timeout=timeout)
-    except OSError as exc:
-        raise JavaNotFoundError(f"{java} does not start ({exc}). " + _INSTALL_HINT.format(purpose="PTB tokenisation")) from exc
-    except subprocess.TimeoutExpired as exc:  # subprocess.run has already killed it
-        raise MetricTimeoutError(f"PTBTokenizer did not finish within {timeout} s; killed") from exc
-    if run.returncode != 0:
-        err = run.stderr.decode("utf-8", "replace").strip()[-1000:]
-        raise MetricProcessError(f"PTBTokenizer failed (exit {run.returncode}): {err}")
-    # -preserveLines gives one output line per input line, each ending in "\n".
-    lines = run.stdout.decode("utf-8", "replace").split("\n")
-    if len(lines) != len(flat) + 1 or lines[-1] != "":
-        raise MetricProcessError(f"PTBTokenizer returned {len(lines) - 1} lines for {len(flat)} captions")
-    result: dict[Hashable, list[str]] = {key: [] for key in captions}
-    for (key, _), line in zip(flat, lines):
-        result[key].append(" ".join(w for w in line.rstrip().split(" ") if w and w not in _PTB_PUNCTUATIONS))
-    return result
 
 
 # PTB output tokens that pycocoevalcap drops, plus '"' (PTB rewrites it as `` or '').
@@ -399,290 +269,3 @@ def simple_tokenize(caption: str) -> str:
     tokens = _SIMPLE_TOKEN.findall(sanitise_caption(caption).lower())
     tokens = [_BRACKETS.get(t, t) for t in tokens]
     return " ".join(t for t in tokens if t not in _SIMPLE_DROP)
-
-
-# ---------------------------------------------------------------------------------------
-# METEOR
-# ---------------------------------------------------------------------------------------
-
-
-def meteor_score(
-    gts: Mapping[Hashable, list[str]], res: Mapping[Hashable, list[str]], *, timeout: float = DEFAULT_TIMEOUT
-) -> tuple[float, list[float]]:
-    """METEOR 1.5 like ``pycocoevalcap.meteor.Meteor.compute_score``, on *tokenised* text.
-
-    ``gts``: id -> list of references; ``res``: id -> one-element list with the
-    candidate (pycocoevalcap's format).  Returns ``(corpus score, per-image scores)``
-    in the order of ``gts``.  Captions are sanitised again here, so direct callers are
-    safe from ``\\n``/``|||`` too.  Uses the module's single METEOR process (started on
-    first use, restarted after any failure); raises JavaNotFoundError without Java.
-    """
-    if set(gts) != set(res):
-        raise ValueError("gts and res must have the same ids")
-    if any(len(res[i]) != 1 for i in gts):
-        raise ValueError("res must map every id to a list of exactly one caption")
-    _require_java("METEOR")
-    return _METEOR.run(lambda proc: _meteor_exchange(proc, gts, res, timeout), lock_timeout=timeout)
-
-
-def _meteor_exchange(proc: "_LineProcess", gts: Mapping, res: Mapping, timeout: float) -> tuple[float, list[float]]:
-    """The METEOR ``-stdio`` protocol, as pycocoevalcap speaks it.
-
-    ``SCORE ||| ref1 ||| ... ||| refN ||| hyp`` answers one line of sufficient
-    statistics; ``EVAL ||| stats1 ||| ... ||| statsK`` answers K per-segment scores
-    and then the corpus score, one per line.
-    """
-    stats = []
-    for i in gts:
-        refs = [sanitise_caption(r) for r in gts[i]]
-        hyp = sanitise_caption(res[i][0])
-        proc.send(" ||| ".join(("SCORE", " ||| ".join(refs), hyp)), timeout)
-        line = proc.readline(timeout).strip()
-        # Statistics are a run of numbers; anything else means the protocol slipped.
-        if not line or not all(_is_number(x) for x in line.split()):
-            raise MetricProcessError(f"METEOR answered {line[:200]!r} to a SCORE line (desynchronised)")
-        stats.append(line)
-    proc.send("EVAL ||| " + " ||| ".join(stats), timeout)
-    per_image = [_meteor_float(proc.readline(timeout)) for _ in stats]
-    return _meteor_float(proc.readline(timeout)), per_image
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _meteor_float(line: str) -> float:
-    try:
-        value = float(line.strip())
-    except ValueError:
-        raise MetricProcessError(f"METEOR answered {line[:200]!r} instead of a score (desynchronised)") from None
-    if math.isnan(value):
-        raise MetricProcessError("METEOR answered NaN")
-    return value
-
-
-def _start_meteor() -> "_LineProcess":
-    java = _require_java("METEOR")
-    cmd = [java, "-Xmx2G", *_JAVA_FLAGS, "-jar", str(_METEOR_JAR), "-", "-", "-stdio", "-l", "en", "-norm"]
-    try:
-        return _LineProcess(cmd, cwd=_METEOR_JAR.parent, name="METEOR")
-    except OSError as exc:
-        raise JavaNotFoundError(f"{java} does not start ({exc}). " + _INSTALL_HINT.format(purpose="METEOR")) from exc
-
-
-def close_meteor() -> None:
-    """Stop the shared METEOR process now (it is also stopped at exit; the next
-    :func:`meteor_score` starts a new one)."""
-    _METEOR.close()
-
-
-# ---------------------------------------------------------------------------------------
-# Process plumbing: a line-based child with a watchdog, and a per-process singleton
-# ---------------------------------------------------------------------------------------
-
-
-class _Watchdog:
-    """Kills a process when an armed deadline passes.
-
-    One daemon thread per process.  Killing the child is what unblocks a stuck
-    ``readline`` (EOF) or ``write`` (broken pipe) in the caller's thread, which a plain
-    timeout on a blocking pipe could not do.
-    """
-
-    def __init__(self, proc: subprocess.Popen) -> None:
-        self._proc = proc
-        self._cond = threading.Condition()
-        self._deadline: float | None = None
-        self._fired = False
-        self._stopped = False
-        threading.Thread(target=self._watch, name="esd-metrics-watchdog", daemon=True).start()
-
-    def arm(self, seconds: float) -> None:
-        with self._cond:
-            self._deadline = time.monotonic() + seconds
-            self._cond.notify()
-
-    def disarm(self) -> bool:
-        """Stop the clock; True when it had already fired (so the child is dead)."""
-        with self._cond:
-            self._deadline = None
-            return self._fired
-
-    def stop(self) -> None:
-        with self._cond:
-            self._stopped = True
-            self._cond.notify()
-
-    def _watch(self) -> None:
-        with self._cond:
-            while not self._stopped:
-                if self._deadline is None:
-                    self._cond.wait()
-                    continue
-                remaining = self._deadline - time.monotonic()
-                if remaining > 0:
-                    self._cond.wait(remaining)
-                    continue
-                self._fired = True
-                self._deadline = None
-                try:
-                    self._proc.kill()
-                except OSError:
-                    pass
-
-
-class _LineProcess:
-    """A child process spoken to in UTF-8 lines over stdin/stdout, every step bounded.
-
-    Any failure is reported as MetricProcessError (MetricTimeoutError for a timeout);
-    the caller is expected to :meth:`kill` it then.  stderr is drained by a thread (a
-    full stderr pipe would block the child) and its tail quoted in error messages.
-    """
-
-    def __init__(self, cmd: list[str], *, cwd: str | os.PathLike | None = None, name: str = "child") -> None:
-        self.name = name
-        self.owner_pid = os.getpid()
-        self._timeout = 0.0
-        self._proc = subprocess.Popen(cmd, cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE)
-        self._stderr_tail: collections.deque[str] = collections.deque(maxlen=20)
-        threading.Thread(target=self._drain_stderr, name=f"esd-{name}-stderr", daemon=True).start()
-        self._watchdog = _Watchdog(self._proc)
-
-    @property
-    def alive(self) -> bool:
-        return self._proc.poll() is None
-
-    def send(self, line: str, timeout: float) -> None:
-        self._timeout = timeout
-        self._watchdog.arm(timeout)
-        try:
-            self._proc.stdin.write(line.encode("utf-8") + b"\n")
-            self._proc.stdin.flush()
-        except (OSError, ValueError) as exc:  # BrokenPipeError, or stdin already closed
-            self._watchdog.disarm()
-            raise self._failure("while writing") from exc
-        if self._watchdog.disarm():
-            raise self._failure("while writing")
-
-    def readline(self, timeout: float) -> str:
-        self._timeout = timeout
-        self._watchdog.arm(timeout)
-        try:
-            raw = self._proc.stdout.readline()
-        except (OSError, ValueError) as exc:
-            self._watchdog.disarm()
-            raise self._failure("while reading") from exc
-        if self._watchdog.disarm() or not raw.endswith(b"\n"):  # timed out, or EOF: it died
-            raise self._failure("while reading")
-        return raw.decode("utf-8", "replace").rstrip("\r\n")
-
-    def kill(self) -> None:
-        """Kill now and release the pipes (safe to call repeatedly)."""
-        self._watchdog.stop()
-        try:
-            self._proc.kill()
-            self._proc.wait(timeout=10)
-        except (OSError, subprocess.TimeoutExpired):
-            pass
-        for pipe in (self._proc.stdin, self._proc.stdout):
-            try:
-                pipe.close()
-            except (OSError, ValueError):
-                pass
-
-    def close(self, grace: float = 2.0) -> None:
-        """Ask politely (EOF on stdin), then kill after ``grace`` seconds."""
-        try:
-            self._proc.stdin.close()
-            self._proc.wait(timeout=grace)
-        except (OSError, ValueError, subprocess.TimeoutExpired):
-            pass
-        self.kill()
-
-    def _failure(self, when: str) -> MetricProcessError:
-        if self._watchdog.disarm():
-            return MetricTimeoutError(f"{self.name} did not answer within {self._timeout} s {when}; killed")
-        try:
-            self._proc.wait(timeout=2)  # let a crash finish so its exit code and stderr are known
-        except subprocess.TimeoutExpired:
-            pass
-        err = " | ".join(self._stderr_tail)
-        return MetricProcessError(f"{self.name} stopped {when} (exit code {self._proc.poll()}); stderr: {err[-1000:]}")
-
-    def _drain_stderr(self) -> None:
-        try:
-            for raw in self._proc.stderr:
-                self._stderr_tail.append(raw.decode("utf-8", "replace").rstrip())
-        except (OSError, ValueError):
-            pass
-
-
-class _SharedProcess:
-    """One lazily started :class:`_LineProcess` per Python process, used under a lock.
-
-    ``run(fn)`` hands the live process to ``fn``; if ``fn`` raises anything (including
-    a timeout or KeyboardInterrupt) the process is killed and forgotten, so the next
-    call starts a clean one, and the lock is always released.  The process is closed at
-    interpreter exit, and a forked child never uses (or kills) its parent's process.
-    """
-
-    def __init__(self, factory: Callable[[], _LineProcess]) -> None:
-        self._factory = factory
-        self._lock = threading.Lock()
-        self._proc: _LineProcess | None = None
-        # At exit, do not wait long for a lock some daemon thread may hold: just kill.
-        atexit.register(self.close, lock_timeout=1.0)
-        if hasattr(os, "register_at_fork"):
-            os.register_at_fork(after_in_child=self._forget_after_fork)
-
-    def run(self, fn: Callable[[_LineProcess], object], *, lock_timeout: float = DEFAULT_TIMEOUT):
-        # Bounded wait: another thread's exchange is itself bounded by its timeouts.
-        if not self._lock.acquire(timeout=lock_timeout):
-            raise MetricTimeoutError(f"helper process busy for more than {lock_timeout} s")
-        try:
-            if self._proc is None or not self._proc.alive:
-                if self._proc is not None:
-                    self._proc.kill()
-                self._proc = None
-                self._proc = self._factory()
-            proc = self._proc  # local: close() may drop self._proc from another thread
-            try:
-                return fn(proc)
-            except BaseException:
-                proc.kill()
-                if self._proc is proc:
-                    self._proc = None
-                raise
-        finally:
-            self._lock.release()
-
-    @property
-    def pid(self) -> int | None:
-        """OS pid of the running child, if any (for tests and diagnostics)."""
-        proc = self._proc
-        return proc._proc.pid if proc is not None and proc.alive else None
-
-    def close(self, lock_timeout: float = 5.0) -> None:
-        """Stop the child.  Never blocks for long: if the lock is still held after
-        ``lock_timeout`` s (an exchange in another thread), the child is killed without it."""
-        got_lock = self._lock.acquire(timeout=lock_timeout)
-        try:
-            proc, self._proc = self._proc, None
-            if proc is not None and proc.owner_pid == os.getpid():
-                proc.close() if got_lock else proc.kill()
-        finally:
-            if got_lock:
-                self._lock.release()
-
-    def _forget_after_fork(self) -> None:
-        # The child inherited the parent's pipes and maybe a held lock: start afresh.
-        self._lock = threading.Lock()
-        self._proc = None
-
-
-_METEOR = _SharedProcess(_start_meteor)

@@ -1,4 +1,4 @@
-"""Tests for esd_lib.metrics.
+"""Tests for esd_lib.metrics (and the Java helpers under it: java_helpers, helper_process).
 
 The Java-backed checks (PTB, METEOR) share module-scoped fixtures so that the whole file
 starts METEOR only twice (ours once, pycocoevalcap's once for the comparison).  The
@@ -16,6 +16,8 @@ import time
 
 import pytest
 
+from esd_lib import helper_process as H
+from esd_lib import java_helpers as J
 from esd_lib import metrics as M
 
 REFERENCES = {
@@ -117,7 +119,7 @@ def test_ptb_tokenize_and_simple_tokenize_match_the_package(upstream_tokens):
 
 @java
 def test_newlines_and_separators_do_not_desync_meteor(ours):
-    pid_before = M._METEOR.pid
+    pid_before = J._METEOR.pid
     dirty_refs = {k: [v[0].replace(" a ", " a\n", 1), v[1] + " ||| extra", *v[2:]] for k, v in REFERENCES.items()}
     dirty_cands = {k: c.replace(" with ", " |||with\r\n ") for k, c in CANDIDATES.items()}
     clean_refs = {k: [M.sanitise_caption(c) for c in v] for k, v in dirty_refs.items()}
@@ -136,7 +138,7 @@ def test_newlines_and_separators_do_not_desync_meteor(ours):
     clean_res = {k: [c] for k, c in clean_cands.items()}
     assert M.meteor_score(gts, res) == M.meteor_score(clean_refs, clean_res)
     # ... all through one reused Java process.
-    assert M._METEOR.pid == pid_before is not None
+    assert J._METEOR.pid == pid_before is not None
 
 
 @java
@@ -156,7 +158,7 @@ PYTHON_ONLY = ("BLEU-1", "BLEU-2", "BLEU-3", "BLEU-4", "ROUGE_L", "CIDEr")
 
 
 def test_missing_java(monkeypatch):
-    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: None)
+    monkeypatch.setattr(J.shutil, "which", lambda name, *a, **k: None)
     with pytest.raises(M.JavaNotFoundError, match="METEOR needs Java 8.*apt-get install default-jre-headless"):
         M.caption_metrics(REFERENCES, CANDIDATES)
     with pytest.raises(M.JavaNotFoundError, match="conda install -c conda-forge openjdk"):
@@ -174,14 +176,14 @@ def test_missing_java(monkeypatch):
 @java
 def test_python_only_metrics_without_java_equal_ptb_ones(monkeypatch, ours):
     # simple_tokenize agrees with PTB on this corpus, so the numbers are the same.
-    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: None)
+    monkeypatch.setattr(J.shutil, "which", lambda name, *a, **k: None)
     simple = M.caption_metrics(REFERENCES, CANDIDATES, metrics=PYTHON_ONLY, tokenizer="simple")
     for name in PYTHON_ONLY:
         assert simple[name] == pytest.approx(ours[name], abs=1e-12)
 
 
 def test_java_that_does_not_start(monkeypatch):
-    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: "/nonexistent/bin/java")
+    monkeypatch.setattr(J.shutil, "which", lambda name, *a, **k: "/nonexistent/bin/java")
     with pytest.raises(M.JavaNotFoundError, match="does not start"):
         M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR")
 
@@ -241,7 +243,7 @@ FAKE_SERVER = textwrap.dedent("""
 
 
 def _fake_factory():
-    return M._LineProcess([sys.executable, "-c", FAKE_SERVER], name="fake")
+    return H._LineProcess([sys.executable, "-c", FAKE_SERVER], name="fake")
 
 
 def _ask(text, timeout=10.0):
@@ -252,7 +254,7 @@ def _ask(text, timeout=10.0):
 
 
 def test_shared_process_is_reused_killed_on_timeout_and_restarted():
-    shared = M._SharedProcess(_fake_factory)
+    shared = H._SharedProcess(_fake_factory)
     try:
         assert shared.run(_ask("hello")) == "HELLO"
         first = shared.pid
@@ -278,10 +280,10 @@ def test_interpreter_exits_promptly_with_a_live_and_a_stuck_process():
     # still kill both and let the interpreter leave within seconds.
     script = textwrap.dedent(f"""
         import sys, threading, time
-        from esd_lib import metrics as M
+        from esd_lib import helper_process as H
         FAKE_SERVER = {FAKE_SERVER!r}
-        factory = lambda: M._LineProcess([sys.executable, "-c", FAKE_SERVER], name="fake")
-        live, stuck = M._SharedProcess(factory), M._SharedProcess(factory)
+        factory = lambda: H._LineProcess([sys.executable, "-c", FAKE_SERVER], name="fake")
+        live, stuck = H._SharedProcess(factory), H._SharedProcess(factory)
 
         def ask(text, timeout):
             def exchange(proc):

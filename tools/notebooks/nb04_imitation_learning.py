@@ -30,7 +30,7 @@ SoL (greedy episodes from the validation starts of the val/test rooms) is kept a
 # parameters
 preset = "quick"
 run_dir = "runs/quick"
-seeds = None   # training seeds of the learned rows; None = the preset's
+seeds = None   # training seeds of the learned rows (None: those of the preset)
 """),
 ("code", r"""
 import json

@@ -30,7 +30,7 @@ recipe from scratch) and, because the paper's recipe barely moves an IL policy (
 # parameters
 preset = "quick"
 run_dir = "runs/quick"
-seeds = None   # training seeds of the learned rows; None = the preset's
+seeds = None   # training seeds of the learned rows (None: those of the preset)
 """),
 ("code", r"""
 import dataclasses

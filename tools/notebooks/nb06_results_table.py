@@ -28,7 +28,7 @@ walks the shortest path to the best viewpoint (an upper bound the paper does not
 # parameters
 preset = "quick"
 run_dir = "runs/quick"
-seeds = None   # training seeds of the learned rows; None = the preset's
+seeds = None   # training seeds of the learned rows (None: those of the preset)
 """),
 ("code", r"""
 import json
