@@ -5,7 +5,7 @@ splits, the agent's final caption is compared with its room's ground-truth annot
 captions of all viewpoints scoring in [gamma * s_max, s_max]). A row holds
 
 - NoS: steps before STOP (test starts), SoL: score at the stopping viewpoint (test starts),
-- SoL*: SoL on the validation starts, SoL/s_max: SoL relative to the room's best (comparable
+- SoL* and NoS*: the same on the validation starts, SoL/s_max: SoL relative to the room's best (comparable
   across rooms; the paper reports raw SoL),
 - BLEU-1..4, METEOR, ROUGE_L, CIDEr of the final captions (pycocoevalcap, one corpus per split).
 """
@@ -26,7 +26,7 @@ from .world import RoomWorld
 
 PAPER_METHODS = ("Random", "IL (RGB)", "IL (Segm.)", "IL (RGB+Segm.)", "RL (RGB+Segm.)", "IL+RL (RGB+Segm.)")
 METHODS = PAPER_METHODS + ("Oracle",)
-COLUMNS = ("NoS", "SoL*", "SoL", "SoL/s_max") + ALL_METRICS
+COLUMNS = ("NoS", "NoS*", "SoL*", "SoL", "SoL/s_max") + ALL_METRICS
 
 #: Table I of the paper (test set; SoL* on validation starts).
 PAPER_TABLE = {
@@ -87,7 +87,8 @@ def evaluate_policy(policy, worlds: list[RoomWorld], greedy: bool = True, seed: 
     test = run_episodes(policy, worlds, starts["test"], T=T, greedy=greedy, seed=seed)
     val = run_episodes(policy, worlds, starts["val"], T=T, greedy=greedy, seed=seed + 1)
     summary = test.summary()
-    row = {"NoS": summary["NoS"], "SoL*": val.summary()["SoL"], "SoL": summary["SoL"],
+    val_summary = val.summary()
+    row = {"NoS": summary["NoS"], "NoS*": val_summary["NoS"], "SoL*": val_summary["SoL"], "SoL": summary["SoL"],
            "SoL/s_max": summary["SoL/s_max"]}
     if metrics:
         refs, cands = final_captions(worlds, test)
@@ -121,7 +122,7 @@ def aggregate(rows: list[dict]) -> dict[str, float]:
 def _fmt(row: dict, k: str) -> str:
     if k not in row or row[k] is None:
         return "–"
-    digits = 2 if k == "NoS" else 4
+    digits = 2 if k.startswith("NoS") else 4
     s = f"{row[k]:.{digits}f}"
     if f"{k}_std" in row:
         s += f" ± {row[f'{k}_std']:.{digits}f}"

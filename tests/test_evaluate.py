@@ -81,7 +81,7 @@ def test_write_results_files(worlds, tmp_path):
     assert {"NoS", "SoL*", "SoL", "SoL/s_max"} <= set(data["Oracle"])
     md = paths["md"].read_text()
     assert "IL+RL (RGB+Segm.)" in md and "The paper" in md and f"{PAPER_TABLE['Random'][0]:.2f}" in md
-    assert paths["csv"].read_text().splitlines()[0].startswith("method,NoS,SoL*,SoL")
+    assert paths["csv"].read_text().splitlines()[0].startswith("method,NoS,NoS*,SoL*,SoL")
     broken = check_paper_order(results)
     assert "Oracle on top" not in broken
     with pytest.raises(ValueError, match="lack the rows"):
