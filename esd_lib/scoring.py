@@ -42,7 +42,7 @@ from esd_lib.vectors import cosine_matrix, label_words
 
 NORMALISATIONS = ("max", "min", "mean")
 #: Default lambda of the richness term; see :class:`ScoreConfig` for the reasoning.
-DEFAULT_LAMBDA = 1.0
+DEFAULT_LAMBDA = 5.0
 
 
 @functools.lru_cache(maxsize=None)
@@ -66,14 +66,14 @@ class ScoreConfig:
     lam: float = DEFAULT_LAMBDA
     """lambda, weight of the richness term lam * |O| / N (the paper gives no value).
 
-    With lam = 1 the term is the fraction of the kit's object vocabulary in view (N = 52 with
-    the current classes): a view with 5 object words gets ~0.1 and one more word adds ~0.02,
-    while one more well-matched pair among ~4 moves sim by ~0.2. Under "max" normalisation an
-    extra *unmatched* object word (n >= m) lowers sim by about sim / (n + 1) ~ 0.2, which
-    richness would only outweigh for lam > N * sim / (n + 1) ~ 10; an extra object word when
-    the caption has more nouns (n < m) leaves sim unchanged and richness breaks the tie. So
-    with lam = 1 richness favours object-rich views among similarly described ones (the
-    paper's aim for few-word captions) but never outweighs a better match."""
+    The paper adds this term because captions name few objects: under "max" normalisation a
+    view with n object words and a caption of m ~ 2-3 matching nouns has sim ~ m / n, so without
+    it the best viewpoint of a room is a close-up of one object that the caption names exactly
+    (sim = 1). Measured over the kit's 20 val/test rooms with the shipped captioner (notebook
+    02's table): lam = 1 leaves the best viewpoint at ~3 object words (close-ups), lam = 3 at
+    ~3, lam = 5 moves it to ~8-14 object words (the rich views the paper's figures show) while
+    sim still separates a well-described rich view from a badly described one (a wrong caption
+    of a 10-word view loses ~0.1-0.2). Hence 5: richness and sim are then of the same size."""
     normalise: str = "max"
     """How the matched total becomes sim in [0, 1]: "max" (default), "min" or "mean" of (n, m)."""
     clip_negative: bool = True

@@ -147,7 +147,7 @@ def test_viewpoint_score_terms():
 
 def test_score_config():
     cfg = ScoreConfig()
-    assert cfg.lam == 1.0 and cfg.normalise == "max" and cfg.clip_negative
+    assert cfg.lam == 5.0 and cfg.normalise == "max" and cfg.clip_negative
     assert cfg.config_key() == ScoreConfig().config_key()
     assert cfg.config_key() != ScoreConfig(lam=0.5).config_key()
     assert "vec=x" in cfg.config_key("x")

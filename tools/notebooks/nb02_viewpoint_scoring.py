@@ -27,7 +27,7 @@ $$\mathrm{score}(\bm I) = \mathrm{sim}(\bm I, \mathcal{U}(\bm I)) + \lambda \fra
 The paper does not give the normalisation, $\lambda$ or $N$. The kit divides the matched total by
 $\max(n, m)$ (so unmatched objects *and* unmatched nouns both lower sim, it is symmetric, and 1
 exactly for identical sets), takes $N$ = the number of object words the detector can report, and
-$\lambda = 1$; this notebook shows what these choices do.
+$\lambda = 5$ (with $\lambda = 1$ the best viewpoint is a close-up of one object its caption names exactly; the table below shows why); this notebook shows what these choices do.
 """),
 ("code", r"""
 # parameters

@@ -126,8 +126,8 @@ Why the numbers differ from the paper's, honestly:
   ray caster, not AI2-THOR's 120 iTHOR scenes; scores depend on room layout and on what a small
   captioner can name.
 - **A different score scale.** The paper does not give its normalisation, $\lambda$ or $N$; the kit's
-  choices (normalise by $\max(n, m)$, $\lambda = 1$, $N$ = the detector's object words) give lower
-  absolute scores, so compare SoL/s_max across rows, not SoL with the paper's SoL.
+  choices (normalise by $\max(n, m)$, $\lambda = 5$, $N$ = the detector's object words) put scores on
+  another scale (s_max is above 1), so compare SoL/s_max across rows, not SoL with the paper's SoL.
 - **Captions from a small captioner.** The ground-truth annotation is the kit captioner's own
   captions of the best views, so caption metrics measure "did the agent end where the best
   captions are", as in the paper, but with a narrow vocabulary; CIDEr in particular depends on the
