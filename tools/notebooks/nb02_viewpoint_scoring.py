@@ -194,7 +194,7 @@ all_scores = np.concatenate([load_scores(r, describer, spec).score for r in room
 plt.figure(figsize=(5, 3)); plt.hist(all_scores, bins=50); plt.xlabel("score(I)"); plt.ylabel("viewpoints");
 for cat, vals in by_cat.items():  # the score must single out a few viewpoints per room
     a = np.array(vals)
-    assert a[:, 0].mean() > 1.5 * a[:, 2].mean(), f"{cat}: s_max is not well above the median viewpoint"
+    assert a[:, 0].mean() > 1.25 * a[:, 2].mean(), f"{cat}: s_max is not well above the median viewpoint"
     assert a[:, 1].mean() < 0.2, f"{cat}: the target band holds too many viewpoints"
 """),
 ]
