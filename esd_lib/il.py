@@ -21,6 +21,7 @@ import dataclasses
 import hashlib
 import json
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -169,6 +170,29 @@ def load_checkpoint(path: Path, device=None) -> tuple[dict, dict]:
     return obj, json.loads(bytes(obj["meta"].tolist()).decode())
 
 
+def resume_checkpoint(run_dir: Path, run_key: dict, device=None) -> tuple[dict, dict] | None:
+    """(tensors, meta) of ``run_dir/last.pt`` when it belongs to the run ``run_key``, else None.
+
+    A checkpoint that cannot be read, or that was trained on other inputs (other config, other
+    demonstrations or scores upstream), is stale: it is reported with a warning and removed
+    together with its best.pt, and the run starts over rather than silently mixing the two.
+    """
+    last = Path(run_dir) / "last.pt"
+    if not last.exists():
+        return None
+    try:
+        obj, meta = load_checkpoint(last, device)
+        if meta["run_key"] == json.loads(json.dumps(run_key)):
+            return obj, meta
+        reason = "it was trained on other inputs (config, demonstrations or initial policy differ)"
+    except Exception as err:  # truncated file, foreign file, missing metadata
+        reason = f"it cannot be read ({type(err).__name__}: {err})"
+    warnings.warn(f"starting {run_dir} over: its checkpoint is stale, {reason}", stacklevel=3)
+    for name in ("last.pt", "best.pt", "history.json"):
+        (Path(run_dir) / name).unlink(missing_ok=True)
+    return None
+
+
 def load_policy(path: Path, device=None) -> NavPolicy:
     """The NavPolicy stored in a checkpoint (last.pt or best.pt), in eval mode on ``device``."""
     obj, meta = load_checkpoint(path)
@@ -228,10 +252,9 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history, start_epoch, best = _new_history(), 0, -float("inf")
     last = run_dir / "last.pt"
-    if last.exists():
-        obj, meta = load_checkpoint(last, device)
-        if meta["run_key"] != json.loads(json.dumps(run_key)):
-            raise ValueError(f"{run_dir} holds a different run (config or demonstrations differ); use another run_dir")
+    resumed = resume_checkpoint(run_dir, run_key, device)
+    if resumed is not None:
+        obj, meta = resumed
         net.load_state_dict(obj["model"])
         opt.load_state_dict(obj["optimizer"])
         history, start_epoch, best = meta["history"], meta["epoch"], meta["best"]

@@ -13,7 +13,7 @@ The STOP step leaves the agent where it is, so its reward is -rho. ``RLConfig()`
 recipe; ``entropy_coef``, ``optimizer`` and ``episodes_per_update`` are the options the literature
 suggests when that recipe barely moves a policy (an entropy bonus, Adam, more episodes).
 
-Runs are resumable like IL runs: ``run_dir/last.pt`` after every validation, ``run_dir/best.pt``
+Runs are resumable like IL runs (a stale checkpoint is replaced): ``run_dir/last.pt`` after every validation, ``run_dir/best.pt``
 with the best validation SoL; update u samples its episodes with seed (seed, u), so a resumed run
 draws exactly what an uninterrupted one would.
 """
@@ -31,7 +31,7 @@ import torch
 from tqdm.auto import tqdm
 
 from .episodes import Episodes, run_episodes
-from .il import load_checkpoint, save_checkpoint, seed_everything
+from .il import load_checkpoint, resume_checkpoint, save_checkpoint, seed_everything
 from .policy import NavPolicy, ObservationBank, PolicyConfig, default_device
 
 RL_FORMAT = 1
@@ -151,10 +151,9 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
                                "val_SoL", "val_NoS", "seconds")}
     baseline, start, best = torch.zeros(config.T), 0, -float("inf")
     last = run_dir / "last.pt"
-    if last.exists():
-        obj, meta = load_checkpoint(last, device)
-        if meta["run_key"] != json.loads(json.dumps(run_key)):
-            raise ValueError(f"{run_dir} holds a different RL run (config, init or rooms differ); use another run_dir")
+    resumed = resume_checkpoint(run_dir, run_key, device)
+    if resumed is not None:
+        obj, meta = resumed
         net.load_state_dict(obj["model"])
         opt.load_state_dict(obj["optimizer"])
         history, start, best = meta["history"], meta["update"], meta["best"]

@@ -100,5 +100,11 @@ def test_resume_continues_and_matches_an_uninterrupted_run(worlds, tmp_path, mon
     monkeypatch.setattr(il, "batch_loss", no_training)
     net, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
     assert again["step_loss"] == straight["step_loss"] and not net.training
-    with pytest.raises(ValueError, match="different run"):
-        train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, lr=0.1), tmp_path / "b")
+    monkeypatch.undo()
+    with pytest.warns(UserWarning, match="stale"):  # other inputs: the old checkpoint is replaced
+        _, fresh = train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, lr=0.1), tmp_path / "b")
+    assert fresh["epoch"] == list(range(1, cfg.epochs + 1))
+    (tmp_path / "b" / "last.pt").write_bytes(b"truncated")
+    with pytest.warns(UserWarning, match="cannot be read"):
+        _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+    assert again["step_loss"] == straight["step_loss"], "a rebuilt run is the same run"

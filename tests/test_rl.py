@@ -65,5 +65,7 @@ def test_resumed_run_equals_uninterrupted(worlds, tmp_path):
     train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, updates=3), run_dir=tmp_path / "b")
     _, resumed = train_rl(worlds, starts, worlds, starts[::80], cfg, run_dir=tmp_path / "b")
     np.testing.assert_allclose(resumed["mean_return"], full["mean_return"], rtol=1e-5)
-    with pytest.raises(ValueError, match="different RL run"):
-        train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, lr=0.5), run_dir=tmp_path / "b")
+    with pytest.warns(UserWarning, match="stale"):
+        _, fresh = train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, lr=0.5),
+                            run_dir=tmp_path / "b")
+    assert fresh["update"] == list(range(1, cfg.updates + 1))
