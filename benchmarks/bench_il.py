@@ -45,7 +45,7 @@ from esd_lib.navigation import nav_graph
 from esd_lib.policy import VARIANT_CHANNELS, NavPolicy, ObservationBank, PolicyConfig
 from esd_lib.presets import get_preset
 from esd_lib.sim import load_room
-from esd_lib.splits import start_viewpoints
+from esd_lib.splits import start_split
 
 ROOMS = ("FloorPlan305", "FloorPlan2")  # a bedroom and a kitchen of about the mean size (168 positions)
 
@@ -105,13 +105,13 @@ def main() -> None:
         torch.set_num_threads(args.threads)
 
     worlds = [stand_in_world(r, size=get_preset("paper").render_size) for r in ROOMS]
-    demo_cfg, il_cfg = DemoConfig(), ILConfig()
-    demos = make_demonstrations(worlds, demo_cfg)
     paper = get_preset("paper")
+    demo_cfg, il_cfg = DemoConfig(per_room=paper.demos_per_room), ILConfig(epochs=paper.il_epochs)
+    demos = make_demonstrations(worlds, demo_cfg)
     train_rooms, val_rooms = paper.rooms("train"), paper.rooms("valtest")
     length = mean_demo_length(train_rooms)
     epoch_images = len(train_rooms) * demo_cfg.per_room * length
-    val_starts = sum(len(start_viewpoints(load_room(r), "val")) for r in val_rooms)
+    val_starts = sum(len(start_split(load_room(r))[0]) for r in val_rooms)  # one start per position, as IL validates
     results = {}
     for size in args.sizes:
         for variant in args.variants:
