@@ -1,6 +1,6 @@
 """Shared test helpers: a stand-in describer and small worlds rendered at 16 px."""
-import numpy as np
 import pytest
+import torch
 
 from esd_lib.dataset import RenderSpec
 from esd_lib.describe import Description
@@ -40,3 +40,21 @@ def small_worlds(world_root):
     from esd_lib.world import load_world
 
     return [load_world(r, MeanColourDescriber(), SPEC16, root=world_root) for r in ("FloorPlan401", "FloorPlan426")]
+
+
+@pytest.fixture(autouse=True, scope="session")
+def one_thread():
+    """Tiny tensors on 2 shared cores: one torch thread avoids OpenMP oversubscription (measured
+    up to 30x slower small steps with 2 threads while another process kept both cores busy)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="session")
+def stand_in_pair():
+    """Two bathrooms scored without a captioner (esd_lib.episodes.stand_in_world), at 16 px."""
+    from esd_lib.episodes import stand_in_world
+
+    return [stand_in_world("FloorPlan420", size=16), stand_in_world("FloorPlan407", size=16)]

@@ -11,7 +11,6 @@ import sys
 
 import numpy as np
 import pytest
-import torch
 
 from conftest import MeanColourDescriber
 from fake_ai2thor import AGENT_Y, OFFSET, UNMAPPED, FakeController
@@ -23,14 +22,6 @@ from esd_lib.sim.ai2thor_backend import AI2ThorBackend
 from esd_lib.sim.ai2thor_room import ThorRoom, name_class_id, snap_positions, thor_class_id
 
 ROOM = "FloorPlan426"  # the smallest procedural bathroom: 27 positions
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def make_backend(tmp_path, **kw):

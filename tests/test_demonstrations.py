@@ -9,13 +9,12 @@ from esd_lib.demonstrations import (
     DemoConfig, Demonstrations, check_demonstrations, demos_key, demos_path, load_demonstrations,
     make_demonstrations,
 )
-from esd_lib.episodes import stand_in_world
 from esd_lib.navigation import STOP, nav_graph
 
 
 @pytest.fixture(scope="module")
-def worlds():
-    return [stand_in_world("FloorPlan420", size=16), stand_in_world("FloorPlan407", size=16)]
+def worlds(stand_in_pair):
+    return stand_in_pair
 
 
 def test_every_step_is_feasible_and_ends_at_a_target_with_stop(worlds):

@@ -3,24 +3,14 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.episodes import OraclePolicy, RandomPolicy, all_starts, random_baseline, run_episodes, stand_in_world
+from esd_lib.episodes import OraclePolicy, RandomPolicy, all_starts, random_baseline, run_episodes
 from esd_lib.navigation import STOP, nav_graph
 from esd_lib.policy import NavPolicy, PolicyConfig
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors on 2 shared cores: one thread avoids OpenMP oversubscription (measured
-    30x slower single-image steps with 2 threads while another process kept both cores busy)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
-def worlds():
-    return [stand_in_world("FloorPlan420", size=16), stand_in_world("FloorPlan407", size=16)]
+def worlds(stand_in_pair):
+    return stand_in_pair
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.episodes import OraclePolicy, RandomPolicy, run_episodes, stand_in_world
+from esd_lib.episodes import OraclePolicy, run_episodes, stand_in_world
 from esd_lib.evaluate import (
     METHODS, PAPER_TABLE, aggregate, baseline_rows, check_paper_order, evaluate_policy,
     evaluation_starts, ground_truth, write_results,

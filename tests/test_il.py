@@ -8,7 +8,7 @@ import torch
 
 from esd_lib import il
 from esd_lib.demonstrations import DemoConfig, make_demonstrations
-from esd_lib.episodes import all_starts, run_episodes, stand_in_world
+from esd_lib.episodes import all_starts, run_episodes
 from esd_lib.il import ILConfig, assert_beats_random, assert_loss_fell, load_checkpoint, load_policy, train_il
 from esd_lib.navigation import NUM_ACTIONS
 from esd_lib.policy import START_ACTION, ObservationBank
@@ -17,18 +17,9 @@ TINY = ILConfig(image_size=16, hidden=64, epochs=12, batch_trajectories=20, lr=3
                 progress=False, device="cpu")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors on 2 shared cores: one thread avoids OpenMP oversubscription."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
-def worlds():
-    return [stand_in_world("FloorPlan420", size=16), stand_in_world("FloorPlan407", size=16)]
+def worlds(stand_in_pair):
+    return stand_in_pair
 
 
 @pytest.fixture(scope="module")

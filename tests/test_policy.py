@@ -12,16 +12,6 @@ from esd_lib.policy import (
 from esd_lib.sim import segmentation_palette
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors on 2 shared cores: one thread avoids OpenMP oversubscription (measured
-    30x slower single-image steps with 2 threads while another process kept both cores busy)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def world():
     return stand_in_world("FloorPlan420", size=16)

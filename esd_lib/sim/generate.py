@@ -15,7 +15,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import furniture as F
-from .classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES, GLASS, METAL, TILES, WOOD
+from .classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES, METAL, TILES, WOOD
 from .room import GRID_STEP, Room, room_category
 
 GENERATOR_VERSION = 1  # bump whenever the rooms change; caches key on it
