@@ -7,8 +7,9 @@ Loads the cached renders first (untimed; rendered when missing), then times
 the detector over the instance segmentation, caption nouns and the Hungarian matching of every
 view. Prints one JSON line with ``views_per_s`` and the split between describing and the rest.
 
-Measured on the kit's 2-vCPU development machine (torch 2.13.0 CPU, 2 threads): see the note of
-the issue that added this file and the README's "Measured results".
+Measured on the kit's 2-vCPU development machine (torch 2.13.0 CPU, 2 threads, idle, the shipped
+captioner): 2446 views/s over 8 rooms (11,280 views: describing 2.5 s, detecting 1.0 s, nouns and
+matching 1.1 s), so the 161,144 viewpoints of the paper preset take about 66 s.
 """
 from __future__ import annotations
 
