@@ -1,4 +1,5 @@
 """Shared test helpers: a stand-in describer and small worlds rendered at 16 px."""
+import numpy as np
 import pytest
 import torch
 
@@ -58,3 +59,22 @@ def stand_in_pair():
     from esd_lib.episodes import stand_in_world
 
     return [stand_in_world("FloorPlan420", size=16), stand_in_world("FloorPlan407", size=16)]
+
+
+def slab_room(width=3.0, depth=2.5, obstacles=(), room_id="FloorPlan201"):
+    """A hand-built Room: a floor slab and 1 m tall obstacle boxes given as (x0, z0, x1, z1)
+    footprints, for tests of navigation and splits that need exact free areas."""
+    from esd_lib.sim import CLASS_ID, Room, room_category
+
+    boxes = [[[0, -0.05, 0], [width, 0, depth]]]
+    classes = [CLASS_ID["Floor"]]
+    for x0, z0, x1, z1 in obstacles:
+        boxes.append([[x0, 0, z0], [x1, 1.0, z1]])
+        classes.append(CLASS_ID["Cabinet"])
+    k = len(boxes)
+    return Room(
+        room_id=room_id, category=room_category(room_id), width=width, depth=depth, height=2.5,
+        boxes=np.asarray(boxes, dtype=np.float32), box_class=np.asarray(classes, dtype=np.int64),
+        box_instance=np.arange(k, dtype=np.int64), box_color=np.full((k, 3), 0.5, dtype=np.float32),
+        box_texture=np.zeros(k, dtype=np.int64), instance_class=np.asarray(classes, dtype=np.int64),
+    )

@@ -18,31 +18,11 @@ from esd_lib.navigation import (
     step_viewpoint,
     transition_table,
 )
-from esd_lib.sim.classes import CLASS_ID
-from esd_lib.sim.room import GRID_STEP, Room
+from esd_lib.sim.room import GRID_STEP
+from conftest import slab_room
 
 
-def make_room(width=3.0, depth=2.5, obstacles=(), room_id="FloorPlan201"):
-    """A Room with a floor slab and obstacle boxes given as (x0, z0, x1, z1) footprints, 1 m tall."""
-    boxes = [[[0, -0.05, 0], [width, 0, depth]]]
-    classes = [CLASS_ID["Floor"]]
-    for x0, z0, x1, z1 in obstacles:
-        boxes.append([[x0, 0, z0], [x1, 1.0, z1]])
-        classes.append(CLASS_ID["Cabinet"])
-    k = len(boxes)
-    return Room(
-        room_id=room_id,
-        category="living_room",
-        width=width,
-        depth=depth,
-        height=2.5,
-        boxes=np.asarray(boxes, dtype=np.float32),
-        box_class=np.asarray(classes, dtype=np.int64),
-        box_instance=np.arange(k, dtype=np.int64),
-        box_color=np.full((k, 3), 0.5, dtype=np.float32),
-        box_texture=np.zeros(k, dtype=np.int64),
-        instance_class=np.asarray(classes, dtype=np.int64),
-    )
+make_room = slab_room  # floor slab + obstacle footprints (tests/conftest.py)
 
 
 def random_room(seed, width=3.0, depth=3.0, num_boxes=4):

@@ -2,28 +2,13 @@
 import numpy as np
 import pytest
 
-from esd_lib.sim.classes import CLASS_ID
-from esd_lib.sim.room import CATEGORY_RANGES, GRID_STEP, ROOM_IDS, Room
+from esd_lib.sim.room import CATEGORY_RANGES, GRID_STEP, ROOM_IDS
 from esd_lib.splits import room_split, rooms_of, start_split, start_viewpoints
+from conftest import slab_room
 
 
 def make_room(room_id, width=4.0, depth=3.5, obstacles=()):
-    """A Room with a floor slab and 1 m tall obstacle boxes given as (x0, z0, x1, z1)."""
-    boxes = [[[0, -0.05, 0], [width, 0, depth]]]
-    classes = [CLASS_ID["Floor"]]
-    for x0, z0, x1, z1 in obstacles:
-        boxes.append([[x0, 0, z0], [x1, 1.0, z1]])
-        classes.append(CLASS_ID["Cabinet"])
-    k = len(boxes)
-    return Room(
-        room_id=room_id, category="bedroom", width=width, depth=depth, height=2.5,
-        boxes=np.asarray(boxes, dtype=np.float32),
-        box_class=np.asarray(classes, dtype=np.int64),
-        box_instance=np.arange(k, dtype=np.int64),
-        box_color=np.full((k, 3), 0.5, dtype=np.float32),
-        box_texture=np.zeros(k, dtype=np.int64),
-        instance_class=np.asarray(classes, dtype=np.int64),
-    )
+    return slab_room(width, depth, obstacles, room_id=room_id)
 
 
 def test_room_split_counts():

@@ -183,15 +183,16 @@ demonstrations' target candidates).
 from collections import defaultdict
 
 by_cat = defaultdict(list)
+all_scores = []
 for rid in room_ids:
     s = load_scores(rid, describer, spec)
+    all_scores.append(s.score)
     by_cat[load_room(rid).category].append((s.s_max, len(s.targets()) / len(s.score), float(np.median(s.score))))
 for cat, vals in by_cat.items():
     a = np.array(vals)
     print(f"{cat:12s} rooms {len(a):3d}  s_max {a[:, 0].mean():.3f} (min {a[:, 0].min():.3f}, max {a[:, 0].max():.3f})  "
           f"share within 0.95 s_max {a[:, 1].mean():.2%}  median score {a[:, 2].mean():.3f}")
-all_scores = np.concatenate([load_scores(r, describer, spec).score for r in room_ids])
-plt.figure(figsize=(5, 3)); plt.hist(all_scores, bins=50); plt.xlabel("score(I)"); plt.ylabel("viewpoints");
+plt.figure(figsize=(5, 3)); plt.hist(np.concatenate(all_scores), bins=50); plt.xlabel("score(I)"); plt.ylabel("viewpoints");
 for cat, vals in by_cat.items():  # the score must single out a few viewpoints per room
     a = np.array(vals)
     assert a[:, 0].mean() > 1.25 * a[:, 2].mean(), f"{cat}: s_max is not well above the median viewpoint"
