@@ -118,6 +118,15 @@ for name in ["Random lowest", "RL-only below every IL row", "IL (RGB+Segm.) at l
              "IL+RL at least IL (RGB+Segm.)", "Oracle on top"]:
     print(("BROKEN " if name in broken else "holds  ") + name)
 assert results["Oracle"]["SoL"] >= results["Random"]["SoL"], "the oracle must beat chance"
+
+# The gaps the paper's claims rest on, in the kit and in the paper (SoL, test starts).
+paper = {m: dict(zip(PAPER_COLUMNS, row)) for m, row in PAPER_TABLE.items()}
+for better, worse in [("IL (RGB+Segm.)", "IL (Segm.)"), ("IL (RGB+Segm.)", "IL (RGB)"),
+                      ("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"), ("RL (RGB+Segm.)", "Random")]:
+    kit_gap = results[better]["SoL"] - results[worse]["SoL"]
+    spread = results[better].get("SoL_std", 0.0) + results[worse].get("SoL_std", 0.0)
+    print(f"{better:18s} - {worse:15s} kit {kit_gap:+.4f} (seed std sum {spread:.4f})  "
+          f"paper {paper[better]['SoL'] - paper[worse]['SoL']:+.4f}")
 """),
 ("md", r"""
 Why the numbers differ from the paper's, honestly:
@@ -135,8 +144,14 @@ Why the numbers differ from the paper's, honestly:
 - **Smaller training.** The policy sees 32 px images and trains for minutes on a CPU, and the quick
   preset uses 8 train rooms: the quick table shows the pipeline, not the paper's numbers. The
   `paper` preset (README) is the comparison.
-- **RL.** The paper's recipe (SGD 1e-3, moving-average baseline) moves an IL policy little, as in
-  the paper (+0.004 SoL); the extra row with an entropy bonus and Adam shows what an option does.
+- **Exact segmentation.** The kit's Segm. input is the renderer's exact class segmentation (the
+  paper's comes from PSPNet) and the kit's detector is derived from the same segmentation, so the
+  Segm. input carries the score's object term almost directly; on the paper preset IL (Segm.)
+  beats IL (RGB+Segm.), the one ordering of the paper the kit does not reproduce (README).
+- **RL.** The paper's recipe (SGD 1e-3, moving-average baseline) moves an IL policy little (the
+  paper saw -0.001 SoL, +0.004 SoL\*); from scratch, 60 updates on a CPU teach the kit's policy far
+  less than the paper's RL row shows (the gaps above). The extra row with an entropy bonus and
+  Adam shows what the options do.
 """),
 ]
 
