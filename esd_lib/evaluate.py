@@ -38,6 +38,8 @@ PAPER_TABLE = {
     "IL+RL (RGB+Segm.)": (15.10, 0.7813, 0.7724, 0.8752, 0.8345, 0.7906, 0.7502, 0.4913, 0.8626, 4.9482),
 }
 PAPER_COLUMNS = ("NoS", "SoL*", "SoL") + ALL_METRICS
+#: The same table as method -> {column: value}.
+PAPER_ROWS = {m: dict(zip(PAPER_COLUMNS, v)) for m, v in PAPER_TABLE.items()}
 
 
 def ground_truth(world: RoomWorld, gamma: float = GAMMA) -> list[str]:
@@ -136,9 +138,8 @@ def results_markdown(results: dict[str, dict], with_paper: bool = True) -> str:
                    for m in METHODS if m in results)
     text = "**This kit**\n\n" + head + body
     if with_paper:
-        paper = {m: dict(zip(PAPER_COLUMNS, v)) for m, v in PAPER_TABLE.items()}
         text += "\n**The paper (Table I)**\n\n" + head + "".join(
-            f"| {m} | " + " | ".join(_fmt(paper[m], k) for k in COLUMNS) + " |\n" for m in PAPER_METHODS)
+            f"| {m} | " + " | ".join(_fmt(PAPER_ROWS[m], k) for k in COLUMNS) + " |\n" for m in PAPER_METHODS)
     return text
 
 

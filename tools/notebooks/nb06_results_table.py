@@ -39,7 +39,7 @@ import numpy as np
 from IPython.display import Markdown, display
 
 from esd_lib.episodes import run_episodes
-from esd_lib.evaluate import (METHODS, PAPER_COLUMNS, PAPER_TABLE, aggregate, baseline_rows, check_paper_order,
+from esd_lib.evaluate import (METHODS, PAPER_ROWS, aggregate, baseline_rows, check_paper_order,
                               evaluate_policy, evaluation_starts, results_markdown, write_results)
 from esd_lib.il import load_policy
 from esd_lib.instructions import describe_action
@@ -77,7 +77,7 @@ fig, axes = plt.subplots(1, 2, figsize=(14, 4))
 for ax, key in zip(axes, ["SoL", "CIDEr"]):
     kit = [results[m][key] for m in names]
     err = [results[m].get(f"{key}_std", 0.0) for m in names]
-    paper = [dict(zip(PAPER_COLUMNS, PAPER_TABLE[m]))[key] if m in PAPER_TABLE else np.nan for m in names]
+    paper = [PAPER_ROWS[m][key] if m in PAPER_ROWS else np.nan for m in names]
     x = np.arange(len(names))
     ax.bar(x - 0.2, kit, 0.4, yerr=err, label="this kit")
     ax.bar(x + 0.2, paper, 0.4, label="paper (AI2-THOR)")
@@ -120,13 +120,12 @@ for name in ["Random lowest", "RL-only below every IL row", "IL (RGB+Segm.) at l
 assert results["Oracle"]["SoL"] >= results["Random"]["SoL"], "the oracle must beat chance"
 
 # The gaps the paper's claims rest on, in the kit and in the paper (SoL, test starts).
-paper = {m: dict(zip(PAPER_COLUMNS, row)) for m, row in PAPER_TABLE.items()}
 for better, worse in [("IL (RGB+Segm.)", "IL (Segm.)"), ("IL (RGB+Segm.)", "IL (RGB)"),
                       ("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"), ("RL (RGB+Segm.)", "Random")]:
     kit_gap = results[better]["SoL"] - results[worse]["SoL"]
     spread = results[better].get("SoL_std", 0.0) + results[worse].get("SoL_std", 0.0)
     print(f"{better:18s} - {worse:15s} kit {kit_gap:+.4f} (seed std sum {spread:.4f})  "
-          f"paper {paper[better]['SoL'] - paper[worse]['SoL']:+.4f}")
+          f"paper {PAPER_ROWS[better]['SoL'] - PAPER_ROWS[worse]['SoL']:+.4f}")
 """),
 ("md", r"""
 Why the numbers differ from the paper's, honestly:
