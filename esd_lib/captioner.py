@@ -463,9 +463,7 @@ def caption_images(model: ShowAndTell, images, method: str = "greedy", batch: in
 from .captioner_io import (  # noqa: E402, F401
     FILE_FORMAT,
     FILE_VERSION,
-    _META_KEY,
     CaptionerFileError,
-    _json_default,
     load_captioner,
     save_captioner,
     weights_sha256,

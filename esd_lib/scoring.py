@@ -69,11 +69,11 @@ class ScoreConfig:
     The paper adds this term because captions name few objects: under "max" normalisation a
     view with n object words and a caption of m ~ 2-3 matching nouns has sim ~ m / n, so without
     it the best viewpoint of a room is a close-up of one object that the caption names exactly
-    (sim = 1). Measured over the kit's 20 val/test rooms with the shipped captioner (notebook
-    02's table): lam = 1 leaves the best viewpoint at ~3 object words (close-ups), lam = 3 at
-    ~3, lam = 5 moves it to ~8-14 object words (the rich views the paper's figures show) while
-    sim still separates a well-described rich view from a badly described one (a wrong caption
-    of a 10-word view loses ~0.1-0.2). Hence 5: richness and sim are then of the same size."""
+    (sim = 1). Notebook 02 re-scores one val/test room with the shipped captioner (paper preset):
+    its target band [0.95 s_max, s_max] holds views of 1.9 object words on average with lam = 1
+    (close-ups), 3.0 with lam = 3 and 14.3 with lam = 5 (the rich views the paper's figures
+    show), while sim still separates a well-described rich view from a badly described one.
+    Hence 5: richness and sim are then of the same size."""
     normalise: str = "max"
     """How the matched total becomes sim in [0, 1]: "max" (default), "min" or "mean" of (n, m)."""
     clip_negative: bool = True
