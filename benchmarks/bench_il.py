@@ -38,14 +38,14 @@ import time
 import numpy as np
 import torch
 
-from esd_lib.demonstrations import DemoConfig, make_demonstrations
-from esd_lib.episodes import all_starts, run_episodes, stand_in_world
-from esd_lib.il import ILConfig, batch_loss, make_batch, seed_everything
-from esd_lib.navigation import nav_graph
-from esd_lib.policy import VARIANT_CHANNELS, NavPolicy, ObservationBank, PolicyConfig
-from esd_lib.presets import get_preset
+from esd_lib.agent.demonstrations import DemoConfig, make_demonstrations
+from esd_lib.agent.episodes import all_starts, run_episodes, stand_in_world
+from esd_lib.train.il import ILConfig, batch_loss, make_batch, seed_everything
+from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.policy import VARIANT_CHANNELS, NavPolicy, ObservationBank, PolicyConfig
+from esd_lib.config import get_preset
 from esd_lib.sim import load_room
-from esd_lib.splits import start_split
+from esd_lib.agent.splits import start_split
 
 ROOMS = ("FloorPlan305", "FloorPlan2")  # a bedroom and a kitchen of about the mean size (168 positions)
 

@@ -18,10 +18,10 @@ import json
 import resource
 import time
 
-from esd_lib.caption_corpus import default_describer
-from esd_lib.dataset import RenderSpec, load_views
-from esd_lib.detector import DetectorConfig, detect_views
-from esd_lib.scores import score_views
+from esd_lib.captions.corpus import default_describer
+from esd_lib.renders.views import RenderSpec, load_views
+from esd_lib.scoring.detector import DetectorConfig, detect_views
+from esd_lib.scoring.scored_views import score_views
 from esd_lib.sim import CATEGORY_RANGES, ROOM_IDS, load_room
 
 

@@ -1,1 +1,19 @@
-"""ESD kit."""
+"""ESD kit: *Embodied Scene Description* (Tan et al.), seen and reproduced on a laptop.
+
+The packages follow the data flow, each stage importing only from the stages before it::
+
+    paper, core         the paper's constants; cache files, checkpoints, devices and seeds
+    sim                 room -> viewpoints -> renders (procedural rooms, torch ray caster, backends)
+    config              the run configuration: every setting of every stage, presets
+    renders             the render cache: every viewpoint of a room rendered once
+    captions            descriptions U(I): words, reference captions, the captioner, describers
+    scoring             detections O(I), word vectors, matching -> scores of every viewpoint
+    agent               actions, navigation, worlds, demonstrations, the policy, episodes, ESD-v0
+    train               imitation learning and REINFORCE
+    evaluation          caption metrics and the results table
+    app                 plots, spoken instructions, the manual stepper and its widgets
+    pipeline, reproduce the notebook series: its worlds and checkpoints, and running it headless
+"""
+import gymnasium
+
+gymnasium.register(id="ESD-v0", entry_point="esd_lib.agent.env:ESDEnv")

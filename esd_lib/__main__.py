@@ -18,7 +18,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "reproduce":
-        from .reproduce import NotebookFailed, reproduce
+        from esd_lib.reproduce import NotebookFailed, reproduce
 
         try:
             out = reproduce(args.preset, args.out, args.only, args.seeds)
@@ -30,8 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "build-views":
         import time
 
-        from .dataset import RenderSpec, build_views
-        from .presets import get_preset
+        from esd_lib.renders.views import RenderSpec, build_views
+        from esd_lib.config import get_preset
 
         preset = get_preset(args.preset)
         start = time.perf_counter()

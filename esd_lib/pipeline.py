@@ -1,15 +1,22 @@
-"""Glue shared by the notebook series: a preset's worlds and where each method's checkpoints live.
+"""What the notebook series shares: a run's worlds, its describer, its folders and checkpoints.
 
-Notebooks 03-07 all need "the train (or val/test) rooms of this preset, described and scored"
-and "the checkpoint of method M, seed k"; these two functions keep them in one place.
+Every notebook starts from the same three parameters (``preset``, ``overrides``, ``run_dir``)::
+
+    config = load_config(preset, overrides)          # esd_lib.config
+    run_dir = run_folder(run_dir)                    # absolute, against the repository root
+    train_worlds = worlds(config, "train")           # renders, scores, worlds (cached)
+
+and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:`best_checkpoint`.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from .dataset import RenderSpec, build_views
-from .presets import Preset, get_preset
-from .world import RoomWorld, load_world
+from esd_lib.agent.world import RoomWorld, load_world
+from esd_lib.captions.describers import default_describer
+from esd_lib.config import RunConfig
+from esd_lib.core.cache import REPO
+from esd_lib.renders.views import build_views
 
 #: checkpoint folder of each learned method under ``run_dir/checkpoints/``
 METHOD_DIRS = {
@@ -23,20 +30,28 @@ METHOD_DIRS = {
 IL_VARIANTS = {"IL (RGB)": "rgb", "IL (Segm.)": "segm", "IL (RGB+Segm.)": "rgb+segm"}
 
 
-def render_spec(preset: Preset | str) -> RenderSpec:
-    return RenderSpec(size=get_preset(preset).render_size)
+def run_folder(run_dir: Path | str) -> Path:
+    """``run_dir`` as an absolute path (relative ones are taken from the repository root, so
+    papermill, JupyterLab and the command line agree), created if missing."""
+    path = Path(run_dir).expanduser()
+    path = path if path.is_absolute() else REPO / path
+    path.mkdir(parents=True, exist_ok=True)
+    return path
 
 
-def preset_worlds(preset: Preset | str, split: str, describer=None) -> list[RoomWorld]:
-    """The preset's ``split`` rooms ("train" or "valtest") as scored RoomWorlds (caches built as needed)."""
-    from .caption_corpus import default_describer
+def make_describer(config: RunConfig):
+    """The describer U(I) the configuration names (``config.describer``)."""
+    if config.describer == "captioner":
+        return default_describer()
+    raise ValueError(f"unknown describer {config.describer!r}")  # RunConfig checked the name already
 
-    preset = get_preset(preset)
-    describer = default_describer() if describer is None else describer
-    spec = render_spec(preset)
-    room_ids = preset.rooms(split)
-    build_views(room_ids, spec)
-    return [load_world(r, describer, spec) for r in room_ids]
+
+def worlds(config: RunConfig, split: str, describer=None) -> list[RoomWorld]:
+    """The run's ``split`` rooms ("train" or "valtest") as scored RoomWorlds (caches built as needed)."""
+    describer = make_describer(config) if describer is None else describer
+    room_ids = config.rooms(split)
+    build_views(room_ids, config.render)
+    return [load_world(r, describer, config.render, config.detector, config.score) for r in room_ids]
 
 
 def checkpoint_dir(run_dir: Path | str, method: str, seed: int) -> Path:

@@ -69,7 +69,7 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     ``seeds`` overrides the preset's training seeds of the learned rows. After a full run the
     results table is in ``DIR/results.json``, ``results.csv`` and ``results.md`` (notebook 06).
     """
-    from .presets import get_preset
+    from esd_lib.config import get_preset
 
     get_preset(preset)  # fail fast on a bad preset name
     out_dir = Path(out_dir) if out_dir else REPO / "runs" / preset

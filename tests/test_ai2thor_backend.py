@@ -12,11 +12,12 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import MeanColourDescriber
+from worlds import MeanColourDescriber
 from fake_ai2thor import AGENT_Y, OFFSET, UNMAPPED, FakeController
 
-from esd_lib.dataset import RenderSpec, build_views, load_views, views_path
-from esd_lib.navigation import transition_table
+from esd_lib.config import DemoConfig, ILConfig, RenderSpec
+from esd_lib.renders.views import build_views, load_views, views_path
+from esd_lib.agent.navigation import transition_table
 from esd_lib.sim import BACKENDS, CLASS_ID, CLASS_NAMES, Camera, get_backend, load_room, register_backend, render
 from esd_lib.sim.ai2thor_backend import AI2ThorBackend
 from esd_lib.sim.ai2thor_room import ThorRoom, name_class_id, snap_positions, thor_class_id
@@ -193,7 +194,7 @@ def test_room_map_plots(tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from esd_lib.plots import plot_room_map
+    from esd_lib.app.plots import plot_room_map
 
     room = make_backend(tmp_path).load_room(ROOM)
     ax = plot_room_map(room, values=np.arange(len(room.reachable_positions())))
@@ -202,11 +203,11 @@ def test_room_map_plots(tmp_path):
 
 def test_pipeline_end_to_end_on_the_fake(tmp_path):
     """cache -> scores -> worlds -> demonstrations -> IL -> evaluation, on fake AI2-THOR rooms."""
-    from esd_lib.demonstrations import DemoConfig, check_demonstrations, make_demonstrations
-    from esd_lib.episodes import OraclePolicy, RandomPolicy, all_starts, run_episodes
-    from esd_lib.evaluate import evaluate_policy, evaluation_starts
-    from esd_lib.il import ILConfig, train_il
-    from esd_lib.world import load_world
+    from esd_lib.agent.demonstrations import check_demonstrations, make_demonstrations
+    from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, all_starts, run_episodes
+    from esd_lib.evaluation.table import evaluate_policy, evaluation_starts
+    from esd_lib.train.il import train_il
+    from esd_lib.agent.world import load_world
 
     backend = register_backend("ai2thor-fake", make_backend(tmp_path))
     try:
@@ -244,8 +245,8 @@ def test_procedural_cache_keys_unchanged():
     """Adding backends left the procedural views key as it was, so existing caches stay valid."""
     import dataclasses
 
-    from esd_lib.cache import content_key
-    from esd_lib.dataset import views_key
+    from esd_lib.core.cache import content_key
+    from esd_lib.renders.views import views_key
     from esd_lib.sim import GENERATOR_VERSION, RENDERER_VERSION
 
     old = content_key(kind="views", format=1, room_id=ROOM, generator=GENERATOR_VERSION,

@@ -249,7 +249,7 @@ def drive_stepper_notebook(notebook: Path, screenshot: Path, tmp: Path) -> dict:
 
 
 def test_manual_agent_notebook_in_a_real_browser(tmp_path):
-    from esd_lib.caption_corpus import DEFAULT_CAPTIONER
+    from esd_lib.captions.corpus import DEFAULT_CAPTIONER
 
     if not DEFAULT_CAPTIONER.exists():
         pytest.fail(f"notebook 07 needs the shipped captioner {DEFAULT_CAPTIONER}")

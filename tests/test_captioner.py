@@ -5,11 +5,13 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.captioner import (
-    BOS_ID, EOS_ID, PAD_ID, SPECIALS, UNK_ID, CaptionerConfig, CaptionerFileError, ShowAndTell,
-    Vocabulary, assert_loss_fell, beam_search, caption_images, encode_references, greedy_decode,
-    load_captioner, save_captioner, tokenize, train_captioner, weights_sha256,
+from esd_lib.captions.files import CaptionerFileError, load_captioner, save_captioner
+from esd_lib.captions.model import (
+    BOS_ID, EOS_ID, PAD_ID, SPECIALS, UNK_ID, CaptionerConfig, ShowAndTell, Vocabulary, beam_search, caption_images,
+    greedy_decode,
 )
+from esd_lib.captions.training import assert_loss_fell, encode_references, train_captioner
+from esd_lib.core.cache import file_sha256 as weights_sha256
 
 COLOURS = {"red": (220, 30, 30), "green": (30, 200, 40), "blue": (30, 40, 220)}
 TINY = CaptionerConfig(image_size=32, cnn_widths=(8, 16, 32), embed_size=32, hidden_size=64, dropout=0.0,
@@ -35,11 +37,6 @@ def trained():
 
 
 # ----------------------------------------------------------------------------- vocabulary
-def test_tokenize():
-    assert tokenize("A Living-room, with TWO chairs!") == ["a", "living", "room", "with", "two", "chairs"]
-    assert tokenize("don't 3 cats") == ["dont", "cats"]
-
-
 def test_vocabulary_round_trip():
     vocab = Vocabulary.build(["a red wall", "a blue wall", "a red chair", "one rare word"], min_count=2)
     assert tuple(vocab.words[:4]) == SPECIALS
@@ -136,13 +133,13 @@ def test_reference_sampling_uses_all_references():
 def test_save_load_round_trip(trained, tmp_path):
     model, history, images, _ = trained
     report = {"history": history, "bleu": np.float64(0.5), "counts": np.arange(3), "where": tmp_path}
-    path = save_captioner(tmp_path / "cap.pt", model, model.vocab, model.config, report=report)
+    path = save_captioner(tmp_path / "cap.pt", model, report=report)
     assert not list(tmp_path.glob("*.tmp"))
     raw = torch.load(path, weights_only=True)  # no pickle needed
-    assert all(torch.is_tensor(v) for v in raw.values())
-    assert raw["out.weight"].dtype == torch.float16
-    loaded, vocab, meta = load_captioner(path)
-    assert vocab == model.vocab and loaded.config == model.config
+    assert all(torch.is_tensor(v) for v in raw["model"].values()) and raw["meta"].dtype == torch.uint8
+    assert raw["model"]["out.weight"].dtype == torch.float16
+    loaded, meta = load_captioner(path)
+    assert loaded.vocab == model.vocab and loaded.config == model.config
     assert meta["report"]["history"]["train_loss"] == history["train_loss"]
     assert meta["report"]["bleu"] == 0.5 and meta["report"]["counts"] == [0, 1, 2]
     assert greedy_decode(loaded, images) == greedy_decode(model, images)
@@ -151,11 +148,11 @@ def test_save_load_round_trip(trained, tmp_path):
         if v.is_floating_point():
             assert torch.equal(loaded.state_dict()[k], v.half().float()), k
     # full precision when asked; the hash changes with the content
-    full = save_captioner(tmp_path / "full.pt", model, model.vocab, model.config, half=False)
+    full = save_captioner(tmp_path / "full.pt", model, half=False)
     assert weights_sha256(full) != weights_sha256(path) and len(weights_sha256(path)) == 64
-    again = save_captioner(tmp_path / "again.pt", model, model.vocab, model.config, report=report)
+    again = save_captioner(tmp_path / "again.pt", model, report=report)
     assert weights_sha256(again) == weights_sha256(path)  # same content, same bytes: a stable cache key
-    assert torch.load(full, weights_only=True)["out.weight"].dtype == torch.float32
+    assert torch.load(full, weights_only=True)["model"]["out.weight"].dtype == torch.float32
 
 
 def test_load_errors(trained, tmp_path):
@@ -164,9 +161,9 @@ def test_load_errors(trained, tmp_path):
         load_captioner(tmp_path / "missing.pt")
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"this is not a torch file")
-    with pytest.raises(CaptionerFileError, match="corrupt"):
+    with pytest.raises(CaptionerFileError, match="garbage.pt cannot be read"):
         load_captioner(garbage)
-    good = save_captioner(tmp_path / "good.pt", model, model.vocab, model.config)
+    good = save_captioner(tmp_path / "good.pt", model)
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(CaptionerFileError):

@@ -5,8 +5,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from esd_lib.cache import CacheError
-from esd_lib.dataset import RenderSpec, build_views, is_cached, load_views, views_path
+from esd_lib.core.cache import CacheError
+from esd_lib.config import RenderSpec
+from esd_lib.renders.views import build_views, is_cached, load_views, views_path
 from esd_lib.sim import Camera, load_room, render
 
 ROOM = "FloorPlan401"  # a small bathroom keeps this fast

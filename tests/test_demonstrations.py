@@ -4,12 +4,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from esd_lib.cache import CacheError
-from esd_lib.demonstrations import (
-    DemoConfig, Demonstrations, check_demonstrations, demos_key, demos_path, load_demonstrations,
+from esd_lib.config import DemoConfig
+from esd_lib.core.cache import CacheError, load_npz
+from esd_lib.agent.demonstrations import (
+    Demonstrations, check_demonstrations, demos_key, demos_path, load_demonstrations,
     make_demonstrations,
 )
-from esd_lib.navigation import STOP, nav_graph
+from esd_lib.agent.actions import STOP
+from esd_lib.agent.navigation import nav_graph
 
 
 @pytest.fixture(scope="module")
@@ -56,13 +58,13 @@ def test_save_load_round_trip_and_stale_keys(worlds, tmp_path):
     key = demos_key(worlds, config)
     path = demos_path(key, tmp_path)
     assert path.exists()
-    back = Demonstrations.load(path, key)
+    back = Demonstrations(**load_npz(path, key))
     for f in dataclasses.fields(Demonstrations):
         np.testing.assert_array_equal(getattr(back, f.name), getattr(demos, f.name))
     assert demos_key(worlds, DemoConfig(per_room=6)) != key
     assert demos_key(worlds[::-1], config) != key
     with pytest.raises(CacheError, match="stale"):
-        Demonstrations.load(path, demos_key(worlds, DemoConfig(per_room=6)))
+        load_npz(path, demos_key(worlds, DemoConfig(per_room=6)))
     again = load_demonstrations(worlds, config, root=tmp_path)
     np.testing.assert_array_equal(again.actions, demos.actions)
 

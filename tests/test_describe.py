@@ -2,8 +2,10 @@
 import numpy as np
 import pytest
 
-from esd_lib.captioner import CaptionerConfig, greedy_decode, save_captioner, train_captioner
-from esd_lib.describe import Description, Describer, HFDescriber, Region, ShowAndTellDescriber
+from esd_lib.captions.files import save_captioner
+from esd_lib.captions.model import CaptionerConfig, greedy_decode
+from esd_lib.captions.training import train_captioner
+from esd_lib.captions.describers import Description, Describer, HFDescriber, Region, ShowAndTellDescriber
 
 CFG = CaptionerConfig(image_size=32, cnn_widths=(8, 16), embed_size=16, hidden_size=32, dropout=0.0,
                       min_word_count=1, max_len=6, lr=1e-2, batch_size=16, epochs=2, seed=0)
@@ -32,7 +34,7 @@ def test_description_regions():
 
 def test_show_and_tell_describer(model, tmp_path):
     images, _ = _data(5, seed=1)
-    path = save_captioner(tmp_path / "cap.pt", model, model.vocab, model.config)
+    path = save_captioner(tmp_path / "cap.pt", model)
     from_file = ShowAndTellDescriber(path)
     from_model = ShowAndTellDescriber(model)
     for d in (from_file, from_model):
@@ -50,8 +52,8 @@ def test_key_changes_with_model(model, tmp_path):
     images, refs = _data()
     other = train_captioner(images, refs, CaptionerConfig(**{**CFG.to_json(), "seed": 1}), progress=False)[0]
     assert ShowAndTellDescriber(other).key != ShowAndTellDescriber(model).key
-    a = save_captioner(tmp_path / "a.pt", model, model.vocab, model.config)
-    b = save_captioner(tmp_path / "b.pt", other, other.vocab, other.config)
+    a = save_captioner(tmp_path / "a.pt", model)
+    b = save_captioner(tmp_path / "b.pt", other)
     assert ShowAndTellDescriber(a).key != ShowAndTellDescriber(b).key
 
 

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from esd_lib.detector import (
-    DEFAULT_CONFUSIONS, Detection, DetectorConfig, detect, detect_views, detection_probability,
-    object_words,
-    pack_detections, unpack_detections, view_key_hash, view_stats, view_uniforms,
+from esd_lib.config import DEFAULT_CONFUSIONS, DetectorConfig
+from esd_lib.renders.stats import view_stats
+from esd_lib.scoring.detector import (
+    Detection, detect, detect_views, detection_probability, object_words, pack_detections, unpack_detections,
+    view_key_hash, view_uniforms,
 )
 from esd_lib.sim import CLASS_ID, STRUCTURAL
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from esd_lib.env import ESDEnv
-from esd_lib.navigation import STOP
+from esd_lib.agent.env import ESDEnv
+from esd_lib.agent.actions import STOP
 
 
 def test_check_env_passes(small_worlds):

@@ -3,9 +3,10 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.episodes import OraclePolicy, RandomPolicy, all_starts, random_baseline, run_episodes
-from esd_lib.navigation import STOP, nav_graph
-from esd_lib.policy import NavPolicy, PolicyConfig
+from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, all_starts, random_baseline, run_episodes
+from esd_lib.agent.actions import STOP
+from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.policy import NavPolicy, PolicyConfig
 
 
 @pytest.fixture(scope="module")

@@ -5,14 +5,15 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.episodes import OraclePolicy, run_episodes, stand_in_world
-from esd_lib.evaluate import (
+from esd_lib.agent.episodes import OraclePolicy, run_episodes
+from worlds import stand_in_world
+from esd_lib.evaluation.table import (
     METHODS, PAPER_TABLE, aggregate, baseline_rows, check_paper_order, evaluate_policy,
     evaluation_starts, ground_truth, write_results,
 )
-from esd_lib.metrics import caption_metrics
-from esd_lib.policy import NavPolicy, PolicyConfig
-from esd_lib.splits import start_split
+from esd_lib.evaluation.caption_metrics import caption_metrics
+from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.agent.splits import start_split
 
 PY_METRICS = ("BLEU-1", "BLEU-4", "ROUGE_L", "CIDEr")  # no Java needed: keeps these tests fast
 

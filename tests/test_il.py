@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib import il
-from esd_lib.demonstrations import DemoConfig, make_demonstrations
-from esd_lib.episodes import all_starts, run_episodes
-from esd_lib.il import ILConfig, assert_beats_random, assert_loss_fell, load_checkpoint, load_policy, train_il
-from esd_lib.navigation import NUM_ACTIONS
-from esd_lib.policy import START_ACTION, ObservationBank
+from esd_lib.train import il
+from esd_lib.agent.demonstrations import make_demonstrations
+from esd_lib.config import DemoConfig, ILConfig
+from esd_lib.agent.episodes import all_starts, run_episodes
+from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.train.il import assert_beats_random, assert_loss_fell, load_policy, train_il
+from esd_lib.agent.actions import NUM_ACTIONS
+from esd_lib.agent.policy import START_ACTION, ObservationBank
 
 TINY = ILConfig(image_size=16, hidden=64, epochs=12, batch_trajectories=20, lr=3e-3, val_every=100,
                 progress=False, device="cpu")

@@ -16,9 +16,9 @@ import time
 
 import pytest
 
-from esd_lib import helper_process as H
-from esd_lib import java_helpers as J
-from esd_lib import metrics as M
+from esd_lib.evaluation import helper_process as H
+from esd_lib.evaluation import java as J
+from esd_lib.evaluation import caption_metrics as M
 
 REFERENCES = {
     "room_00": ["a living room with a couch and a tv", "a couch facing a television in a living room",
@@ -280,7 +280,7 @@ def test_interpreter_exits_promptly_with_a_live_and_a_stuck_process():
     # still kill both and let the interpreter leave within seconds.
     script = textwrap.dedent(f"""
         import sys, threading, time
-        from esd_lib import helper_process as H
+        from esd_lib.evaluation import helper_process as H
         FAKE_SERVER = {FAKE_SERVER!r}
         factory = lambda: H._LineProcess([sys.executable, "-c", FAKE_SERVER], name="fake")
         live, stuck = H._SharedProcess(factory), H._SharedProcess(factory)

@@ -6,20 +6,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from esd_lib import navigation as nav
-from esd_lib.instructions import describe_action
-from esd_lib.navigation import (
-    NUM_ACTIONS,
-    STOP,
-    NavGraph,
-    action_index,
-    available_actions,
-    split_action,
-    step_viewpoint,
-    transition_table,
-)
-from esd_lib.sim.room import GRID_STEP
-from conftest import slab_room
+from esd_lib.agent import actions
+from esd_lib.agent import navigation as nav
+from esd_lib.app.instructions import describe_action
+from esd_lib.agent.actions import NUM_ACTIONS, STOP, Move, action_index, split_action
+from esd_lib.agent.navigation import NavGraph, available_actions, step_viewpoint, transition_table
+from esd_lib.paper import GRID_STEP
+from worlds import slab_room
 
 
 make_room = slab_room  # floor slab + obstacle footprints (tests/conftest.py)
@@ -68,7 +61,7 @@ def test_action_indexing():
     assert NUM_ACTIONS == 72 and len(pairs) == 72
     assert all(action_index(m, r) == a for a, (m, r) in enumerate(sorted(pairs)))
     assert STOP == action_index(0, 0) == 0 and split_action(STOP) == (0, 0)
-    assert len(nav.MOVE_NAMES) == 9 and len(set(nav.MOVE_NAMES)) == 9
+    assert actions.NUM_MOVES == 9 and len({m.label for m in Move}) == 9
     with pytest.raises(ValueError):
         split_action(72)
     with pytest.raises(ValueError):

@@ -3,13 +3,13 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.episodes import stand_in_world
-from esd_lib.navigation import NUM_ACTIONS, STOP
-from esd_lib.policy import (
+from esd_lib.agent.actions import NUM_ACTIONS, STOP
+from esd_lib.agent.policy import (
     START_ACTION, NavPolicy, ObservationBank, Observation, PolicyConfig, count_weighted_layers, observation,
     observe, world_images,
 )
 from esd_lib.sim import segmentation_palette
+from worlds import stand_in_world
 
 
 @pytest.fixture(scope="module")

@@ -6,12 +6,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from esd_lib.references import (
+from esd_lib.captions.references import (
     COCO_NAMES, SCENE_WORDS, colour_name, plural, reference_captions, references_for_views,
     view_contents, view_kind,
 )
 from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL
-from esd_lib.text import OBJECT_NOUNS, caption_nouns
+from esd_lib.captions.words import OBJECT_NOUNS, caption_nouns
 
 S = 64
 SCENES = tuple(SCENE_WORDS.values())

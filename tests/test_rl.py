@@ -3,9 +3,11 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.episodes import all_starts, run_episodes, stand_in_world
-from esd_lib.policy import NavPolicy, PolicyConfig
-from esd_lib.rl import RLConfig, episode_returns, reinforce_loss, train_rl
+from esd_lib.agent.episodes import all_starts, run_episodes
+from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.config import RLConfig
+from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
+from worlds import stand_in_world
 
 
 @pytest.fixture(scope="module")

@@ -2,12 +2,11 @@
 import numpy as np
 import pytest
 
-from esd_lib.dataset import RenderSpec, load_views
-from esd_lib.detector import DetectorConfig
-from esd_lib.scores import build_scores, load_scores, scores_path, scores_key
-from esd_lib.scoring import ScoreConfig
+from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
+from esd_lib.renders.views import load_views
+from esd_lib.scoring.scored_views import build_scores, load_scores, scores_path, scores_key
 
-from conftest import MeanColourDescriber
+from worlds import MeanColourDescriber
 
 ROOM = "FloorPlan401"
 SPEC = RenderSpec(size=16)
@@ -50,7 +49,7 @@ def test_corrupt_scores_are_rebuilt(tmp_path):
     path = build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)[ROOM]
     good = load_scores(ROOM, d, SPEC, root=tmp_path).score
     path.write_bytes(b"not a zip file")
-    with pytest.warns(UserWarning, match="rescoring"):
+    with pytest.warns(UserWarning, match="rebuilding the scores of"):
         build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)
     np.testing.assert_array_equal(load_scores(ROOM, d, SPEC, root=tmp_path, build=False).score, good)
     assert path == scores_path(ROOM, scores_key(ROOM, SPEC, d, DetectorConfig(), ScoreConfig()), tmp_path)

@@ -6,11 +6,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from esd_lib import vectors
-from esd_lib.scoring import (ScoreConfig, box_iou, dense_weights, match, match_similarity,
-                             num_object_words, object_vocabulary, viewpoint_score)
-from esd_lib.text import caption_noun_words
-from esd_lib.vectors import load_default
+from esd_lib.scoring import vectors
+from esd_lib.config import ScoreConfig
+from esd_lib.scoring.matching import (box_iou, dense_weights, match, match_similarity, num_object_words,
+                                      object_vocabulary, resolved_n, viewpoint_score)
+from esd_lib.captions.words import caption_noun_words
+from esd_lib.scoring.vectors import load_default
 
 V = load_default()
 WORDS = ["sofa", "couch", "tv", "television", "table", "desk", "chair", "bed", "lamp",
@@ -138,8 +139,7 @@ def test_num_object_words():
 
 
 def test_viewpoint_score_terms():
-    t = viewpoint_score(["sofa", "television", "sofa"], ["couch", "tv"], V, lam=1.0,
-                        num_classes=50)
+    t = viewpoint_score(["sofa", "television", "sofa"], ["couch", "tv"], V, ScoreConfig(lam=1.0, num_words=50))
     assert t.richness == pytest.approx(2 / 50)
     assert t.score == pytest.approx(t.sim + t.richness)
     assert viewpoint_score([], [], V).score == 0.0
@@ -148,9 +148,7 @@ def test_viewpoint_score_terms():
 def test_score_config():
     cfg = ScoreConfig()
     assert cfg.lam == 5.0 and cfg.normalise == "max" and cfg.clip_negative
-    assert cfg.config_key() == ScoreConfig().config_key()
-    assert cfg.config_key() != ScoreConfig(lam=0.5).config_key()
-    assert "vec=x" in cfg.config_key("x")
-    assert cfg.score(["sofa"], ["couch"], V) == viewpoint_score(["sofa"], ["couch"], V)
+    assert resolved_n(cfg) == num_object_words() and resolved_n(ScoreConfig(num_words=7)) == 7
+    assert viewpoint_score(["sofa"], ["couch"], V, cfg).richness == pytest.approx(5.0 / num_object_words())
     with pytest.raises(ValueError):
         ScoreConfig(normalise="sum")

@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from esd_lib.sim.room import CATEGORY_RANGES, GRID_STEP, ROOM_IDS
-from esd_lib.splits import room_split, rooms_of, start_split, start_viewpoints
-from conftest import slab_room
+from esd_lib.agent.splits import start_split, start_viewpoints
+from esd_lib.paper import GRID_STEP
+from esd_lib.sim.room import CATEGORY_RANGES, ROOM_IDS, room_split, rooms_of
+from worlds import slab_room
 
 
 def make_room(room_id, width=4.0, depth=3.5, obstacles=()):

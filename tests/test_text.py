@@ -1,12 +1,14 @@
 """Tests of esd_lib.text: tokens, bag of words, lexicon nouns."""
 import pytest
 
-from esd_lib.text import (STOP_WORDS, bag_of_words, caption_noun_words, caption_nouns,
+from esd_lib.captions.words import (STOP_WORDS, bag_of_words, caption_noun_words, caption_nouns,
                           singularize, tokenize)
 
 
 def test_tokenize():
     assert tokenize("A man's TV-stand, isn't it?") == ["a", "man", "tv", "stand", "isnt", "it"]
+    # the captioner's vocabulary is built with the same tokenizer
+    assert tokenize("A Living-room, with TWO chairs!") == ["a", "living", "room", "with", "two", "chairs"]
 
 
 def test_bag_of_words_drops_stop_words_keeps_order_and_repeats():
@@ -59,7 +61,7 @@ def test_scene_nouns_optional():
 
 
 def test_short_plurals():
-    from esd_lib.text import caption_nouns, singularize
+    from esd_lib.captions.words import caption_nouns, singularize
 
     assert singularize("tvs") == "tv"
     assert caption_nouns("two tvs on a shelf") == ["tv", "shelf"]

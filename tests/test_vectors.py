@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 from gensim.models import KeyedVectors
 
-from esd_lib import vectors
+from esd_lib.scoring import vectors
 from esd_lib.sim.classes import CLASS_NAMES
-from esd_lib.text import ALL_NOUNS
-from esd_lib.vectors import cosine, cosine_matrix, label_words, load, load_default, word_vector
+from esd_lib.captions.words import ALL_NOUNS
+from esd_lib.captions.words import label_words
+from esd_lib.scoring.vectors import cosine, cosine_matrix, load, load_default, word_vector
 
 
 @pytest.fixture(scope="module")

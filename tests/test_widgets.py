@@ -3,13 +3,15 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.env import ESDEnv
-from esd_lib.episodes import run_episodes, stand_in_world
-from esd_lib.instructions import describe_action
-from esd_lib.navigation import MOVE_NAMES, NUM_MOVES, STOP, action_index
-from esd_lib.policy import NavPolicy, PolicyConfig
-from esd_lib.splits import start_viewpoints
-from esd_lib.widgets import AgentStepper, StepperModel
+from esd_lib.agent.env import ESDEnv
+from esd_lib.agent.episodes import run_episodes
+from esd_lib.app.instructions import describe_action
+from esd_lib.agent.actions import NUM_MOVES, STOP, Move, action_index
+from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.agent.splits import start_viewpoints
+from esd_lib.app.stepper import StepperModel
+from esd_lib.app.widgets import AgentStepper
+from worlds import stand_in_world
 
 torch.set_num_threads(1)
 ROOMS = ("FloorPlan426", "FloorPlan427")  # val/test rooms: they have val and test starts
@@ -67,7 +69,7 @@ def test_move_changes_viewpoint_image_and_step_counter(worlds):
 def test_buttons_have_stable_descriptions_and_css_classes(worlds):
     s = app(worlds)
     for move, b in s.move_buttons.items():
-        assert f"esd-move-{MOVE_NAMES[move]}" in b._dom_classes and "esd-move" in b._dom_classes
+        assert f"esd-move-{Move(move).label}" in b._dom_classes and "esd-move" in b._dom_classes
     assert "forward" in s.move_buttons[1].description
     for b, css in ((s.turn_left, "esd-turn-left"), (s.turn_right, "esd-turn-right"), (s.stop_button, "esd-stop"),
                    (s.reset_button, "esd-reset"), (s.rgb, "esd-rgb"), (s.step_label, "esd-step")):
@@ -81,7 +83,7 @@ def test_unavailable_moves_are_disabled_and_not_silent(worlds):
     m.reset(start=walled)
     free = m.world.transitions[walled, ::8] >= 0
     for move in range(1, NUM_MOVES):
-        assert s.move_buttons[move].disabled == (not free[move]), MOVE_NAMES[move]
+        assert s.move_buttons[move].disabled == (not free[move]), Move(move).label
     assert not s.turn_left.disabled and not s.turn_right.disabled  # turning is always possible
     blocked = int(np.flatnonzero(~free)[0])
     s.move_buttons[blocked].click()  # a script can still click a disabled button: it must say why

@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from esd_lib import text  # noqa: E402
 from esd_lib.sim.classes import CLASS_NAMES  # noqa: E402
-from esd_lib.vectors import DEFAULT_DIR, DEFAULT_STEM, label_words  # noqa: E402
+from esd_lib.scoring.vectors import DEFAULT_DIR, DEFAULT_STEM, label_words  # noqa: E402
 
 #: Frequent words of COCO-style captions of indoor scenes (colours, materials, verbs, places).
 CAPTION_WORDS = """

@@ -19,11 +19,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from esd_lib.caption_corpus import DEFAULT_CAPTIONER, caption_corpus, mistakes  # noqa: E402
-from esd_lib.captioner import CaptionerConfig, caption_images, save_captioner, train_captioner  # noqa: E402
-from esd_lib.dataset import RenderSpec, build_views  # noqa: E402
-from esd_lib.metrics import caption_metrics  # noqa: E402
-from esd_lib.presets import get_preset  # noqa: E402
+from esd_lib.captions.corpus import DEFAULT_CAPTIONER, caption_corpus, mistakes  # noqa: E402
+from esd_lib.captions.model import CaptionerConfig, caption_images, save_captioner, train_captioner  # noqa: E402
+from esd_lib.renders.views import RenderSpec, build_views  # noqa: E402
+from esd_lib.evaluation.caption_metrics import caption_metrics  # noqa: E402
+from esd_lib.config import get_preset  # noqa: E402
 
 
 def main() -> None:

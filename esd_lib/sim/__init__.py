@@ -10,20 +10,19 @@ Other simulators plug in as *backends* (:mod:`esd_lib.sim.backends`): ``get_back
 renders the real AI2-THOR scenes (optional extra ``esd-kit[ai2thor]``). ``load_room`` and
 ``render`` here are the procedural backend's.
 """
-from .classes import CLASS_ID, CLASS_NAMES, NUM_CLASSES, STRUCTURAL, segmentation_palette
-from .room import (
+from esd_lib.sim.classes import CLASS_ID, CLASS_NAMES, NUM_CLASSES, STRUCTURAL, segmentation_palette
+from esd_lib.sim.room import (
     AGENT_RADIUS,
     CATEGORY_RANGES,
-    GRID_STEP,
-    HEADING_STEP,
-    NUM_HEADINGS,
     ROOM_IDS,
     Room,
     check_viewpoints,
     room_category,
+    room_split,
+    rooms_of,
 )
 
-from .camera import Camera, camera_rays
-from .generate import GENERATOR_VERSION, load_room
-from .render import RENDERER_VERSION, render
-from .backends import BACKENDS, DEFAULT_BACKEND, Backend, ProceduralBackend, get_backend, register_backend
+from esd_lib.sim.camera import Camera, camera_rays
+from esd_lib.sim.generate import GENERATOR_VERSION, load_room
+from esd_lib.sim.render import RENDERER_VERSION, render
+from esd_lib.sim.backends import BACKENDS, DEFAULT_BACKEND, Backend, ProceduralBackend, get_backend, register_backend

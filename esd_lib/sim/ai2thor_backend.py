@@ -34,9 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .ai2thor_room import ThorRoom, name_class_id, thor_room
-from .camera import Camera
-from .room import GRID_STEP, check_viewpoints
+from esd_lib.core.cache import cache_root, content_key, key_hash
+from esd_lib.sim.ai2thor_room import ThorRoom, name_class_id, thor_room
+from esd_lib.sim.camera import Camera
+from esd_lib.paper import GRID_STEP
+from esd_lib.sim.room import check_viewpoints
 
 AI2THOR_BACKEND_VERSION = 1  # bump when the room mapping or the pixels it stores change
 
@@ -184,8 +186,6 @@ class AI2ThorBackend:
     def _room_path(self, room_id: str) -> Path | None:
         if self.room_root is False:
             return None
-        from ..cache import cache_root, content_key, key_hash
-
         root = cache_root() / "ai2thor-rooms" if self.room_root is None else Path(self.room_root)
         return root / f"{room_id}-{key_hash(content_key(room=room_id, **self.cache_fields()))}.json"
 

@@ -25,8 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from .classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES
-from .room import GRID_STEP, Room, room_category
+from esd_lib.sim.classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES
+from esd_lib.paper import GRID_STEP
+from esd_lib.sim.room import Room, room_category
 
 #: AI2-THOR object types that are not kit classes but near-synonyms of one. Any other type
 #: outside :data:`~esd_lib.sim.CLASS_NAMES` (Pen, Mug, RemoteControl, ...) maps to ``Void``
@@ -90,21 +91,20 @@ class ThorRoom(Room):
 
     def occupancy_grid(self):
         """(xs, zs, free): the grid with the reachable positions free (AI2-THOR says no more)."""
-        if "occupancy" not in self._cache:
-            xs = np.arange(int(round(self.width / GRID_STEP)) + 1) * GRID_STEP
-            zs = np.arange(int(round(self.depth / GRID_STEP)) + 1) * GRID_STEP
-            free = np.zeros((len(xs), len(zs)), dtype=bool)
-            ij = np.rint(self.positions / GRID_STEP).astype(np.int64)
-            free[ij[:, 0], ij[:, 1]] = True
-            self._cache["occupancy"] = (xs, zs, free)
-        return self._cache["occupancy"]
+        return self.derived("occupancy", self._positions_grid)
+
+    def _positions_grid(self):
+        xs = np.arange(int(round(self.width / GRID_STEP)) + 1) * GRID_STEP
+        zs = np.arange(int(round(self.depth / GRID_STEP)) + 1) * GRID_STEP
+        free = np.zeros((len(xs), len(zs)), dtype=bool)
+        ij = np.rint(self.positions / GRID_STEP).astype(np.int64)
+        free[ij[:, 0], ij[:, 1]] = True
+        return xs, zs, free
 
     @property
     def instance_index(self) -> dict[str, int]:
         """AI2-THOR object id -> instance index."""
-        if "instance_index" not in self._cache:
-            self._cache["instance_index"] = {name: i for i, name in enumerate(self.object_ids)}
-        return self._cache["instance_index"]
+        return self.derived("instance_index", lambda: {name: i for i, name in enumerate(self.object_ids)})
 
     def to_world(self, x, z) -> tuple[np.ndarray, np.ndarray]:
         """World (x, z) of local coordinates (arrays broadcast)."""

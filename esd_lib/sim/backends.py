@@ -21,10 +21,10 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
-from .camera import Camera
-from .generate import GENERATOR_VERSION, load_room
-from .render import RENDERER_VERSION, render
-from .room import room_category
+from esd_lib.sim.camera import Camera
+from esd_lib.sim.generate import GENERATOR_VERSION, load_room
+from esd_lib.sim.render import RENDERER_VERSION, render
+from esd_lib.sim.room import room_category
 
 DEFAULT_BACKEND = "procedural"
 
@@ -95,7 +95,7 @@ def get_backend(name: str = DEFAULT_BACKEND) -> Backend:
     ``AI2ThorBackend(...)`` under that name to choose a platform or a local build.
     """
     if name not in BACKENDS and name == "ai2thor":
-        from .ai2thor_backend import AI2ThorBackend
+        from esd_lib.sim.ai2thor_backend import AI2ThorBackend
 
         BACKENDS[name] = AI2ThorBackend()
     try:

@@ -13,7 +13,7 @@ import math
 
 import torch
 
-from .camera import Camera
+from esd_lib.sim.camera import Camera
 
 # The 12 edges of a box as pairs of corner indices; corner i has bit 0 -> x, 1 -> y, 2 -> z
 # taken from the max corner when set.

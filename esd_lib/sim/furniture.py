@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .classes import METAL, PLAIN
+from esd_lib.sim.classes import METAL, PLAIN
 
 
 @dataclass

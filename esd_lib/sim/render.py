@@ -27,10 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .camera import Camera, camera_axes, camera_rays, ray_cosines
-from .classes import CLASS_ID, FABRIC, GLASS, METAL, PLASTER, TILES, WOOD
-from .cull import group_by_count, screen_rects, tile_candidates
-from .room import Room, check_viewpoints
+from esd_lib.sim.camera import Camera, camera_axes, camera_rays, ray_cosines
+from esd_lib.sim.classes import CLASS_ID, FABRIC, GLASS, METAL, PLASTER, TILES, WOOD
+from esd_lib.sim.cull import group_by_count, screen_rects, tile_candidates
+from esd_lib.sim.room import Room, check_viewpoints
 
 RENDERER_VERSION = 1  # bump whenever the pixels change: the frame cache keys on it
 
@@ -124,42 +124,43 @@ def _scene(room: Room, device) -> _Scene:
     The shell is the largest Floor, Ceiling and Wall box on each of the six sides of the room;
     any other box, extra wall pieces included, is tested as an ordinary box.
     """
-    key = ("render_scene", str(device))
-    if key not in room._cache:
-        lo, hi = room.boxes[:, 0], room.boxes[:, 1]
-        extent = (room.width, room.height, room.depth)
-        face_box = []
-        for axis in range(3):
-            u, v = _FACE_UV[:, 2 * axis].tolist()
-            area = (hi - lo)[:, u] * (hi - lo)[:, v]
-            for side in (0, 1):
-                if axis == 1:
-                    on_side = room.box_class == CLASS_ID[("Floor", "Ceiling")[side]]
-                else:
-                    outside = hi[:, axis] <= 1e-3 if side == 0 else lo[:, axis] >= extent[axis] - 1e-3
-                    on_side = (room.box_class == CLASS_ID["Wall"]) & outside
-                if not on_side.any():
-                    raise ValueError(f"{room.room_id}: the room has no shell box on face {2 * axis + side}")
-                face_box.append(int((area * on_side).argmax()))
-        others = [k for k in range(len(room.boxes)) if k not in face_box]
-        f32 = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
-        i64 = lambda a: torch.as_tensor(a, dtype=torch.int64, device=device)  # noqa: E731
-        far = torch.full((1, 3), _FAR_BOX, device=device)
-        room._cache[key] = _Scene(
-            inner_lo=f32([hi[face_box[2 * a], a] for a in range(3)]),
-            inner_hi=f32([lo[face_box[2 * a + 1], a] for a in range(3)]),
-            face_box=i64(face_box),
-            lo=torch.cat([f32(lo[others]).reshape(-1, 3), far]),
-            hi=torch.cat([f32(hi[others]).reshape(-1, 3), far + 1]),
-            ids=i64(others + face_box[:1]),  # the stand-in never wins, any valid index will do
-            lo_all=f32(lo.T),
-            hi_all=f32(hi.T),
-            color=f32(room.box_color),
-            texture=i64(room.box_texture),
-            cls=i64(room.box_class).to(torch.int16),
-            instance=i64(room.box_instance).to(torch.int16),
-        )
-    return room._cache[key]
+    return room.derived(("render_scene", str(device)), lambda: _build_scene(room, device))
+
+
+def _build_scene(room: Room, device) -> _Scene:
+    lo, hi = room.boxes[:, 0], room.boxes[:, 1]
+    extent = (room.width, room.height, room.depth)
+    face_box = []
+    for axis in range(3):
+        u, v = _FACE_UV[:, 2 * axis].tolist()
+        area = (hi - lo)[:, u] * (hi - lo)[:, v]
+        for side in (0, 1):
+            if axis == 1:
+                on_side = room.box_class == CLASS_ID[("Floor", "Ceiling")[side]]
+            else:
+                outside = hi[:, axis] <= 1e-3 if side == 0 else lo[:, axis] >= extent[axis] - 1e-3
+                on_side = (room.box_class == CLASS_ID["Wall"]) & outside
+            if not on_side.any():
+                raise ValueError(f"{room.room_id}: the room has no shell box on face {2 * axis + side}")
+            face_box.append(int((area * on_side).argmax()))
+    others = [k for k in range(len(room.boxes)) if k not in face_box]
+    f32 = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
+    i64 = lambda a: torch.as_tensor(a, dtype=torch.int64, device=device)  # noqa: E731
+    far = torch.full((1, 3), _FAR_BOX, device=device)
+    return _Scene(
+        inner_lo=f32([hi[face_box[2 * a], a] for a in range(3)]),
+        inner_hi=f32([lo[face_box[2 * a + 1], a] for a in range(3)]),
+        face_box=i64(face_box),
+        lo=torch.cat([f32(lo[others]).reshape(-1, 3), far]),
+        hi=torch.cat([f32(hi[others]).reshape(-1, 3), far + 1]),
+        ids=i64(others + face_box[:1]),  # the stand-in never wins, any valid index will do
+        lo_all=f32(lo.T),
+        hi_all=f32(hi.T),
+        color=f32(room.box_color),
+        texture=i64(room.box_texture),
+        cls=i64(room.box_class).to(torch.int16),
+        instance=i64(room.box_instance).to(torch.int16),
+    )
 
 
 def _render_chunk(scene: _Scene, vp: torch.Tensor, size: int, camera: Camera) -> dict:

@@ -2,8 +2,8 @@
 
 Conventions follow AI2-THOR: y is up, the agent stands at (x, z) on the floor (y = 0), and a
 heading is the rotation about y in degrees, 0 facing +z and 90 facing +x. The floor spans
-[0, width] x [0, depth]; reachable positions lie on a grid of step :data:`GRID_STEP` metres and
-headings come in multiples of :data:`HEADING_STEP` degrees.
+[0, width] x [0, depth]; reachable positions lie on a grid of step ``GRID_STEP`` metres and
+headings come in multiples of ``ROTATION_STEP`` degrees (:mod:`esd_lib.paper`).
 
 A *viewpoint* is a triple (x, z, heading). Inside a room a viewpoint is also addressed by an
 integer index ``v = p * 8 + h`` where ``p`` indexes :meth:`Room.reachable_positions` and
@@ -16,11 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from .classes import CLASS_ID
-
-GRID_STEP = 0.25  # metres between neighbouring grid points, as in the paper
-HEADING_STEP = 45  # degrees between headings
-NUM_HEADINGS = 360 // HEADING_STEP
+from esd_lib.paper import GRID_STEP, NUM_HEADINGS, NUM_TRAIN_PER_CATEGORY, ROTATION_STEP
+from esd_lib.sim.classes import CLASS_ID
 AGENT_RADIUS = 0.2  # metres; about AI2-THOR's agent
 AGENT_HEIGHT = 1.8  # metres; parts lower than this (and above the floor) block the agent
 
@@ -46,6 +43,35 @@ def room_category(room_id: str) -> str:
         "FloorPlan401..FloorPlan430 (bathrooms)"
     )
 
+
+
+def room_split(room_id: str) -> str:
+    """``"train"`` for the first 25 rooms of a category, ``"valtest"`` for the last 5 (the paper's split)."""
+    first = CATEGORY_RANGES[room_category(room_id)].start  # ValueError for unknown ids
+    return "train" if int(room_id[len("FloorPlan"):]) - first < NUM_TRAIN_PER_CATEGORY else "valtest"
+
+
+def rooms_of(split: str, categories=None, per_category: int | None = None) -> tuple[str, ...]:
+    """Room ids of a split, category by category in id order.
+
+    Args:
+        split: ``"train"``, or ``"valtest"`` (also accepted as ``"val"`` or ``"test"``, which use
+            the same rooms and differ only in their start points).
+        categories: iterable of category names (default all four).
+        per_category: keep only the first n rooms of each category (small presets).
+    """
+    if split in ("val", "test"):
+        split = "valtest"
+    if split not in ("train", "valtest"):
+        raise ValueError(f"split must be 'train', 'valtest', 'val' or 'test'; got {split!r}")
+    categories = tuple(CATEGORY_RANGES) if categories is None else tuple(categories)
+    out = []
+    for category in categories:
+        if category not in CATEGORY_RANGES:
+            raise ValueError(f"unknown category {category!r}; expected one of {tuple(CATEGORY_RANGES)}")
+        ids = [r for r in (f"FloorPlan{n}" for n in CATEGORY_RANGES[category]) if room_split(r) == split]
+        out.extend(ids if per_category is None else ids[:per_category])
+    return tuple(out)
 
 @dataclass(frozen=True, eq=False)
 class Room:
@@ -76,11 +102,19 @@ class Room:
     box_texture: np.ndarray
     instance_class: np.ndarray
     seed: int = 0
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+    tables: dict = field(default_factory=dict, repr=False, compare=False)
+    """Per-room tables derived from the room (reachable grid, navigation graph, render scene),
+    computed once by :meth:`derived`; anything keyed here must be a pure function of the room."""
 
     @property
     def num_instances(self) -> int:
         return len(self.instance_class)
+
+    def derived(self, name: str, build):
+        """``tables[name]``, computed by ``build()`` on first use (the room is immutable)."""
+        if name not in self.tables:
+            self.tables[name] = build()
+        return self.tables[name]
 
     def occupancy_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Free grid points: returns (xs (NX,), zs (NZ,), free bool (NX, NZ)).
@@ -88,22 +122,23 @@ class Room:
         A point is free when a disc of radius :data:`AGENT_RADIUS` around it stays inside the
         walls and clear of every box that blocks the agent (above the floor, below its height).
         """
-        if "occupancy" not in self._cache:
-            xs = np.arange(1, int(round(self.width / GRID_STEP))) * GRID_STEP
-            zs = np.arange(1, int(round(self.depth / GRID_STEP))) * GRID_STEP
-            px, pz = np.meshgrid(xs, zs, indexing="ij")
-            free = (px >= AGENT_RADIUS) & (px <= self.width - AGENT_RADIUS)
-            free &= (pz >= AGENT_RADIUS) & (pz <= self.depth - AGENT_RADIUS)
-            structure = {CLASS_ID[n] for n in ("Floor", "Ceiling", "Wall")}
-            for box, cls in zip(self.boxes, self.box_class):
-                if int(cls) in structure or box[0, 1] > AGENT_HEIGHT or box[1, 1] <= 0.02:
-                    continue
-                # distance from the point to the box's footprint rectangle
-                dx = np.maximum(np.maximum(box[0, 0] - px, px - box[1, 0]), 0.0)
-                dz = np.maximum(np.maximum(box[0, 2] - pz, pz - box[1, 2]), 0.0)
-                free &= dx * dx + dz * dz >= AGENT_RADIUS**2
-            self._cache["occupancy"] = (xs, zs, free)
-        return self._cache["occupancy"]
+        return self.derived("occupancy", self._occupancy)
+
+    def _occupancy(self):
+        xs = np.arange(1, int(round(self.width / GRID_STEP))) * GRID_STEP
+        zs = np.arange(1, int(round(self.depth / GRID_STEP))) * GRID_STEP
+        px, pz = np.meshgrid(xs, zs, indexing="ij")
+        free = (px >= AGENT_RADIUS) & (px <= self.width - AGENT_RADIUS)
+        free &= (pz >= AGENT_RADIUS) & (pz <= self.depth - AGENT_RADIUS)
+        structure = {CLASS_ID[n] for n in ("Floor", "Ceiling", "Wall")}
+        for box, cls in zip(self.boxes, self.box_class):
+            if int(cls) in structure or box[0, 1] > AGENT_HEIGHT or box[1, 1] <= 0.02:
+                continue
+            # distance from the point to the box's footprint rectangle
+            dx = np.maximum(np.maximum(box[0, 0] - px, px - box[1, 0]), 0.0)
+            dz = np.maximum(np.maximum(box[0, 2] - pz, pz - box[1, 2]), 0.0)
+            free &= dx * dx + dz * dz >= AGENT_RADIUS**2
+        return xs, zs, free
 
     def reachable_positions(self) -> np.ndarray:
         """(P, 2) float32 array of reachable (x, z) grid points, row-major in (x, z).
@@ -111,16 +146,17 @@ class Room:
         As AI2-THOR's GetReachablePositions, this is the connected free area: the largest
         4-connected component of free grid points, so every position can reach every other.
         """
-        if "reachable" not in self._cache:
-            xs, zs, free = self.occupancy_grid()
-            labels, count = ndimage.label(free)  # 4-connectivity by default
-            if count == 0:
-                raise RuntimeError(f"{self.room_id}: no free floor")
-            sizes = ndimage.sum(free, labels, index=np.arange(1, count + 1))
-            keep = labels == (1 + int(np.argmax(sizes)))
-            ix, iz = np.nonzero(keep)
-            self._cache["reachable"] = np.stack([xs[ix], zs[iz]], axis=1).astype(np.float32)
-        return self._cache["reachable"]
+        return self.derived("reachable", self._reachable)
+
+    def _reachable(self) -> np.ndarray:
+        xs, zs, free = self.occupancy_grid()
+        labels, count = ndimage.label(free)  # 4-connectivity by default
+        if count == 0:
+            raise RuntimeError(f"{self.room_id}: no free floor")
+        sizes = ndimage.sum(free, labels, index=np.arange(1, count + 1))
+        keep = labels == (1 + int(np.argmax(sizes)))
+        ix, iz = np.nonzero(keep)
+        return np.stack([xs[ix], zs[iz]], axis=1).astype(np.float32)
 
     def position_index(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Index into :meth:`reachable_positions` of each (x, z); -1 where not reachable."""
@@ -133,20 +169,21 @@ class Room:
         return out
 
     def _position_table(self) -> np.ndarray:
-        if "table" not in self._cache:
-            nx = int(round(self.width / GRID_STEP)) + 1
-            nz = int(round(self.depth / GRID_STEP)) + 1
-            table = np.full((nx, nz), -1, dtype=np.int64)
-            pos = self.reachable_positions()
-            ij = np.rint(pos / GRID_STEP).astype(np.int64)
-            table[ij[:, 0], ij[:, 1]] = np.arange(len(pos))
-            self._cache["table"] = table
-        return self._cache["table"]
+        return self.derived("positions", self._build_position_table)
+
+    def _build_position_table(self) -> np.ndarray:
+        nx = int(round(self.width / GRID_STEP)) + 1
+        nz = int(round(self.depth / GRID_STEP)) + 1
+        table = np.full((nx, nz), -1, dtype=np.int64)
+        pos = self.reachable_positions()
+        ij = np.rint(pos / GRID_STEP).astype(np.int64)
+        table[ij[:, 0], ij[:, 1]] = np.arange(len(pos))
+        return table
 
     def all_viewpoints(self) -> np.ndarray:
         """(P * 8, 3) float32 viewpoints (x, z, heading), index ``p * 8 + h``."""
         pos = self.reachable_positions()
-        headings = np.arange(NUM_HEADINGS, dtype=np.float32) * HEADING_STEP
+        headings = np.arange(NUM_HEADINGS, dtype=np.float32) * ROTATION_STEP
         out = np.empty((len(pos), NUM_HEADINGS, 3), dtype=np.float32)
         out[:, :, :2] = pos[:, None, :]
         out[:, :, 2] = headings[None, :]
@@ -172,11 +209,11 @@ def check_viewpoints(room: Room, viewpoints) -> np.ndarray:
         raise ValueError(
             f"viewpoint {tuple(vp[i])} is off the {GRID_STEP} m grid of {room.room_id}"
         )
-    bad_heading = np.abs(vp[:, 2] / HEADING_STEP - np.rint(vp[:, 2] / HEADING_STEP)) > 1e-4
+    bad_heading = np.abs(vp[:, 2] / ROTATION_STEP - np.rint(vp[:, 2] / ROTATION_STEP)) > 1e-4
     if bad_heading.any():
         i = int(np.argmax(bad_heading))
         raise ValueError(
-            f"viewpoint {tuple(vp[i])}: heading {vp[i, 2]} is not a multiple of {HEADING_STEP} degrees"
+            f"viewpoint {tuple(vp[i])}: heading {vp[i, 2]} is not a multiple of {ROTATION_STEP} degrees"
         )
     unreachable = room.position_index(vp[:, 0], vp[:, 1]) < 0
     if unreachable.any():
@@ -186,5 +223,5 @@ def check_viewpoints(room: Room, viewpoints) -> np.ndarray:
             f"(inside furniture, a wall, or outside the room)"
         )
     out = vp.astype(np.float32)
-    out[:, 2] = np.mod(np.rint(vp[:, 2] / HEADING_STEP) * HEADING_STEP, 360.0)
+    out[:, 2] = np.mod(np.rint(vp[:, 2] / ROTATION_STEP) * ROTATION_STEP, 360.0)
     return out

@@ -38,9 +38,9 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esd_lib.dataset import RenderSpec, build_views, load_views
-from esd_lib.plots import plot_room_map, show_views
-from esd_lib.presets import get_preset
+from esd_lib.renders.views import RenderSpec, build_views, load_views
+from esd_lib.app.plots import plot_room_map, show_views
+from esd_lib.config import get_preset
 from esd_lib.sim import CLASS_NAMES, STRUCTURAL, load_room, render
 
 preset = get_preset(preset)

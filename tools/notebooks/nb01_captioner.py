@@ -40,13 +40,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esd_lib.caption_corpus import DEFAULT_CAPTIONER, caption_corpus, default_describer, mistakes
-from esd_lib.captioner import CaptionerConfig, assert_loss_fell, caption_images, load_captioner, train_captioner
-from esd_lib.dataset import RenderSpec, build_views, load_views
-from esd_lib.metrics import caption_metrics
-from esd_lib.plots import plot_score_curves, show_views
-from esd_lib.presets import get_preset
-from esd_lib.references import references_for_views
+from esd_lib.captions.corpus import DEFAULT_CAPTIONER, caption_corpus, default_describer, mistakes
+from esd_lib.captions.model import CaptionerConfig, assert_loss_fell, caption_images, load_captioner, train_captioner
+from esd_lib.renders.views import RenderSpec, build_views, load_views
+from esd_lib.evaluation.caption_metrics import caption_metrics
+from esd_lib.app.plots import plot_score_curves, show_views
+from esd_lib.config import get_preset
+from esd_lib.captions.references import references_for_views
 from esd_lib.sim import load_room
 
 preset = get_preset(preset)
@@ -118,7 +118,7 @@ Rich views (many objects) get captions that name real objects of the view most o
 walls get poor ones ("a white wall"). The score of notebook 02 exploits exactly this difference.
 """),
 ("code", r"""
-from esd_lib.references import view_contents
+from esd_lib.captions.references import view_contents
 
 room_id = preset.rooms("valtest")[1]
 views = load_views(room_id, spec)

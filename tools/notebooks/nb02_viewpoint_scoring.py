@@ -40,16 +40,16 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esd_lib import vectors
-from esd_lib.caption_corpus import default_describer
-from esd_lib.dataset import RenderSpec, build_views, load_views
-from esd_lib.detector import object_words
-from esd_lib.plots import best_per_position, draw_matching, plot_room_map, show_views
-from esd_lib.presets import get_preset
-from esd_lib.scores import build_scores, load_scores, score_views
-from esd_lib.scoring import ScoreConfig, match, match_similarity, num_object_words
+from esd_lib.scoring import vectors
+from esd_lib.captions.corpus import default_describer
+from esd_lib.renders.views import RenderSpec, build_views, load_views
+from esd_lib.scoring.detector import object_words
+from esd_lib.app.plots import best_per_position, draw_matching, plot_room_map, show_views
+from esd_lib.config import get_preset
+from esd_lib.scoring.scored_views import build_scores, load_scores, score_views
+from esd_lib.scoring.matching import ScoreConfig, match, match_similarity, num_object_words
 from esd_lib.sim import load_room
-from esd_lib.text import caption_noun_words
+from esd_lib.captions.words import caption_noun_words
 
 preset = get_preset(preset)
 spec = RenderSpec(size=preset.render_size)

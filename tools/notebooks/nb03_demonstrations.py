@@ -35,12 +35,12 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esd_lib.demonstrations import DemoConfig, check_demonstrations, load_demonstrations
-from esd_lib.instructions import describe_action
-from esd_lib.navigation import NUM_ACTIONS, nav_graph
+from esd_lib.agent.demonstrations import DemoConfig, check_demonstrations, load_demonstrations
+from esd_lib.app.instructions import describe_action
+from esd_lib.agent.navigation import NUM_ACTIONS, nav_graph
 from esd_lib.pipeline import preset_worlds
-from esd_lib.plots import best_per_position, plot_room_map
-from esd_lib.presets import get_preset
+from esd_lib.app.plots import best_per_position, plot_room_map
+from esd_lib.config import get_preset
 
 preset = get_preset(preset)
 run_dir = Path(run_dir); run_dir.mkdir(parents=True, exist_ok=True)

@@ -39,13 +39,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esd_lib.episodes import all_starts, run_episodes
-from esd_lib.evaluate import evaluation_starts
-from esd_lib.il import load_policy
+from esd_lib.agent.episodes import all_starts, run_episodes
+from esd_lib.evaluation.table import evaluation_starts
+from esd_lib.train.il import load_policy
 from esd_lib.pipeline import best_checkpoint, checkpoint_dir, preset_worlds
-from esd_lib.plots import best_per_position, plot_room_map
-from esd_lib.presets import get_preset
-from esd_lib.rl import RLConfig, train_rl
+from esd_lib.app.plots import best_per_position, plot_room_map
+from esd_lib.config import get_preset
+from esd_lib.train.rl import RLConfig, train_rl
 
 preset = get_preset(preset)
 seeds = tuple(seeds) if seeds else preset.seeds

@@ -38,14 +38,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
 
-from esd_lib.episodes import run_episodes
-from esd_lib.evaluate import (METHODS, PAPER_ROWS, aggregate, baseline_rows, check_paper_order,
+from esd_lib.agent.episodes import run_episodes
+from esd_lib.evaluation.table import (METHODS, PAPER_ROWS, aggregate, baseline_rows, check_paper_order,
                               evaluate_policy, evaluation_starts, results_markdown, write_results)
-from esd_lib.il import load_policy
-from esd_lib.instructions import describe_action
+from esd_lib.train.il import load_policy
+from esd_lib.app.instructions import describe_action
 from esd_lib.pipeline import METHOD_DIRS, best_checkpoint, preset_worlds
-from esd_lib.plots import best_per_position, plot_room_map
-from esd_lib.presets import get_preset
+from esd_lib.app.plots import best_per_position, plot_room_map
+from esd_lib.config import get_preset
 
 preset = get_preset(preset)
 seeds = tuple(seeds) if seeds else preset.seeds

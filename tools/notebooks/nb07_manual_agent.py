@@ -56,13 +56,13 @@ import torch
 from IPython.display import display
 
 import esd_lib
-from esd_lib.caption_corpus import default_describer
-from esd_lib.dataset import RenderSpec
-from esd_lib.il import load_policy
-from esd_lib.instructions import describe_action
-from esd_lib.presets import get_preset
-from esd_lib.widgets import AgentStepper
-from esd_lib.world import load_world
+from esd_lib.captions.corpus import default_describer
+from esd_lib.renders.views import RenderSpec
+from esd_lib.train.il import load_policy
+from esd_lib.app.instructions import describe_action
+from esd_lib.config import get_preset
+from esd_lib.app.widgets import AgentStepper
+from esd_lib.agent.world import load_world
 
 REPO = Path(esd_lib.__file__).resolve().parents[1]
 preset = get_preset(preset)
@@ -99,8 +99,8 @@ def find_checkpoint(run_dir: Path):
 
 checkpoint = find_checkpoint(run_dir)
 if checkpoint is None:
-    from esd_lib.demonstrations import DemoConfig, load_demonstrations
-    from esd_lib.il import ILConfig, train_il
+    from esd_lib.agent.demonstrations import DemoConfig, load_demonstrations
+    from esd_lib.train.il import ILConfig, train_il
 
     tiny_dir = run_dir / "manual_agent" / "tiny_il"  # outside checkpoints/: not mistaken for a method
     train_worlds = [load_world(r, describer, spec) for r in preset.rooms("train")]

@@ -1,0 +1,217 @@
+"""Moves on a room's grid: the available actions A_t, the transition table, shortest paths.
+
+A move (:mod:`esd_lib.agent.actions`) is available when it lands on a reachable position and,
+for a diagonal step, both orthogonally adjacent grid points are reachable too (no cutting
+corners past furniture). Tables are computed once per room (:meth:`esd_lib.sim.Room.derived`).
+
+Typical use (``room`` from ``esd_lib.sim.load_room``)::
+
+    table = transition_table(room)           # (P * 8, 72) next viewpoint index or -1
+    graph = nav_graph(room)                  # all-pairs Floyd-Warshall
+    graph.shortest_actions(v_start, v_goal)  # action indices, the last one is STOP
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import floyd_warshall
+
+from esd_lib.agent.actions import (DIRECTIONS, NUM_ACTIONS, NUM_MOVES, NUM_ROTATIONS, STOP, Move, action_index,
+                                   relative_move, split_action)
+from esd_lib.paper import GRID_STEP, NUM_HEADINGS
+from esd_lib.sim import Room
+
+
+# --------------------------------------------------------------------------- position moves
+
+
+def grid_indices(room: Room) -> np.ndarray:
+    """(P, 2) int64 grid indices (ix, iz) = round((x, z) / 0.25) of the reachable positions."""
+    return np.rint(room.reachable_positions() / GRID_STEP).astype(np.int64)
+
+
+def neighbour_table(room: Room) -> np.ndarray:
+    """(P, 8) int64: position reached by one step in world direction d, or -1 if not allowed.
+
+    A diagonal step needs both orthogonal neighbours it passes between to be reachable, so
+    the agent never squeezes past the corner of an obstacle.
+    """
+    return room.derived("nav_neighbours", lambda: _neighbour_table(room))
+
+
+def _neighbour_table(room: Room) -> np.ndarray:
+    ij = grid_indices(room)
+
+    def lookup(offset: np.ndarray) -> np.ndarray:  # (P,) position index or -1
+        cell = (ij + offset) * GRID_STEP
+        return room.position_index(cell[:, 0], cell[:, 1])
+
+    table = np.stack([lookup(off) for off in DIRECTIONS], axis=1)
+    for d in (1, 3, 5, 7):  # diagonals: the orthogonal directions either side are d -/+ 1
+        blocked = (table[:, d - 1] < 0) | (table[:, (d + 1) % 8] < 0)
+        table[blocked, d] = -1
+    return table
+
+
+def transition_table(room: Room) -> np.ndarray:
+    """(V, 72) int64 next viewpoint index for every viewpoint and action, -1 if unavailable.
+
+    ``V = P * 8`` and viewpoint ``v = p * 8 + h``; ``table >= 0`` is the available mask A_t.
+    Cached on the room (rollouts index it for whole batches at once).
+    """
+    return room.derived("nav_transitions", lambda: _transition_table(room))
+
+
+def _transition_table(room: Room) -> np.ndarray:
+    nbr = neighbour_table(room)
+    num_pos = len(nbr)
+    p = np.repeat(np.arange(num_pos), NUM_HEADINGS)  # (V,)
+    h = np.tile(np.arange(NUM_HEADINGS), num_pos)  # (V,)
+    move = np.arange(NUM_MOVES)
+    # target position per (viewpoint, move): itself for no move, else the neighbour
+    direction = (h[:, None] + move[None, 1:] - 1) % NUM_HEADINGS  # (V, 8)
+    target = np.concatenate([p[:, None], nbr[p[:, None], direction]], axis=1)  # (V, 9)
+    new_h = (h[:, None] + np.arange(NUM_ROTATIONS)[None, :]) % NUM_HEADINGS  # (V, 8)
+    nxt = target[:, :, None] * NUM_HEADINGS + new_h[:, None, :]  # (V, 9, 8)
+    nxt = np.where(target[:, :, None] >= 0, nxt, -1)
+    return nxt.reshape(len(p), NUM_ACTIONS)
+
+
+def available_actions(room: Room, viewpoint: int) -> np.ndarray:
+    """bool (72,) mask of the actions available at viewpoint index ``viewpoint`` (A_t)."""
+    return transition_table(room)[_check_viewpoint(room, viewpoint)] >= 0
+
+
+def step_viewpoint(room: Room, viewpoint: int, action: int) -> int:
+    """Viewpoint index after taking ``action`` at ``viewpoint``; ValueError if unavailable."""
+    move, rotation = split_action(action)
+    nxt = int(transition_table(room)[_check_viewpoint(room, viewpoint), action])
+    if nxt < 0:
+        raise ValueError(
+            f"action {action} (move {move.label}, rotate {45 * rotation} degrees) is not "
+            f"available at viewpoint {viewpoint} of {room.room_id}: it leaves the reachable area "
+            "or cuts a corner"
+        )
+    return nxt
+
+
+def viewpoint_index(room: Room, x, z, heading) -> np.ndarray:
+    """Viewpoint index ``p * 8 + h`` of (x, z, heading) arrays; -1 where (x, z) is not reachable."""
+    p = room.position_index(x, z)
+    h = np.mod(np.rint(np.asarray(heading, dtype=np.float64) / 45.0), NUM_HEADINGS)
+    return np.where(p >= 0, p * NUM_HEADINGS + h.astype(np.int64), -1)
+
+
+def _check_viewpoint(room: Room, viewpoint: int) -> int:
+    num_views = len(room.reachable_positions()) * NUM_HEADINGS
+    if not 0 <= int(viewpoint) < num_views:
+        raise ValueError(f"viewpoint index {viewpoint} out of range 0..{num_views - 1} of {room.room_id}")
+    return int(viewpoint)
+
+
+# --------------------------------------------------------------------------- shortest paths
+
+
+@dataclass(frozen=True, eq=False)
+class NavGraph:
+    """All-pairs shortest paths over a room's reachable positions (the paper's Floyd-Warshall).
+
+    Attributes:
+        neighbours: int64 (P, 8), see :func:`neighbour_table`.
+        distances: float64 (P, P) step counts of the 8-neighbour move graph; inf if unconnected.
+        predecessors: int32 (P, P), ``predecessors[i, j]`` is the position before j on a
+            shortest path from i (-9999 where there is none, scipy's convention).
+    """
+
+    neighbours: np.ndarray
+    distances: np.ndarray
+    predecessors: np.ndarray
+
+    @classmethod
+    def from_room(cls, room: Room) -> "NavGraph":
+        """Build the move graph (unweighted, undirected, no corner cutting) and run Floyd-Warshall."""
+        nbr = neighbour_table(room)
+        src, d = np.nonzero(nbr >= 0)
+        num_pos = len(nbr)
+        graph = csr_matrix(
+            (np.ones(len(src)), (src, nbr[src, d])), shape=(num_pos, num_pos)
+        )
+        dist, pred = floyd_warshall(
+            graph, directed=False, unweighted=True, return_predecessors=True
+        )
+        return cls(neighbours=nbr, distances=dist, predecessors=pred)
+
+    @property
+    def num_positions(self) -> int:
+        return len(self.neighbours)
+
+    def path(self, p_from: int, p_to: int) -> list[int]:
+        """Position indices of a shortest path, both ends included; ValueError if unconnected."""
+        if not np.isfinite(self.distances[p_from, p_to]):
+            raise ValueError(f"position {p_to} cannot be reached from position {p_from}")
+        out = [int(p_to)]
+        while out[-1] != p_from:
+            out.append(int(self.predecessors[p_from, out[-1]]))
+        return out[::-1]
+
+    def viewpoint_distance(self, v_from, v_to) -> np.ndarray | float:
+        """Fewest steps from viewpoint(s) ``v_from`` to ``v_to`` (arrays broadcast).
+
+        Each step moves and then rotates freely, so d >= 1 position steps also fix the final
+        heading on the last step (cost d); at the same position a wrong heading costs 1 step.
+        The final STOP is not counted.
+        """
+        v_from, v_to = np.asarray(v_from), np.asarray(v_to)
+        d = self.distances[v_from // NUM_HEADINGS, v_to // NUM_HEADINGS]
+        turn = (v_from % NUM_HEADINGS) != (v_to % NUM_HEADINGS)
+        out = np.where(d == 0, turn.astype(np.float64), d)
+        return float(out) if out.ndim == 0 else out
+
+    def shortest_actions(self, v_from: int, v_to: int) -> list[int]:
+        """Action indices leading from ``v_from`` to ``v_to``, ending with :data:`STOP`.
+
+        Length is ``viewpoint_distance(v_from, v_to) + 1``. The heading stays fixed along the
+        path and the last move also rotates to the target heading (moves are relative to the
+        heading, so each grid step is translated with the heading at that step).
+        """
+        p_from, h = divmod(int(v_from), NUM_HEADINGS)
+        p_to, h_to = divmod(int(v_to), NUM_HEADINGS)
+        path = self.path(p_from, p_to)
+        if len(path) == 1:
+            return [STOP] if h == h_to else [action_index(Move.NONE, (h_to - h) % NUM_ROTATIONS), STOP]
+        actions = []
+        for i, (a, b) in enumerate(zip(path[:-1], path[1:])):
+            direction = int(np.flatnonzero(self.neighbours[a] == b)[0])
+            last = i == len(path) - 2
+            rotation = (h_to - h) % NUM_HEADINGS if last else 0
+            actions.append(action_index(relative_move(h, direction), rotation))
+            h = (h + rotation) % NUM_HEADINGS
+        return actions + [STOP]
+
+
+def nav_graph(room: Room) -> NavGraph:
+    """:meth:`NavGraph.from_room`, cached on the room (Floyd-Warshall is O(P^3))."""
+    return room.derived("nav_graph", lambda: NavGraph.from_room(room))
+
+
+def viewpoint_distance(room: Room, v_from, v_to):
+    """:meth:`NavGraph.viewpoint_distance` on the room's cached graph."""
+    return nav_graph(room).viewpoint_distance(v_from, v_to)
+
+
+def shortest_actions(room: Room, v_from: int, v_to: int) -> list[int]:
+    """:meth:`NavGraph.shortest_actions` on the room's cached graph (ends with STOP)."""
+    return nav_graph(room).shortest_actions(v_from, v_to)
+
+
+def rollout(room: Room, v_start: int, actions) -> list[int]:
+    """Viewpoints visited by taking ``actions`` from ``v_start`` (len(actions) + 1 entries).
+
+    Raises ValueError on an unavailable action; STOP leaves the viewpoint unchanged.
+    """
+    out = [int(v_start)]
+    for a in actions:
+        out.append(step_viewpoint(room, out[-1], int(a)))
+    return out

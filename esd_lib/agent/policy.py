@@ -1,0 +1,288 @@
+"""The paper's navigation model: a small ResNet and a bag-of-words embedding feeding an LSTM.
+
+worlds -> **observations -> policy** -> episodes / imitation learning / REINFORCE.
+
+    s_t = [ResNet(I_t, I~_t); W_L L_t]      (+ the previous action a_{t-1}, embedded)
+    h_t = LSTM(s_t, h_{t-1})
+    pi(a | history) = softmax(fc(h_t)) over the available actions A_t
+
+One module, :class:`NavPolicy`, serves the three input variants of the paper's Table I:
+``"rgb"`` (3 channels), ``"segm"`` (3 channels: the class segmentation colourised with
+:func:`esd_lib.sim.segmentation_palette`) and ``"rgb+segm"`` (6 channels, the full model).
+
+Weighted layers (the paper's "18 - (16 - 8) = 10"): the stem convolution (1), one BasicBlock
+per stage with two 3x3 convolutions each (4 x 2 = 8) and the final fully connected layer, here
+the action head (1): 10. As in ResNet-18's own count, the 1x1 projection shortcuts of stages
+2-4 and the BatchNorms are not counted. Channels are halved: 32, 64, 128, 256.
+
+Observations are uint8 (images, B x C x S x S) plus int64 bag-of-words ids; the model
+normalises and resizes them itself, so callers never think about dtypes or scales.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from esd_lib.agent.actions import NUM_ACTIONS
+from esd_lib.agent.world import RoomWorld, default_bow_vocabulary
+from esd_lib.config import VARIANTS
+from esd_lib.sim.classes import segmentation_palette
+
+VARIANT_CHANNELS = {"rgb": 3, "segm": 3, "rgb+segm": 6}
+START_ACTION = NUM_ACTIONS  # the "previous action" fed at t = 0 (an extra embedding row)
+
+
+def _default_vocab_size() -> int:
+    return len(default_bow_vocabulary())
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Architecture of :class:`NavPolicy` (stored with every checkpoint)."""
+
+    variant: str = "rgb+segm"
+    """Input channels: "rgb" (3), "segm" (3, colourised class segmentation) or "rgb+segm" (6)."""
+    image_size: int = 32
+    """Side in pixels of the image the CNN sees; renders of another size are area-resized.
+    32 (from the 64 px renders) measured 3-5x the IL training throughput of 64 on 2 CPU cores
+    (benchmarks/bench_il.py), which is what brings the paper preset's IL to ~20 min per
+    variant; the stem + max-pool still leaves a 1 x 1 x 256 final map."""
+    widths: tuple[int, ...] = (32, 64, 128, 256)
+    """Output channels of the stem and the four stages (ResNet-18's 64..512 halved)."""
+    vocab_size: int = field(default_factory=_default_vocab_size)
+    """Bag-of-words vocabulary size (ids 0 = padding, 1 = unknown), see default_bow_vocabulary()."""
+    bow_embed: int = 64
+    """Width of W_L L_t: an EmbeddingBag averaging the caption's word vectors (padding ignored)."""
+    use_prev_action: bool = True
+    """Feed the previous action a_{t-1} (the paper's loss conditions on s_0, a_0, ..., s_t)."""
+    action_embed: int = 16
+    """Width of the previous-action embedding (73 rows: 72 actions + the start token)."""
+    hidden: int = 256
+    """LSTM hidden size."""
+
+    def __post_init__(self):
+        if self.variant not in VARIANT_CHANNELS:
+            raise ValueError(f"variant must be one of {sorted(VARIANT_CHANNELS)}; got {self.variant!r}")
+        object.__setattr__(self, "widths", tuple(int(w) for w in self.widths))
+
+    @property
+    def in_channels(self) -> int:
+        return VARIANT_CHANNELS[self.variant]
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PolicyConfig":
+        return cls(**{**d, "widths": tuple(d["widths"])})
+
+
+# --------------------------------------------------------------------------- observations
+
+
+class Observation(NamedTuple):
+    """What the policy sees at a step: ``images`` uint8 (..., C, S, S) and ``bow`` int64 (..., L)."""
+
+    images: torch.Tensor
+    bow: torch.Tensor
+
+
+def world_images(world: RoomWorld, variant: str, size: int | None = None, viewpoints=None) -> np.ndarray:
+    """uint8 (V, C, S, S) policy images of a world's viewpoints (all, or ``viewpoints``).
+
+    RGB and/or the class segmentation colourised with the fixed palette, channels first,
+    area-resized to ``size`` when given (renders are 64 px; the policy default is 32).
+    """
+    if variant not in VARIANT_CHANNELS:
+        raise ValueError(f"variant must be one of {sorted(VARIANT_CHANNELS)}; got {variant!r}")
+    idx = np.arange(world.num_viewpoints) if viewpoints is None else np.asarray(viewpoints, dtype=np.int64)
+    parts = []
+    if variant in ("rgb", "rgb+segm"):
+        parts.append(world.rgb[idx])
+    if variant in ("segm", "rgb+segm"):
+        parts.append(segmentation_palette()[world.class_ids[idx]])
+    img = np.concatenate(parts, axis=-1).transpose(0, 3, 1, 2)  # (V, C, S, S)
+    if size is not None and size != img.shape[-1]:
+        img = resize_uint8(torch.from_numpy(np.ascontiguousarray(img)), size).numpy()
+    return np.ascontiguousarray(img)
+
+
+def resize_uint8(images: torch.Tensor, size: int, chunk: int = 2048) -> torch.Tensor:
+    """Area-resize uint8 (N, C, S, S) images to (N, C, size, size), rounding back to uint8."""
+    out = [F.interpolate(images[i:i + chunk].float(), size=(size, size), mode="area").round().to(torch.uint8)
+           for i in range(0, len(images), chunk)]
+    return torch.cat(out) if out else images.new_zeros((0, images.shape[1], size, size))
+
+
+def observe(worlds, viewpoints, variant: str, size: int | None = None, world_index=None) -> Observation:
+    """Observations of a batch of viewpoints, leading dim B.
+
+    ``worlds`` is one :class:`RoomWorld` (then ``viewpoints`` index it) or a list of them (then
+    ``world_index`` (B,) says which world each viewpoint is in). For repeated use over the same
+    worlds, :class:`ObservationBank` precomputes everything once.
+    """
+    v = np.atleast_1d(np.asarray(viewpoints, dtype=np.int64))
+    if isinstance(worlds, RoomWorld):
+        return Observation(torch.from_numpy(world_images(worlds, variant, size, v)), torch.from_numpy(worlds.bow[v]))
+    wi = np.broadcast_to(np.asarray(world_index, dtype=np.int64), v.shape)
+    imgs, bows = [], []
+    for w, vv in zip(wi, v):
+        imgs.append(world_images(worlds[w], variant, size, [vv]))
+        bows.append(worlds[w].bow[[vv]])
+    return Observation(torch.from_numpy(np.concatenate(imgs)), torch.from_numpy(np.concatenate(bows)))
+
+
+def observation(world: RoomWorld, v: int, variant: str, size: int | None = None) -> Observation:
+    """One viewpoint's observation, batch dim 1."""
+    return observe(world, [v], variant, size)
+
+
+class ObservationBank:
+    """Every viewpoint of a list of worlds, precomputed once at the policy's image size.
+
+    Images of all worlds sit in one uint8 tensor (sum V, C, S, S) on ``device``, so a batch is a
+    single gather. At 32 px and 6 channels a viewpoint is 6 KiB: the paper's 100 train rooms
+    (about 135k viewpoints) take about 0.8 GB.
+    """
+
+    def __init__(self, worlds, variant: str, size: int | None, device=None):
+        self.variant, self.size = variant, size
+        self.device = torch.device("cpu") if device is None else torch.device(device)
+        sizes = [w.num_viewpoints for w in worlds]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.images = torch.cat([torch.from_numpy(world_images(w, variant, size)) for w in worlds]).to(self.device)
+        self.bow = torch.cat([torch.from_numpy(w.bow) for w in worlds]).to(self.device)
+
+    def keys(self, world_index, viewpoints) -> np.ndarray:
+        """Global row of each (world, viewpoint) pair, same shape as the inputs."""
+        return self.offsets[np.asarray(world_index, dtype=np.int64)] + np.asarray(viewpoints, dtype=np.int64)
+
+    def rows(self, keys) -> Observation:
+        idx = torch.as_tensor(np.asarray(keys, dtype=np.int64).reshape(-1), device=self.device)
+        return Observation(self.images[idx], self.bow[idx])
+
+    def __call__(self, world_index, viewpoints) -> Observation:
+        """Observation (B, ...) of viewpoints ``viewpoints`` (B,) in worlds ``world_index`` (B,)."""
+        return self.rows(self.keys(world_index, viewpoints))
+
+
+# --------------------------------------------------------------------------- the network
+
+
+class BasicBlock(nn.Module):
+    """ResNet's two 3x3 convolutions with an identity (or 1x1 projection) shortcut."""
+
+    def __init__(self, c_in: int, c_out: int, stride: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(c_in, c_out, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(c_out)
+        self.conv2 = nn.Conv2d(c_out, c_out, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(c_out)
+        self.shortcut = nn.Identity()
+        if stride != 1 or c_in != c_out:
+            self.shortcut = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out))
+
+    def forward(self, x):
+        y = F.relu(self.bn1(self.conv1(x)))
+        return F.relu(self.bn2(self.conv2(y)) + self.shortcut(x))
+
+
+class ResNet10(nn.Module):
+    """ResNet-18 with one BasicBlock per stage and halved widths: (N, C, S, S) -> (N, widths[-1])."""
+
+    def __init__(self, in_channels: int, widths=(32, 64, 128, 256)):
+        super().__init__()
+        self.stem = nn.Sequential(
+            nn.Conv2d(in_channels, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2, 1),
+        )
+        stages, c = [], widths[0]
+        for i, w in enumerate(widths):
+            stages.append(BasicBlock(c, w, 1 if i == 0 else 2))
+            c = w
+        self.stages = nn.Sequential(*stages)
+        self.out_features = c
+
+    def forward(self, x):
+        return self.stages(self.stem(x)).mean(dim=(2, 3))  # global average pooling
+
+
+def masked_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Set unavailable actions (``mask`` False) to the dtype's lowest value: probability exactly 0
+    after softmax, yet log-probabilities and entropies stay finite (no 0 * inf = nan)."""
+    return logits.masked_fill(~mask.bool(), torch.finfo(logits.dtype).min)
+
+
+class NavPolicy(nn.Module):
+    """The navigation model; see the module docstring. ``state`` is the LSTM's (h, c), each (1, B, hidden)."""
+
+    def __init__(self, config: PolicyConfig = PolicyConfig()):
+        super().__init__()
+        self.config = config
+        self.cnn = ResNet10(config.in_channels, config.widths)
+        self.bow = nn.EmbeddingBag(config.vocab_size, config.bow_embed, mode="mean", padding_idx=0)
+        feat = self.cnn.out_features + config.bow_embed
+        if config.use_prev_action:
+            self.prev_action = nn.Embedding(NUM_ACTIONS + 1, config.action_embed)
+            feat += config.action_embed
+        self.lstm = nn.LSTM(feat, config.hidden, batch_first=True)
+        self.head = nn.Linear(config.hidden, NUM_ACTIONS)
+
+    @property
+    def device(self) -> torch.device:
+        return self.head.weight.device
+
+    def encode(self, obs: Observation) -> torch.Tensor:
+        """(N, 256 + bow_embed) features of flat observations: images uint8 (N, C, S, S), bow (N, L)."""
+        x = obs.images.to(self.device)
+        if x.shape[-1] != self.config.image_size:
+            x = F.interpolate(x.float(), size=(self.config.image_size,) * 2, mode="area")
+        x = (x.float() / 255.0 - 0.5) / 0.25  # roughly zero-mean, unit-scale pixels
+        bow = self.bow(obs.bow.to(self.device))
+        return torch.cat([self.cnn(x), bow], dim=-1)
+
+    def forward_features(self, features, mask, prev_actions, state=None):
+        """Logits (B, T, 72) and the new state from encoded features (B, T, F).
+
+        ``mask`` bool (B, T, 72) is A_t; ``prev_actions`` int64 (B, T) with START_ACTION at t = 0.
+        Padding at the end of shorter sequences is harmless: the LSTM is causal.
+        """
+        x = features
+        if self.config.use_prev_action:
+            x = torch.cat([x, self.prev_action(prev_actions.to(self.device))], dim=-1)
+        out, state = self.lstm(x, state)
+        return masked_logits(self.head(out), mask.to(self.device)), state
+
+    def forward_sequence(self, obs_seq: Observation, mask_seq, prev_actions, lengths=None):
+        """Logits (B, T, 72) over padded trajectories; obs_seq images (B, T, C, S, S), bow (B, T, L).
+
+        With ``lengths`` (B,) only the real steps go through the CNN (padding gets zero features).
+        """
+        B, T = obs_seq.bow.shape[:2]
+        flat = Observation(obs_seq.images.flatten(0, 1), obs_seq.bow.flatten(0, 1))
+        if lengths is None:
+            feats = self.encode(flat).view(B, T, -1)
+        else:
+            valid = (torch.arange(T)[None, :] < torch.as_tensor(lengths).cpu()[:, None]).reshape(-1)
+            idx = valid.nonzero().squeeze(1)
+            enc = self.encode(Observation(flat.images[idx], flat.bow[idx]))
+            feats = enc.new_zeros(B * T, enc.shape[-1]).index_copy(0, idx.to(enc.device), enc).view(B, T, -1)
+        return self.forward_features(feats, mask_seq, prev_actions)[0]
+
+    def step(self, obs: Observation, mask, prev_action, state=None):
+        """One rollout step: obs (B, ...), mask (B, 72), prev_action (B,) -> (logits (B, 72), state)."""
+        feats = self.encode(obs)[:, None]
+        logits, state = self.forward_features(feats, mask[:, None], torch.as_tensor(prev_action)[:, None], state)
+        return logits[:, 0], state
+
+
+def count_weighted_layers(policy: NavPolicy) -> int:
+    """Convolutions and linear layers on the main path (ResNet's count: no shortcuts, no embeddings)."""
+    convs = [m for name, m in policy.cnn.named_modules() if isinstance(m, nn.Conv2d) and "shortcut" not in name]
+    return len(convs) + 1  # + the final fully connected layer (the action head)

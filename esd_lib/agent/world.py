@@ -1,0 +1,115 @@
+"""A room as the agent's world: everything the policy sees and the score it is judged by.
+
+scores -> **worlds** -> demonstrations / episodes. A :class:`RoomWorld` gathers, per viewpoint
+index ``v = p * 8 + h``, the RGB render, the class segmentation, the caption's bag of words
+and the score, plus the transition table of the 72 actions. Episodes, demonstrations, the
+gymnasium environment and evaluation all step through these arrays, so no rendering or
+captioning happens inside a training loop.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from esd_lib.agent.navigation import nav_graph, transition_table
+from esd_lib.captions.references import COCO_NAMES, SCENE_WORDS
+from esd_lib.captions.words import bag_of_words, singularize
+from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
+from esd_lib.renders.views import load_spec_room, load_views
+from esd_lib.scoring.scored_views import RoomScores, ScoreBand, load_scores
+from esd_lib.sim import Room
+
+MAX_BOW = 12  # longest bag of words kept per caption
+
+
+class BowVocabulary:
+    """Word ids for the bag of words L_t of a caption (id 0 is padding, 1 is unknown)."""
+
+    def __init__(self, words):
+        self.words = ["<pad>", "<unk>"] + sorted(set(words) - {"<pad>", "<unk>"})
+        self.index = {w: i for i, w in enumerate(self.words)}
+
+    def __len__(self) -> int:
+        return len(self.words)
+
+    def encode(self, caption: str, max_len: int = MAX_BOW) -> np.ndarray:
+        """int64 (max_len,) ids of the caption's stop-word-free words, padded with 0."""
+        words = dict.fromkeys(singularize(w) for w in bag_of_words(caption))  # "chairs" reads as "chair"
+        ids = [self.index.get(w, 1) for w in words][:max_len]
+        return np.array(ids + [0] * (max_len - len(ids)), dtype=np.int64)
+
+
+COLOUR_WORDS = ("black", "white", "gray", "red", "brown", "pink", "orange", "yellow", "green", "blue", "purple")
+VIEW_WORDS = ("wall", "floor", "ceiling", "window", "door", "room", "view", "close", "corner", "small", "clean",
+              "nice", "modern", "cozy", "bright", "two", "three", "four")
+
+
+@lru_cache(maxsize=1)
+def default_bow_vocabulary() -> BowVocabulary:
+    """A fixed vocabulary for W_L: every object and scene name of the reference captions, colour
+    and view words. Fixed (not read from a captioner) so a policy works with any describer;
+    words outside it map to <unk>."""
+    names = [n for forms in COCO_NAMES.values() for n in forms] + list(SCENE_WORDS.values())
+    words = {singularize(w) for n in names for w in bag_of_words(n)} | set(COLOUR_WORDS) | set(VIEW_WORDS)
+    return BowVocabulary(words)
+
+
+@dataclass
+class RoomWorld(ScoreBand):
+    """One room's viewpoints as arrays (V = 8 * reachable positions).
+
+    Attributes:
+        room: the room.
+        rgb: uint8 (V, S, S, 3) renders.
+        class_ids: uint8 (V, S, S) class segmentation.
+        bow: int64 (V, MAX_BOW) bag-of-words ids of each viewpoint's caption.
+        score: float32 (V,) score(I) of each viewpoint.
+        transitions: int64 (V, 72) next viewpoint of each action, -1 where unavailable.
+        scores: the full :class:`RoomScores` (captions, detections, score terms).
+    """
+
+    room: Room
+    rgb: np.ndarray
+    class_ids: np.ndarray
+    bow: np.ndarray
+    score: np.ndarray
+    transitions: np.ndarray
+    scores: RoomScores
+
+    @property
+    def room_id(self) -> str:
+        return self.room.room_id
+
+    @property
+    def num_viewpoints(self) -> int:
+        return len(self.score)
+
+    def viewpoint(self, v) -> np.ndarray:
+        """(x, z, heading) of viewpoint index v (scalar or array)."""
+        return self.room.all_viewpoints()[v]
+
+    def distances_to(self, targets) -> np.ndarray:
+        """(V,) fewest steps from every viewpoint to the nearest of ``targets`` (viewpoint ids)."""
+        graph = nav_graph(self.room)
+        targets = np.asarray(targets)
+        v = np.arange(self.num_viewpoints)
+        d = graph.viewpoint_distance(v[:, None], targets[None, :])
+        return np.asarray(d).min(axis=1)
+
+
+def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detector: DetectorConfig = DetectorConfig(),
+               score: ScoreConfig = ScoreConfig(), vocab: BowVocabulary | None = None, root=None) -> RoomWorld:
+    """Assemble a room's world from the caches under ``root`` (building missing parts).
+
+    The room comes from ``spec.backend`` (procedural by default, or e.g. AI2-THOR); its scores
+    from :func:`esd_lib.scoring.scored_views.load_scores` with ``detector`` and ``score``.
+    """
+    vocab = default_bow_vocabulary() if vocab is None else vocab
+    room = load_spec_room(room_id, spec)
+    views = load_views(room_id, spec, root=root)
+    scores = load_scores(room_id, describer, spec, detector, score, root=root)
+    bow = np.stack([vocab.encode(c) for c in scores.captions])
+    return RoomWorld(room=room, rgb=views.rgb, class_ids=views.class_ids, bow=bow,
+                     score=scores.score.astype(np.float32), transitions=transition_table(room), scores=scores)

@@ -1,0 +1,73 @@
+"""The captioner's data and its shipped weights: renders paired with reference captions.
+
+renders -> reference captions -> (train) the Show-and-Tell captioner U. The references come
+from what each view really shows (``esd_lib.references``), in COCO-style words, several per
+view. The captioner is trained on *train* rooms only; its report measures it on val/test rooms.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from esd_lib.captions.references import references_for_views
+from esd_lib.captions.words import caption_nouns
+from esd_lib.config import RenderSpec
+from esd_lib.renders.views import load_spec_room, load_views
+
+
+@dataclass
+class CaptionCorpus:
+    """Images with their reference captions.
+
+    Attributes:
+        images: uint8 (N, S, S, 3) renders.
+        references: N lists of reference captions.
+        index: N (room_id, viewpoint index) pairs saying where each image comes from.
+    """
+
+    images: np.ndarray
+    references: list[list[str]]
+    index: list[tuple[str, int]]
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def as_dicts(self, candidates: list[str]) -> tuple[dict[str, list[str]], dict[str, str]]:
+        """(references, candidates) keyed by "room_id/v", the input of ``caption_metrics``."""
+        keys = [f"{r}/{v}" for r, v in self.index]
+        return dict(zip(keys, self.references)), dict(zip(keys, candidates))
+
+
+def caption_corpus(room_ids, spec: RenderSpec = RenderSpec(), n_refs: int = 5, stride: int = 1,
+                   seed: int = 0) -> CaptionCorpus:
+    """Every ``stride``-th viewpoint of the rooms with ``n_refs`` references each (deterministic)."""
+    images, refs, index = [], [], []
+    for rid in room_ids:
+        views = load_views(rid, spec)
+        room_refs = references_for_views(views, load_spec_room(rid, spec), n=n_refs, seed=seed)
+        keep = np.arange(0, len(views), stride)
+        images.append(views.rgb[keep])
+        refs.extend(room_refs[v] for v in keep)
+        index.extend((rid, int(v)) for v in keep)
+    return CaptionCorpus(np.concatenate(images), refs, index)
+
+
+def mistakes(corpus: CaptionCorpus, candidates: list[str], limit: int = 8) -> list[dict]:
+    """Typical errors: candidates naming an object noun that none of the references name.
+
+    Returns up to ``limit`` examples of each kind: ``hallucination`` (a noun not in any
+    reference) and ``omission`` (a rich view described without any of its reference nouns).
+    """
+    out = {"hallucination": [], "omission": []}
+    order = np.random.default_rng(0).permutation(len(corpus))  # examples from all rooms, not the first one
+    for i in order:
+        (rid, v), refs, cand = corpus.index[i], corpus.references[i], candidates[i]
+        ref_nouns = {n for r in refs for n in caption_nouns(r)}
+        cand_nouns = set(caption_nouns(cand))
+        extra = sorted(cand_nouns - ref_nouns)
+        if extra and len(out["hallucination"]) < limit:
+            out["hallucination"].append({"view": f"{rid}/{v}", "caption": cand, "reference": refs[0], "wrong": extra})
+        elif ref_nouns - {"wall", "floor"} and not cand_nouns & ref_nouns and len(out["omission"]) < limit:
+            out["omission"].append({"view": f"{rid}/{v}", "caption": cand, "reference": refs[0]})
+    return out["hallucination"] + out["omission"]

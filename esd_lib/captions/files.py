@@ -1,0 +1,54 @@
+"""Captioner files: save and load the Show-and-Tell model of :mod:`esd_lib.captions.model`.
+
+A captioner file is a kit checkpoint (:mod:`esd_lib.core.checkpoints`): the weights (float16 by
+default) under ``"model"`` and JSON metadata (format, version, vocabulary, settings, training
+report). It loads with ``torch.load(weights_only=True)``; :func:`load_captioner` raises
+:class:`CaptionerFileError` for a missing, corrupt or foreign file. The file's SHA-256
+(:func:`esd_lib.core.cache.file_sha256`) keys everything derived from it::
+
+    save_captioner("captioner.pt", model, report={"history": history})
+    model, meta = load_captioner("captioner.pt")
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from esd_lib.captions.model import CaptionerConfig, ShowAndTell, Vocabulary
+from esd_lib.core.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
+from esd_lib.core.runtime import default_device
+
+FILE_FORMAT = "esd-show-and-tell"
+FILE_VERSION = 2  # 2: the kit's checkpoint layout ("model" + "meta")
+
+
+class CaptionerFileError(CheckpointError):
+    """A captioner file is missing, corrupt, or not a captioner file of this kit."""
+
+
+def save_captioner(path, model: ShowAndTell, report: dict | None = None, half: bool = True) -> Path:
+    """Write weights (float16 when ``half``) + vocabulary, settings and ``report`` to ``path`` atomically."""
+    weights = {}
+    for name, t in model.state_dict().items():
+        t = t.detach().cpu()
+        weights[name] = t.half() if half and t.is_floating_point() else t.clone()
+    meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "vocab": model.vocab.to_json(),
+            "config": model.config.to_json(), "report": report or {}}
+    return save_checkpoint(path, {"model": weights}, meta)
+
+
+def load_captioner(path, device=None) -> tuple[ShowAndTell, dict]:
+    """(model in eval mode on ``device``, metadata) of a file written by :func:`save_captioner`."""
+    path = Path(path)
+    try:
+        state, meta = load_checkpoint(path)
+    except CheckpointError as err:
+        raise CaptionerFileError(f"{err}; retrain it with `python tools/train_captioner.py` (data/README.md)") from err
+    if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
+        found = {k: meta.get(k) for k in ("format", "version")}
+        raise CaptionerFileError(f"{path} is not a {FILE_FORMAT} v{FILE_VERSION} file (found {found})")
+    try:
+        model = ShowAndTell(Vocabulary.from_json(meta["vocab"]), CaptionerConfig.from_json(meta["config"]))
+        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()})
+    except Exception as err:
+        raise CaptionerFileError(f"captioner file {path} does not match its metadata: {err}") from err
+    return model.to(default_device(device)).eval(), meta

@@ -1,0 +1,429 @@
+"""The run configuration: every setting of the series in one frozen object.
+
+:class:`RunConfig` nests one settings class per pipeline stage::
+
+    RunConfig
+    ├── render: RenderSpec        how viewpoints are rendered (size, camera, backend)
+    ├── detector: DetectorConfig  the simulated detector O(I): misses, confusions
+    ├── score: ScoreConfig        score(I) = sim + lambda |O| / N
+    ├── demos: DemoConfig         shortest-path demonstrations
+    ├── il: ILConfig              imitation learning
+    └── rl: RLConfig              REINFORCE fine-tuning
+
+Presets are instances (:data:`PRESETS`): ``quick`` (a few rooms, minutes) and ``paper`` (the
+paper's 120 rooms). Change any setting for the whole series with dotted overrides, from the
+command line or a notebook's parameters cell::
+
+    config = load_config("quick", ["score.lam=1", "il.epochs=4"])
+    python -m esd_lib reproduce --preset quick --set score.lam=1 --set il.epochs=4
+
+An unknown key or a bad value raises :class:`ConfigError` naming the key and what it allows.
+Each field has one default, given here; the paper's own numbers come from :mod:`esd_lib.paper`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+
+from esd_lib import paper
+from esd_lib.sim import DEFAULT_BACKEND, Camera, rooms_of
+from esd_lib.sim.classes import CLASS_ID
+
+
+class ConfigError(ValueError):
+    """A setting that does not exist, or a value it does not allow (one line, names the key)."""
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ConfigError(message)
+
+
+def _finite(name: str, value, low=None, high=None, low_open=False) -> None:
+    """ConfigError unless ``value`` is a finite number in [low, high] ((low, high] if low_open)."""
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
+             f"{name} must be a finite number, got {value!r}")
+    if low is not None:
+        _require(value > low if low_open else value >= low, f"{name} must be {'>' if low_open else '>='} {low}, got {value!r}")
+    if high is not None:
+        _require(value <= high, f"{name} must be <= {high}, got {value!r}")
+
+
+def _count(name: str, value, low: int = 1) -> None:
+    _require(isinstance(value, int) and not isinstance(value, bool) and value >= low,
+             f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _choice(name: str, value, allowed) -> None:
+    _require(value in allowed, f"{name} must be one of {list(allowed)}, got {value!r}")
+
+
+# ----------------------------------------------------------------------------- stages
+@dataclass(frozen=True)
+class RenderSpec:
+    """How the viewpoints are rendered."""
+
+    size: int = 64
+    """Side of the square renders in pixels (>= 8)."""
+    camera: Camera = Camera()
+    """Field of view, eye height, pitch and near plane (:class:`esd_lib.sim.Camera`)."""
+    backend: str = DEFAULT_BACKEND
+    """A simulator registered in :data:`esd_lib.sim.BACKENDS` ("procedural" or "ai2thor")."""
+
+    def __post_init__(self):
+        _count("render.size", self.size, 8)
+        _require(isinstance(self.backend, str) and bool(self.backend), "render.backend must be a backend name")
+
+
+#: Similar classes a detector mixes up: class -> the labels it may be given instead.
+DEFAULT_CONFUSIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("Sofa", ("ArmChair",)), ("ArmChair", ("Sofa", "Chair")), ("Chair", ("Stool", "ArmChair")),
+    ("Stool", ("Chair",)), ("SideTable", ("CoffeeTable", "DiningTable")),
+    ("CoffeeTable", ("SideTable", "DiningTable")), ("DiningTable", ("CoffeeTable", "Desk")),
+    ("Desk", ("DiningTable",)), ("Television", ("Laptop",)), ("Laptop", ("Television",)),
+    ("Cabinet", ("Dresser",)), ("Dresser", ("Cabinet",)), ("Sink", ("Bathtub",)), ("Bathtub", ("Sink",)),
+    ("Pillow", ("Towel",)), ("Towel", ("Pillow",)), ("Painting", ("Mirror",)), ("Mirror", ("Painting",)),
+    ("FloorLamp", ("DeskLamp",)), ("DeskLamp", ("FloorLamp",)), ("Microwave", ("Oven",)), ("Oven", ("Microwave",)),
+    ("Shelf", ("TVStand",)), ("TVStand", ("Shelf", "Dresser")), ("Curtains", ("ShowerCurtain",)),
+    ("ShowerCurtain", ("Curtains",)), ("Vase", ("Bowl",)), ("Bowl", ("Vase",)),
+)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """How the simulated detector errs (:mod:`esd_lib.scoring.detector`). Areas are fractions of the image."""
+
+    min_pixels: int = 10
+    """An object with fewer visible pixels is never detected (>= 1)."""
+    area_half: float = 0.004
+    """Visible area at which an untruncated, solid object is found half of the time (0 < area_half < area_for_sure)."""
+    area_for_sure: float = 0.04
+    """Visible area at which an untruncated, solid object is found with ``sure_prob`` (<= 1)."""
+    sure_prob: float = 0.98
+    """Detection probability at ``area_for_sure``, in (0.5, 1); fixes the logistic's slope."""
+    truncation_weight: float = 1.0
+    """Logit penalty for a box cut by the image border on all four sides (>= 0, linear in sides)."""
+    occlusion_weight: float = 1.5
+    """Logit penalty times (1 - fill), fill = visible pixels / box area (>= 0)."""
+    confusion_prob: float = 0.08
+    """Chance in [0, 1] that a detected object of a class in ``confusions`` gets a similar label."""
+    confusions: tuple[tuple[str, tuple[str, ...]], ...] = DEFAULT_CONFUSIONS
+    """(class, labels it may be confused with) pairs of class names."""
+    confusion_confidence: float = 0.75
+    """Factor in [0, 1] on the confidence of a confused detection."""
+    confidence_jitter: float = 0.1
+    """Confidence = p_detect * uniform(1 - jitter, 1), jitter in [0, 1]."""
+    noise: bool = True
+    """False: every non-structural object with >= min_pixels is detected with its true label."""
+    seed: int = 0
+    """Mixed with the viewpoint key into the per-view random stream."""
+
+    def __post_init__(self):
+        _count("detector.min_pixels", self.min_pixels)
+        _finite("detector.area_half", self.area_half, 0, low_open=True)
+        _finite("detector.area_for_sure", self.area_for_sure, self.area_half, 1, low_open=True)
+        _finite("detector.sure_prob", self.sure_prob, 0.5, low_open=True)
+        _require(self.sure_prob < 1, f"detector.sure_prob must be < 1, got {self.sure_prob!r}")
+        for name in ("truncation_weight", "occlusion_weight"):
+            _finite(f"detector.{name}", getattr(self, name), 0)
+        for name in ("confusion_prob", "confusion_confidence", "confidence_jitter"):
+            _finite(f"detector.{name}", getattr(self, name), 0, 1)
+        for name, alternatives in self.confusions:
+            for n in (name, *alternatives):
+                _require(n in CLASS_ID, f"detector.confusions: unknown class {n!r}")
+
+    @property
+    def slope(self) -> float:
+        """Logit gained per unit of log(area): p(area_half) = 0.5, p(area_for_sure) = sure_prob."""
+        return math.log(self.sure_prob / (1 - self.sure_prob)) / math.log(self.area_for_sure / self.area_half)
+
+
+NORMALISATIONS = ("max", "min", "mean")
+
+
+@dataclass(frozen=True)
+class ScoreConfig:
+    """The viewpoint score (:mod:`esd_lib.scoring.matching`); notebook 02 shows what each setting does."""
+
+    lam: float = 5.0
+    """lambda >= 0, weight of the richness term lam * |O| / N (the paper gives no value)."""
+    normalise: str = "max"
+    """How the matched total becomes sim in [0, 1]: divided by "max", "min" or "mean" of (n, m)."""
+    clip_negative: bool = True
+    """Clip negative cosines to 0 before matching (a negative cosine is no evidence)."""
+    num_words: int | None = None
+    """N of the paper (>= 1); None: the number of object words the detector can report."""
+
+    def __post_init__(self):
+        _finite("score.lam", self.lam, 0)
+        _choice("score.normalise", self.normalise, NORMALISATIONS)
+        if self.num_words is not None:
+            _count("score.num_words", self.num_words)
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """How demonstrations are drawn (:mod:`esd_lib.agent.demonstrations`)."""
+
+    per_room: int = 100
+    """Demonstrations per training room (>= 1)."""
+    gamma: float = paper.GAMMA
+    """Targets are the viewpoints scoring in [gamma * s_max, s_max], gamma in (0, 1]."""
+    seed: int = 0
+    """Seed of the per-room generators (combined with each room id)."""
+    max_len: int = paper.T
+    """Longest demonstration in steps, STOP included (>= 1); farther starts are redrawn."""
+
+    def __post_init__(self):
+        _count("demos.per_room", self.per_room)
+        _finite("demos.gamma", self.gamma, 0, 1, low_open=True)
+        _count("demos.max_len", self.max_len)
+
+
+VARIANTS = ("rgb", "segm", "rgb+segm")
+
+
+def _check_training(prefix: str, cfg) -> None:
+    """Checks shared by ILConfig and RLConfig."""
+    _choice(f"{prefix}.variant", cfg.variant, VARIANTS)
+    _count(f"{prefix}.image_size", cfg.image_size, 8)
+    _finite(f"{prefix}.lr", cfg.lr, 0, low_open=True)
+    _finite(f"{prefix}.grad_clip", cfg.grad_clip, 0)
+    if cfg.threads is not None:
+        _count(f"{prefix}.threads", cfg.threads)
+
+
+@dataclass(frozen=True)
+class ILConfig:
+    """Imitation learning (:func:`esd_lib.train.il.train_il`)."""
+
+    variant: str = "rgb+segm"
+    """Policy input: "rgb", "segm" or "rgb+segm" (the paper's three IL rows)."""
+    image_size: int = 32
+    """Side of the images the CNN sees, >= 8 (renders are area-resized to it)."""
+    hidden: int = 256
+    """LSTM hidden size (>= 1)."""
+    epochs: int = 10
+    """Passes over the training demonstrations (>= 1); raise it later to continue a finished run."""
+    batch_trajectories: int = 100
+    """Demonstration trajectories per optimiser step (K in the paper's loss; >= 1)."""
+    lr: float = 1e-3
+    """Adam learning rate (> 0)."""
+    weight_decay: float = 0.0
+    """Adam weight decay (>= 0)."""
+    grad_clip: float = 5.0
+    """Clip the gradient norm to this (0 = no clipping)."""
+    val_fraction: float = 0.05
+    """Fraction in [0, 1) of the demonstrations held out for the validation loss."""
+    val_every: int = 1
+    """Validate (held-out loss and greedy SoL from the validation starts) every n epochs (>= 1)."""
+    seed: int = 0
+    """Seeds the initial weights, the held-out split and each epoch's shuffle."""
+    device: str | None = None
+    """Torch device; None = CUDA when available, else CPU."""
+    progress: bool = True
+    """Show a progress bar."""
+    threads: int | None = 1
+    """torch CPU threads during the run (None = torch's default, one per core)."""
+
+    def __post_init__(self):
+        _check_training("il", self)
+        for name in ("hidden", "epochs", "batch_trajectories", "val_every"):
+            _count(f"il.{name}", getattr(self, name))
+        _finite("il.weight_decay", self.weight_decay, 0)
+        _finite("il.val_fraction", self.val_fraction, 0)
+        _require(self.val_fraction < 1, f"il.val_fraction must be < 1, got {self.val_fraction!r}")
+
+    def run_key(self) -> dict:
+        """What must match to resume a run: everything but epochs, device, progress and threads."""
+        d = dataclasses.asdict(self)
+        for k in ("epochs", "device", "progress", "threads"):
+            d.pop(k)
+        return d
+
+
+@dataclass(frozen=True)
+class RLConfig:
+    """REINFORCE fine-tuning (:func:`esd_lib.train.rl.train_rl`); the defaults are the paper's recipe."""
+
+    variant: str = "rgb+segm"
+    """Policy input when starting from scratch; ignored with an initial checkpoint."""
+    image_size: int = 32
+    """CNN input side when starting from scratch (>= 8)."""
+    updates: int = 60
+    """Policy-gradient steps (>= 1)."""
+    episodes_per_update: int = 64
+    """Episodes sampled (batched) per step from random train starts (>= 1)."""
+    lr: float = paper.RL_LR
+    """Learning rate (> 0)."""
+    optimizer: str = "sgd"
+    """"sgd" (the paper) or "adam"."""
+    rho: float = paper.RHO
+    """Time penalty of the progress p_t = score - rho * t (finite)."""
+    beta: float = paper.BETA
+    """Discount of the returns, in [0, 1]."""
+    baseline_decay: float = 0.9
+    """Moving-average baseline per time step: b_t <- decay * b_t + (1 - decay) * mean G_t; in [0, 1)."""
+    entropy_coef: float = 0.0
+    """Weight of an entropy bonus (>= 0; 0 in the paper's recipe)."""
+    grad_clip: float = 5.0
+    """Clip the gradient norm (0 = off)."""
+    val_every: int = 10
+    """Greedy validation SoL (and a checkpoint) every n updates (>= 1)."""
+    seed: int = 0
+    """Seeds a from-scratch policy's weights and every update's starts and action samples."""
+    device: str | None = None
+    """Torch device; None = CUDA when available."""
+    threads: int | None = 1
+    """torch CPU threads during the run (None = torch's default)."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def __post_init__(self):
+        _check_training("rl", self)
+        for name in ("updates", "episodes_per_update", "val_every"):
+            _count(f"rl.{name}", getattr(self, name))
+        _choice("rl.optimizer", self.optimizer, ("sgd", "adam"))
+        _finite("rl.rho", self.rho)
+        _finite("rl.beta", self.beta, 0, 1)
+        _finite("rl.baseline_decay", self.baseline_decay, 0)
+        _require(self.baseline_decay < 1, f"rl.baseline_decay must be < 1, got {self.baseline_decay!r}")
+        _finite("rl.entropy_coef", self.entropy_coef, 0)
+
+    def run_key(self) -> dict:
+        """What must match to resume a run: everything but updates, device, threads and progress."""
+        d = dataclasses.asdict(self)
+        for k in ("updates", "device", "threads", "progress"):
+            d.pop(k)
+        return d
+
+
+# ----------------------------------------------------------------------------- the run
+DESCRIBERS = ("captioner",)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run of the series: which rooms, which describer, every stage's settings, the seeds."""
+
+    name: str = "paper"
+    """Preset this configuration started from (names the default run folder runs/<name>)."""
+    train_per_category: int | None = None
+    """Train rooms per category, 1..25 (None: all 25, the paper's split)."""
+    valtest_per_category: int | None = None
+    """Val/test rooms per category, 1..5 (None: all 5)."""
+    describer: str = "captioner"
+    """U(I): "captioner" (the kit's Show-and-Tell model, data/captioner/)."""
+    seeds: tuple[int, ...] = (0, 1, 2)
+    """Training seeds of the learned rows (distinct, >= 0); tables report mean and std over them."""
+    render: RenderSpec = field(default_factory=RenderSpec)
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    score: ScoreConfig = field(default_factory=ScoreConfig)
+    demos: DemoConfig = field(default_factory=DemoConfig)
+    il: ILConfig = field(default_factory=ILConfig)
+    rl: RLConfig = field(default_factory=RLConfig)
+
+    def __post_init__(self):
+        for name, most in (("train_per_category", paper.NUM_TRAIN_PER_CATEGORY), ("valtest_per_category", 5)):
+            value = getattr(self, name)
+            if value is not None:
+                _require(isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= most,
+                         f"{name} must be an integer in 1..{most} or None, got {value!r}")
+        _choice("describer", self.describer, DESCRIBERS)
+        seeds = tuple(self.seeds)
+        _require(len(seeds) > 0 and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds),
+                 f"seeds must be non-negative integers, got {self.seeds!r}")
+        _require(len(set(seeds)) == len(seeds), f"seeds must be distinct, got {self.seeds!r}")
+        object.__setattr__(self, "seeds", seeds)
+
+    def rooms(self, split: str) -> tuple[str, ...]:
+        """Room ids of ``split`` ("train" or "valtest"), category by category."""
+        per = self.train_per_category if split == "train" else self.valtest_per_category
+        return rooms_of(split, per_category=per)
+
+    def all_rooms(self) -> tuple[str, ...]:
+        return self.rooms("train") + self.rooms("valtest")
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able dict (tuples become lists)."""
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> RunConfig:
+        return dataclasses.replace(self, **changes)
+
+
+PRESETS: dict[str, RunConfig] = {
+    "quick": RunConfig(name="quick", train_per_category=2, valtest_per_category=1, seeds=(0,),
+                       demos=DemoConfig(per_room=60), il=ILConfig(epochs=8),
+                       rl=RLConfig(updates=12, episodes_per_update=32)),
+    "paper": RunConfig(name="paper"),
+}
+
+
+def get_preset(name: str | RunConfig) -> RunConfig:
+    """The preset called ``name`` (a RunConfig passes through); ConfigError listing the known ones."""
+    if isinstance(name, RunConfig):
+        return name
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; expected one of {sorted(PRESETS)}")
+    return PRESETS[name]
+
+
+def load_config(preset: str | RunConfig = "quick", overrides=()) -> RunConfig:
+    """The preset with dotted ``overrides`` applied ("score.lam=1", "seeds=0,1"); ConfigError on a bad one."""
+    config = get_preset(preset)
+    for item in ([overrides] if isinstance(overrides, str) else list(overrides or ())):
+        key, sep, value = str(item).partition("=")
+        _require(bool(sep) and bool(key.strip()), f"override {item!r} must look like key=value, e.g. score.lam=1")
+        config = set_value(config, key.strip(), value.strip())
+    return config
+
+
+def set_value(obj, key: str, text: str):
+    """A copy of the (nested) dataclass ``obj`` with the dotted ``key`` set from the string ``text``."""
+    head, _, rest = key.partition(".")
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    owner = type(obj).__name__
+    _require(head in fields, f"unknown setting {key!r}: {owner} has {', '.join(fields)}")
+    current = getattr(obj, head)
+    if rest:
+        _require(dataclasses.is_dataclass(current), f"{head} is not a group of settings; cannot set {key!r}")
+        new = set_value(current, rest, text)
+    else:
+        _require(not dataclasses.is_dataclass(current),
+                 f"{head} is a group of settings: set one of its fields, e.g. {head}.{dataclasses.fields(current)[0].name}=...")
+        new = parse_value(typing.get_type_hints(type(obj))[head], text, head)
+    try:
+        return dataclasses.replace(obj, **{head: new})
+    except ConfigError as err:
+        raise ConfigError(f"bad value for {key}={text!r}: {err}") from None
+
+
+_TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+
+
+def parse_value(hint, text: str, name: str):
+    """``text`` converted to the type ``hint`` (int, float, bool, str, X | None, tuple[int, ...])."""
+    args = typing.get_args(hint)
+    if type(None) in args:
+        if text.lower() in ("none", "null", ""):
+            return None
+        hint = next(a for a in args if a is not type(None))
+    origin = typing.get_origin(hint)
+    try:
+        if hint is bool:
+            _require(text.lower() in _TRUE + _FALSE, f"{name} must be true or false, got {text!r}")
+            return text.lower() in _TRUE
+        if hint is int:
+            return int(text)
+        if hint is float:
+            return float(text)
+        if hint is str:
+            return text
+        if origin is tuple and typing.get_args(hint)[:1] == (int,):
+            return tuple(int(t) for t in text.replace(" ", "").split(",") if t)
+    except ValueError:
+        raise ConfigError(f"{name} must be {getattr(hint, '__name__', hint)}, got {text!r}") from None
+    raise ConfigError(f"{name} cannot be set from the command line (type {hint})")

@@ -1,0 +1,92 @@
+"""Model files: atomic saves, safe loads, plain-dict metadata, resumable runs.
+
+A checkpoint is a ``torch.save`` of a dict of state dicts (``"model"``, ``"optimizer"``, ...)
+plus ``"meta"``: a JSON document stored as a uint8 tensor. So every file loads with
+``torch.load(weights_only=True)`` (no pickle of arbitrary objects) and its metadata is a plain
+dict. The captioner's files, IL and RL checkpoints all use this format.
+
+Resumable runs (IL, RL) keep ``run_dir/last.pt`` and compare its ``meta["run_key"]`` with the
+run's: a checkpoint of another run (other settings or inputs) is stale and is removed with a
+warning, so a run never silently continues on different data.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings
+from pathlib import Path
+
+import torch
+
+from esd_lib.core.cache import atomic_write
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, unreadable, or not the kind of file asked for."""
+
+
+def save_checkpoint(path: Path | str, state: dict, meta: dict) -> Path:
+    """Write ``state`` (name -> state dict or tensor) and JSON ``meta`` to ``path`` atomically."""
+    blob = json.dumps(meta, sort_keys=True, default=_json_default).encode()
+    obj = {**state, "meta": torch.frombuffer(bytearray(blob), dtype=torch.uint8)}
+    return atomic_write(Path(path), lambda f: torch.save(obj, f))
+
+
+def _json_default(obj):
+    """JSON for metadata values json cannot write: numpy scalars/arrays, tensors, paths."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"metadata value of type {type(obj).__name__} is not JSON-serialisable")
+
+
+def load_checkpoint(path: Path | str, device=None) -> tuple[dict, dict]:
+    """(state, meta) of a file written by :func:`save_checkpoint`, read with ``weights_only=True``.
+
+    CheckpointError names the file when it is missing, truncated or foreign.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} not found")
+    try:
+        obj = torch.load(path, map_location=device or "cpu", weights_only=True)
+        meta = json.loads(bytes(obj.pop("meta").tolist()).decode())
+    except Exception as err:  # truncated zip, foreign pickle, missing metadata, bad JSON
+        raise CheckpointError(f"checkpoint {path} cannot be read ({type(err).__name__}: {err})") from err
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"checkpoint {path} has no metadata dict")
+    return obj, meta
+
+
+def resume(run_dir: Path | str, run_key: dict, device=None, files=("last.pt", "best.pt", "history.json")):
+    """(state, meta) of ``run_dir/last.pt`` when it belongs to the run ``run_key``, else None.
+
+    A checkpoint that cannot be read, or that was made by another run, is reported with a
+    warning and removed together with the run's other ``files``; the run then starts over.
+    """
+    run_dir = Path(run_dir)
+    last = run_dir / "last.pt"
+    if not last.exists():
+        return None
+    try:
+        state, meta = load_checkpoint(last, device)
+        if meta.get("run_key") == json.loads(json.dumps(run_key)):
+            return state, meta
+        reason = "it was made by another run (settings or inputs differ)"
+    except CheckpointError as err:
+        reason = str(err)
+    warnings.warn(f"starting {run_dir} over: its checkpoint is stale, {reason}", stacklevel=3)
+    for name in files:
+        (run_dir / name).unlink(missing_ok=True)
+    return None
+
+
+def state_dict_sha256(model: torch.nn.Module) -> str:
+    """SHA-256 over a model's state dict (names, dtypes, shapes, bytes): a key for in-memory models."""
+    h = hashlib.sha256()
+    for name, t in model.state_dict().items():
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        flat = t.detach().cpu().contiguous().reshape(-1)  # 0-d tensors cannot be viewed as bytes
+        h.update(flat.view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()

@@ -1,0 +1,151 @@
+"""Word vectors that bridge the detector's labels and the description's nouns.
+
+The paper uses word2vec (GoogleNews, 3M x 300). The kit ships a subset of the real GloVe 6B
+50-d vectors (Pennington, Socher and Manning, Stanford NLP; PDDL licence) in
+``data/vectors/`` so nothing is downloaded at run time: the most frequent words plus every
+word of the kit's vocabularies (see ``tools/make_vectors.py`` and ``data/README.md``).
+:func:`load` reads a user's own word2vec binary or GloVe/word2vec text file instead.
+
+Out-of-vocabulary (OOV) words are handled explicitly and never raise ``KeyError``:
+:func:`word_vector` returns ``None`` and :func:`cosine` returns 0.0 ("no evidence"), except
+that two identical strings have cosine 1.0 whether or not they are in the vocabulary.
+"""
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+from gensim.models import KeyedVectors
+
+from esd_lib.core.cache import REPO, file_sha256
+
+#: Folder of the shipped subset (repository root / data / vectors).
+DEFAULT_DIR = REPO / "data" / "vectors"
+#: Stem of the shipped files: ``<stem>.npy`` (float16 matrix, (V, 50)) and ``<stem>.words.txt``.
+DEFAULT_STEM = "glove6b50d_subset"
+
+_BINARY_EXT = (".bin", ".bin.gz")
+_TEXT_EXT = (".txt", ".txt.gz", ".vec", ".vec.gz", ".w2v", ".w2v.gz")
+
+
+def default_paths(directory: Path | str = DEFAULT_DIR) -> tuple[Path, Path]:
+    """(matrix .npy path, words .txt path) of the shipped subset."""
+    d = Path(directory)
+    return d / f"{DEFAULT_STEM}.npy", d / f"{DEFAULT_STEM}.words.txt"
+
+
+def from_arrays(words: list[str], matrix: np.ndarray) -> KeyedVectors:
+    """KeyedVectors from V ``words`` and a (V, d) matrix (stored as float32)."""
+    matrix = np.asarray(matrix, dtype=np.float32)
+    if matrix.ndim != 2 or matrix.shape[0] != len(words):
+        raise ValueError(f"matrix shape {matrix.shape} does not fit {len(words)} words")
+    kv = KeyedVectors(vector_size=matrix.shape[1])
+    kv.add_vectors(list(words), matrix)
+    return kv
+
+
+@functools.lru_cache(maxsize=None)
+def load_default() -> KeyedVectors:
+    """The shipped GloVe 6B 50-d subset as KeyedVectors (cached: loaded once per process).
+
+    Callers share the returned object; do not modify it.
+    """
+    npy, txt = default_paths()
+    for p in (npy, txt):
+        if not p.is_file():
+            raise FileNotFoundError(f"shipped word vectors missing: {p}; regenerate them with "
+                                    "`python tools/make_vectors.py` (see data/README.md)")
+    matrix = np.load(npy, allow_pickle=False)  # no pickle: the file is plain data
+    words = txt.read_text(encoding="utf-8").split("\n")
+    if words and words[-1] == "":
+        words.pop()
+    return from_arrays(words, matrix)
+
+
+@functools.lru_cache(maxsize=None)
+def default_fingerprint() -> str:
+    """``"glove6b50d_subset:<first 12 hex of sha256>"`` of the shipped files, for cache keys."""
+    digest = file_sha256(default_paths()[0]) + file_sha256(default_paths()[1])
+    return f"{DEFAULT_STEM}:{digest[:12]}"
+
+
+def load(path: str | Path, binary: bool | None = None) -> KeyedVectors:
+    """Load the user's own vectors with gensim: word2vec binary or a text file.
+
+    ``binary=None`` guesses from the extension: ``.bin``/``.bin.gz`` -> word2vec binary
+    (e.g. GoogleNews-vectors-negative300.bin.gz, as the paper used); ``.txt``/``.vec``
+    (optionally ``.gz``) -> text. A text file whose first line is not the word2vec header
+    "<count> <dim>" is read as GloVe text (``no_header=True``).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"word-vector file not found: {p}")
+    name = p.name.lower()
+    if binary is None:
+        if name.endswith(_BINARY_EXT):
+            binary = True
+        elif name.endswith(_TEXT_EXT):
+            binary = False
+        else:
+            raise ValueError(f"cannot guess the format of {p.name}: use .bin/.bin.gz for a "
+                             "word2vec binary, .txt/.vec for text, or pass binary=True/False")
+    try:
+        if binary:
+            return KeyedVectors.load_word2vec_format(str(p), binary=True)
+        return KeyedVectors.load_word2vec_format(str(p), binary=False,
+                                                 no_header=not _has_w2v_header(p))
+    except (ValueError, TypeError, IndexError, KeyError, EOFError, OSError) as err:
+        kind = "word2vec binary" if binary else "word2vec/GloVe text"
+        raise ValueError(f"could not read {p} as {kind}: {err}") from err
+
+
+def _has_w2v_header(path: Path) -> bool:
+    """Whether a text vector file starts with word2vec's "<count> <dim>" header line."""
+    import gzip
+
+    opener = gzip.open if path.name.lower().endswith(".gz") else open
+    with opener(path, "rt", encoding="utf-8", errors="replace") as f:
+        first = f.readline().split()
+    return len(first) == 2 and all(t.isdigit() for t in first)
+
+
+# ----------------------------------------------------------------------------- lookups
+def word_vector(vectors: KeyedVectors, word: str) -> np.ndarray | None:
+    """Unit-length vector of ``word`` (shape (d,), float32), or ``None`` if OOV.
+
+    Tries the word as given, then lower-cased (GloVe is lower-cased; GoogleNews is not).
+    """
+    for w in (word, word.lower()):
+        if w in vectors.key_to_index:
+            return vectors.get_vector(w, norm=True)
+    return None
+
+
+def cosine(vectors: KeyedVectors, a: str, b: str) -> float:
+    """Cosine similarity of words ``a`` and ``b`` in [-1, 1].
+
+    Identical strings give 1.0 (even when OOV); otherwise an OOV word gives 0.0: no evidence
+    either way, which keeps the score defined for any label or noun.
+    """
+    if a == b:
+        return 1.0
+    va, vb = word_vector(vectors, a), word_vector(vectors, b)
+    if va is None or vb is None:
+        return 0.0
+    return float(np.clip(np.dot(va, vb), -1.0, 1.0))
+
+
+def cosine_matrix(vectors: KeyedVectors, rows: list[str], cols: list[str]) -> np.ndarray:
+    """(n, m) float64 matrix of :func:`cosine` between ``rows`` and ``cols`` (same OOV rules)."""
+    out = np.zeros((len(rows), len(cols)), dtype=np.float64)
+    if not rows or not cols:
+        return out
+    dim = vectors.vector_size
+    zero = np.zeros(dim, dtype=np.float32)  # an OOV word's row: cosine 0 with everything
+    a = np.stack([v if (v := word_vector(vectors, w)) is not None else zero for w in rows])
+    b = np.stack([v if (v := word_vector(vectors, w)) is not None else zero for w in cols])
+    out[:] = np.clip(a.astype(np.float64) @ b.astype(np.float64).T, -1.0, 1.0)
+    same = np.array(rows, dtype=object)[:, None] == np.array(cols, dtype=object)[None, :]
+    out[same] = 1.0  # string identity: exactly 1, in or out of the vocabulary
+    return out

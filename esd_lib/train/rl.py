@@ -1,0 +1,157 @@
+"""REINFORCE fine-tuning: the paper's policy gradient on the score the agent ends at.
+
+policy (from IL, or from scratch) -> **RL** -> a fine-tuned policy. The paper's progress and reward:
+
+    p_t = score(I_t) - rho * t,     r_t = p_t - p_{t-1},     rho = 0.01
+
+and REINFORCE with discounted returns G_t = sum_k beta^(k-t) r_k (beta = 0.99, T = 40) minus a
+moving-average baseline b_t:
+
+    loss = - 1/N sum_episodes sum_t (G_t - b_t) log pi(a_t | history)      (SGD, lr 1e-3)
+
+The STOP step leaves the agent where it is, so its reward is -rho. ``RLConfig()`` is the paper's
+recipe; ``entropy_coef``, ``optimizer`` and ``episodes_per_update`` are the options the literature
+suggests when that recipe barely moves a policy (an entropy bonus, Adam, more episodes).
+
+Runs are resumable like IL runs (a stale checkpoint is replaced): ``run_dir/last.pt`` after every validation, ``run_dir/best.pt``
+with the best validation SoL; update u samples its episodes with seed (seed, u), so a resumed run
+draws exactly what an uninterrupted one would.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from esd_lib.agent.episodes import Episodes, run_episodes
+from esd_lib.agent.policy import NavPolicy, ObservationBank, PolicyConfig
+from esd_lib.config import RLConfig
+from esd_lib.core.cache import file_sha256
+from esd_lib.core.checkpoints import load_checkpoint, resume, save_checkpoint
+from esd_lib.core.runtime import default_device, seed_everything, torch_threads
+from esd_lib.paper import T as HORIZON
+
+RL_FORMAT = 1
+
+
+def episode_returns(ep: Episodes, rho: float, beta: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Rewards r_t and discounted returns G_t of a batch of episodes, both float32 (N, T).
+
+    r_t = (score after step t - rho (t + 1)) - (score before - rho t); the STOP step stays put,
+    so its reward is -rho. Steps after the end are 0.
+    """
+    s = ep.scores.astype(np.float64)  # nan after an episode's last viewpoint
+    before = s[:, :-1]
+    after = np.where(np.isnan(s[:, 1:]), before, s[:, 1:])  # STOP: same viewpoint
+    r = np.where(ep.step_mask, after - before - rho, 0.0)
+    g = np.zeros_like(r)
+    running = np.zeros(len(r))
+    for t in range(r.shape[1] - 1, -1, -1):
+        running = r[:, t] + beta * running * ep.step_mask[:, t]
+        g[:, t] = running
+    return torch.as_tensor(r, dtype=torch.float32), torch.as_tensor(g * ep.step_mask, dtype=torch.float32)
+
+
+def reinforce_loss(ep: Episodes, returns: torch.Tensor, baseline: torch.Tensor, entropy_coef: float) -> torch.Tensor:
+    """-(1/N) sum (G_t - b_t) log pi(a_t) - entropy_coef (1/N) sum H_t over the steps taken."""
+    mask = torch.as_tensor(ep.step_mask, dtype=torch.float32, device=ep.log_probs.device)
+    adv = (returns.to(mask.device) - baseline.to(mask.device)[None, :]) * mask
+    n = len(ep)
+    loss = -(adv.detach() * ep.log_probs * mask).sum() / n
+    if entropy_coef:
+        loss = loss - entropy_coef * (ep.entropies * mask).sum() / n
+    return loss
+
+
+def train_rl(train_worlds, train_starts, val_worlds, val_starts, config: RLConfig = RLConfig(),
+             run_dir: Path | str = "runs/rl", init: Path | str | None = None) -> tuple[NavPolicy, dict]:
+    """Fine-tune ``init`` (an IL checkpoint; None = from scratch) with REINFORCE.
+
+    ``train_starts`` / ``val_starts`` are (N, 2) (world index, viewpoint). Returns the last policy
+    and the history: per update ``mean_return``, ``mean_SoL``, ``mean_NoS``, ``baseline`` (mean b_t)
+    and, every ``val_every`` updates, ``val_SoL`` / ``val_NoS``.
+    """
+    with torch_threads(config.threads):
+        return _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, Path(run_dir), init)
+
+
+def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_dir, init):
+    device = default_device(config.device)
+    seed_everything(config.seed)
+    if init is not None:
+        state, meta = load_checkpoint(init)
+        net = NavPolicy(PolicyConfig.from_dict(meta["policy_config"]))
+        net.load_state_dict(state["model"])
+    else:
+        net = NavPolicy(PolicyConfig(variant=config.variant, image_size=config.image_size))
+    net.to(device)
+    opt = (torch.optim.SGD(net.parameters(), lr=config.lr) if config.optimizer == "sgd"
+           else torch.optim.Adam(net.parameters(), lr=config.lr))
+    run_key = {"config": config.run_key(), "init": file_sha256(init)[:16] if init else None,
+               "rooms": [w.room_id for w in train_worlds]}
+    history = {k: [] for k in ("update", "mean_return", "mean_SoL", "mean_NoS", "baseline", "val_update",
+                               "val_SoL", "val_NoS", "seconds")}
+    baseline, start, best = torch.zeros(HORIZON), 0, -float("inf")
+    last = run_dir / "last.pt"
+    resumed = resume(run_dir, run_key, device)
+    if resumed is not None:
+        state, meta = resumed
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        history, start, best = meta["history"], meta["update"], meta["best"]
+        baseline = torch.tensor(meta["baseline"], dtype=torch.float32)
+    if start >= config.updates:
+        return net.eval(), history
+
+    train_starts = np.asarray(train_starts, dtype=np.int64).reshape(-1, 2)
+    val_starts = np.asarray(val_starts, dtype=np.int64).reshape(-1, 2)
+    bank = ObservationBank(train_worlds, net.config.variant, net.config.image_size, device)
+    val_bank = ObservationBank(val_worlds, net.config.variant, net.config.image_size, device) if val_worlds else None
+    meta_base = {"format": RL_FORMAT, "run_key": run_key, "rl_config": dataclasses.asdict(config),
+                 "policy_config": net.config.to_dict()}
+    bar = tqdm(range(start, config.updates), desc="REINFORCE", disable=not config.progress)
+    for u in bar:
+        t0 = time.perf_counter()
+        rng = np.random.default_rng([config.seed, u])
+        starts = train_starts[rng.integers(len(train_starts), size=config.episodes_per_update)]
+        ep = run_episodes(net, train_worlds, starts, greedy=False, seed=int(rng.integers(2**31)),
+                          device=device, batch=len(starts), train=True, observations=bank)
+        _, returns = episode_returns(ep, config.rho, config.beta)
+        loss = reinforce_loss(ep, returns, baseline, config.entropy_coef)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if config.grad_clip:
+            torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
+        opt.step()
+        # moving-average baseline per time step, over the episodes still running at t
+        mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
+        alive = mask.sum(0)
+        mean_g = torch.where(alive > 0, (returns * mask).sum(0) / alive.clamp(min=1), baseline)
+        baseline = config.baseline_decay * baseline + (1 - config.baseline_decay) * mean_g
+        history["update"].append(u + 1)
+        history["mean_return"].append(float(returns[:, 0].mean()))
+        history["mean_SoL"].append(float(ep.sol.mean()))
+        history["mean_NoS"].append(float(ep.nos.mean()))
+        history["baseline"].append(float(baseline[0]))
+        history["seconds"].append(time.perf_counter() - t0)
+        bar.set_postfix(ret=f"{history['mean_return'][-1]:.3f}", SoL=f"{history['mean_SoL'][-1]:.3f}")
+        if (u + 1) % config.val_every == 0 or u + 1 == config.updates:
+            if val_worlds and len(val_starts):
+                s = run_episodes(net, val_worlds, val_starts, greedy=True, observations=val_bank).summary()
+                history["val_update"].append(u + 1)
+                history["val_SoL"].append(s["SoL"])
+                history["val_NoS"].append(s["NoS"])
+                if s["SoL"] > best:
+                    best = s["SoL"]
+                    save_checkpoint(run_dir / "best.pt", {"model": net.state_dict()},
+                                    {**meta_base, "update": u + 1, "history": history, "best": best,
+                                     "baseline": baseline.tolist()})
+            meta = {**meta_base, "update": u + 1, "history": history, "best": best, "baseline": baseline.tolist()}
+            save_checkpoint(last, {"model": net.state_dict(), "optimizer": opt.state_dict()}, meta)
+            (run_dir / "history.json").write_text(json.dumps(history, indent=1))
+    return net.eval(), history
