@@ -2,17 +2,18 @@
 
     .venv/bin/python benchmarks/bench_il.py [--sizes 32] [--steps 8] [--threads N]
 
-What is measured: full imitation-learning optimiser steps exactly as ``esd_lib.il.train_il``
+What is measured: full imitation-learning optimiser steps exactly as ``esd_lib.train.il.train_il``
 runs them (make_batch, the CNN once per distinct viewpoint, LSTM, masked cross-entropy,
 backward, gradient clipping, Adam) on batches of ``batch_trajectories`` = 100 demonstration
-trajectories (DemoConfig defaults) from two mid-sized rooms rendered at 64 px (stand-in scores:
+trajectories (the paper preset's demonstration settings) from two mid-sized rooms rendered at 64 px (their real scores:
 the throughput does not depend on the captioner). ``images_per_s`` counts trajectory steps
 (each is one image of the loss); ``unique_images_per_s`` counts the CNN's actual inputs. Also
 measured: greedy rollout steps per second (validation, batch 256).
 
 The estimate for the paper preset: one epoch = 100 train rooms x ``per_room`` x the mean
 demonstration length, taken from the rooms' Floyd-Warshall tables with start and target uniform
-over viewpoints, + 1 for STOP (real targets are the top-score band, so this is approximate); validation = the 20 val rooms'
+over viewpoints, + 1 for STOP (real targets are the top-score band, so this is approximate);
+validation = the 20 val rooms'
 validation starts x an assumed mean of ``--val-nos`` steps. ``il_minutes`` = ILConfig.epochs x
 (epoch + validation).
 
@@ -38,14 +39,17 @@ import time
 import numpy as np
 import torch
 
-from esd_lib.agent.demonstrations import DemoConfig, make_demonstrations
-from esd_lib.agent.episodes import all_starts, run_episodes, stand_in_world
-from esd_lib.train.il import ILConfig, batch_loss, make_batch, seed_everything
+from esd_lib.agent.demonstrations import make_demonstrations
+from esd_lib.agent.episodes import all_starts, run_episodes
 from esd_lib.agent.navigation import nav_graph
 from esd_lib.agent.policy import VARIANT_CHANNELS, NavPolicy, ObservationBank, PolicyConfig
-from esd_lib.config import get_preset
-from esd_lib.sim import load_room
 from esd_lib.agent.splits import start_split
+from esd_lib.agent.world import load_world
+from esd_lib.captions.describers import default_describer
+from esd_lib.config import ILConfig, load_config
+from esd_lib.core.runtime import seed_everything
+from esd_lib.sim import load_room
+from esd_lib.train.il import batch_loss, make_batch
 
 ROOMS = ("FloorPlan305", "FloorPlan2")  # a bedroom and a kitchen of about the mean size (168 positions)
 
@@ -104,9 +108,9 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
 
-    worlds = [stand_in_world(r, size=get_preset("paper").render_size) for r in ROOMS]
-    paper = get_preset("paper")
-    demo_cfg, il_cfg = DemoConfig(per_room=paper.demos_per_room), ILConfig(epochs=paper.il_epochs)
+    paper = load_config("paper")
+    worlds = [load_world(r, default_describer(), paper.render, paper.detector, paper.score) for r in ROOMS]
+    demo_cfg, il_cfg = paper.demos, paper.il
     demos = make_demonstrations(worlds, demo_cfg)
     train_rooms, val_rooms = paper.rooms("train"), paper.rooms("valtest")
     length = mean_demo_length(train_rooms)

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_scoring.py [--rooms-per-category 2]
 
 Loads the cached renders first (untimed; rendered when missing), then times
-``esd_lib.scores.score_views`` per room: the shipped captioner's greedy decoding (batched torch),
+``esd_lib.scoring.scored_views.score_views`` per room: the shipped captioner's greedy decoding (batched torch),
 the detector over the instance segmentation, caption nouns and the Hungarian matching of every
 view. Prints one JSON line with ``views_per_s`` and the split between describing and the rest.
 
@@ -18,9 +18,10 @@ import json
 import resource
 import time
 
-from esd_lib.captions.corpus import default_describer
-from esd_lib.renders.views import RenderSpec, load_views
-from esd_lib.scoring.detector import DetectorConfig, detect_views
+from esd_lib.captions.describers import default_describer
+from esd_lib.config import DetectorConfig, RenderSpec
+from esd_lib.renders.views import load_views
+from esd_lib.scoring.detector import detect_views
 from esd_lib.scoring.scored_views import score_views
 from esd_lib.sim import CATEGORY_RANGES, ROOM_IDS, load_room
 

@@ -1,41 +1,67 @@
-"""Command line: ``python -m esd_lib reproduce --preset quick|paper [--out DIR]``."""
+"""Command line of the kit.
+
+    python -m esd_lib reproduce --preset quick [--out DIR] [--only 00 01] [--seeds 0 1] [--set KEY=VALUE ...]
+    python -m esd_lib build-views --preset paper [--set render.size=32]
+
+``--set`` changes any setting of the run configuration (:mod:`esd_lib.config`) for the whole
+series, e.g. ``--set score.lam=1 --set il.epochs=4``. Every error is one line naming the
+problem (``--debug`` shows the traceback).
+"""
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+
+from esd_lib.config import PRESETS, ConfigError, load_config
+from esd_lib.renders.views import build_views
+from esd_lib.reproduce import NotebookFailed, reproduce
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m esd_lib", description=__doc__)
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m esd_lib", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser("reproduce", help="run the notebook series headless through papermill")
-    rep.add_argument("--preset", default="quick", choices=["quick", "paper"])
+    build = sub.add_parser("build-views", help="render the viewpoint cache of a preset")
+    for p in (rep, build):
+        p.add_argument("--preset", default="quick", choices=sorted(PRESETS))
+        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="change a setting for the whole run, e.g. score.lam=1 (repeatable)")
     rep.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
     rep.add_argument("--only", nargs="*", default=None, help="run only notebooks whose names start so, e.g. 00 01")
     rep.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: the preset's)")
-    build = sub.add_parser("build-views", help="render the viewpoint cache of a preset")
-    build.add_argument("--preset", default="quick", choices=["quick", "paper"])
-    args = parser.parse_args(argv)
+    return parser
 
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _run(args)
+    except (ConfigError, ValueError, FileNotFoundError, PermissionError, RuntimeError) as err:
+        if args.debug:
+            raise
+        print(f"[{args.command}] error: {err}", file=sys.stderr)
+        return 1
+
+
+def _run(args) -> int:
+    overrides = list(args.overrides)
+    if getattr(args, "seeds", None) is not None:
+        overrides.append("seeds=" + ",".join(str(s) for s in args.seeds))
+    config = load_config(args.preset, overrides)  # a bad key or value fails here, before any work
     if args.command == "reproduce":
-        from esd_lib.reproduce import NotebookFailed, reproduce
-
         try:
-            out = reproduce(args.preset, args.out, args.only, args.seeds)
+            out = reproduce(args.preset, args.out, args.only, overrides)
         except NotebookFailed as err:
             print(f"[reproduce] FAILED: {err}", file=sys.stderr)
             return 1
         print(f"[reproduce] all notebooks ran; outputs in {out}")
         return 0
     if args.command == "build-views":
-        import time
-
-        from esd_lib.renders.views import RenderSpec, build_views
-        from esd_lib.config import get_preset
-
-        preset = get_preset(args.preset)
         start = time.perf_counter()
-        paths = build_views(preset.all_rooms(), RenderSpec(size=preset.render_size))
+        paths = build_views(config.all_rooms(), config.render)
         size = sum(p.stat().st_size for p in paths.values())
         print(f"[build-views] {len(paths)} rooms cached in {time.perf_counter() - start:.1f} s, "
               f"{size / 2**20:.1f} MiB")

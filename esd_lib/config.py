@@ -19,6 +19,7 @@ command line or a notebook's parameters cell::
 
 An unknown key or a bad value raises :class:`ConfigError` naming the key and what it allows.
 Each field has one default, given here; the paper's own numbers come from :mod:`esd_lib.paper`.
+Longer than 400 lines because every setting of the series lives here, each with its docstring.
 """
 from __future__ import annotations
 
@@ -46,7 +47,8 @@ def _finite(name: str, value, low=None, high=None, low_open=False) -> None:
     _require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
              f"{name} must be a finite number, got {value!r}")
     if low is not None:
-        _require(value > low if low_open else value >= low, f"{name} must be {'>' if low_open else '>='} {low}, got {value!r}")
+        relation = ">" if low_open else ">="
+        _require(value > low if low_open else value >= low, f"{name} must be {relation} {low}, got {value!r}")
     if high is not None:
         _require(value <= high, f"{name} must be <= {high}, got {value!r}")
 
@@ -381,24 +383,29 @@ def load_config(preset: str | RunConfig = "quick", overrides=()) -> RunConfig:
     return config
 
 
-def set_value(obj, key: str, text: str):
+def set_value(obj, key: str, text: str, prefix: str = ""):
     """A copy of the (nested) dataclass ``obj`` with the dotted ``key`` set from the string ``text``."""
     head, _, rest = key.partition(".")
+    full = prefix + head
     fields = {f.name: f for f in dataclasses.fields(obj)}
-    owner = type(obj).__name__
-    _require(head in fields, f"unknown setting {key!r}: {owner} has {', '.join(fields)}")
+    if head not in fields:
+        where = f"{prefix.rstrip('.')} ({type(obj).__name__})" if prefix else type(obj).__name__
+        raise ConfigError(f"unknown setting {prefix + key!r}: {where} has {', '.join(fields)}")
     current = getattr(obj, head)
     if rest:
-        _require(dataclasses.is_dataclass(current), f"{head} is not a group of settings; cannot set {key!r}")
-        new = set_value(current, rest, text)
+        _require(dataclasses.is_dataclass(current), f"{full} is not a group of settings; cannot set {prefix + key!r}")
+        new = set_value(current, rest, text, full + ".")
     else:
-        _require(not dataclasses.is_dataclass(current),
-                 f"{head} is a group of settings: set one of its fields, e.g. {head}.{dataclasses.fields(current)[0].name}=...")
-        new = parse_value(typing.get_type_hints(type(obj))[head], text, head)
+        if dataclasses.is_dataclass(current):
+            raise ConfigError(f"{full} is a group of settings: set one of its fields, "
+                              f"e.g. {full}.{dataclasses.fields(current)[0].name}=...")
+        new = parse_value(typing.get_type_hints(type(obj))[head], text, full)
     try:
         return dataclasses.replace(obj, **{head: new})
     except ConfigError as err:
-        raise ConfigError(f"bad value for {key}={text!r}: {err}") from None
+        if rest:
+            raise  # already names the key
+        raise ConfigError(f"bad value {full}={text!r}: {err}") from None
 
 
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")

@@ -4,7 +4,7 @@ Every notebook starts from the same three parameters (``preset``, ``overrides``,
 
     config = load_config(preset, overrides)          # esd_lib.config
     run_dir = run_folder(run_dir)                    # absolute, against the repository root
-    train_worlds = worlds(config, "train")           # renders, scores, worlds (cached)
+    train_worlds = load_worlds(config, "train")      # renders, scores, worlds (cached)
 
 and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:`best_checkpoint`.
 """
@@ -46,7 +46,7 @@ def make_describer(config: RunConfig):
     raise ValueError(f"unknown describer {config.describer!r}")  # RunConfig checked the name already
 
 
-def worlds(config: RunConfig, split: str, describer=None) -> list[RoomWorld]:
+def load_worlds(config: RunConfig, split: str, describer=None) -> list[RoomWorld]:
     """The run's ``split`` rooms ("train" or "valtest") as scored RoomWorlds (caches built as needed)."""
     describer = make_describer(config) if describer is None else describer
     room_ids = config.rooms(split)

@@ -1,19 +1,28 @@
 """Run the notebook series headless through papermill: ``python -m esd_lib reproduce``.
 
 Each notebook is one step of the data flow (00 environment, 01 captioner, 02 scoring, ...).
-They run in order with the parameters ``preset`` and ``run_dir`` into ``DIR/notebooks/``; the
-first failing notebook stops the run with its name and the failing cell. Caches are shared, so
-re-running reuses every render, score and checkpoint that is still valid.
+They run in order into ``DIR/notebooks/`` with the parameters each declares (read with
+``papermill.inspect_notebook``): ``preset``, ``overrides`` (the ``--set key=value`` list) and
+``run_dir``. The first failing notebook stops the run with its name and the failing cell.
+Caches are shared, so re-running reuses every render, score and checkpoint still valid.
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+import papermill as pm
+from ipykernel.kernelspec import install
+from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
+
+from esd_lib.config import RunConfig, load_config
+from esd_lib.core.cache import REPO
+
 NOTEBOOKS = REPO / "notebooks"
 KERNEL = "esd-kit"
+RESULT_FILES = ("results.json", "results.csv", "results.md")
 
 
 class NotebookFailed(RuntimeError):
@@ -25,35 +34,48 @@ def notebook_series(notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
     return sorted(p for p in Path(notebooks_dir).glob("[0-9][0-9]_*.ipynb"))
 
 
+def select_notebooks(only: list[str] | None, notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
+    """The series, or the notebooks whose names start with one of ``only``; ValueError naming
+    what matched nothing."""
+    series = notebook_series(notebooks_dir)
+    if not only:
+        return series
+    unknown = [o for o in only if not any(p.name.startswith(o) for p in series)]
+    if unknown:
+        names = ", ".join(p.stem for p in series)
+        raise ValueError(f"--only {' '.join(unknown)} matches no notebook; the series is {names}")
+    return [p for p in series if any(p.name.startswith(o) for o in only)]
+
+
 def ensure_kernel(name: str = KERNEL) -> str:
     """Register this interpreter as a Jupyter kernel (in its own prefix) when missing.
 
     papermill starts notebooks in a named kernel; pointing it at this interpreter keeps the
     notebooks on the same environment as the command that runs them.
     """
-    from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
-
     try:
         spec = KernelSpecManager().get_kernel_spec(name)
         if Path(spec.argv[0]).resolve() == Path(sys.executable).resolve():
             return name
     except NoSuchKernel:
         pass
-    from ipykernel.kernelspec import install
-
     install(kernel_name=name, display_name="Python (ESD kit)", prefix=sys.prefix)
     return name
 
 
+def notebook_parameters(path: Path) -> set[str]:
+    """Names of the parameters a notebook's cell tagged ``parameters`` defines."""
+    return set(pm.inspect_notebook(str(path)))
+
+
 def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Path:
     """Execute one notebook with papermill; NotebookFailed names the failing cell."""
-    import papermill as pm
-
     out = Path(out_dir) / "notebooks" / path.name
     out.parent.mkdir(parents=True, exist_ok=True)
+    wanted = notebook_parameters(path)
     try:
-        pm.execute_notebook(str(path), str(out), parameters=parameters, kernel_name=kernel,
-                            cwd=str(REPO), progress_bar=False)
+        pm.execute_notebook(str(path), str(out), parameters={k: v for k, v in parameters.items() if k in wanted},
+                            kernel_name=kernel, cwd=str(REPO), progress_bar=False)
     except pm.PapermillExecutionError as err:
         raise NotebookFailed(
             f"{path.name} failed in cell {err.exec_count} ({err.ename}: {err.evalue}); "
@@ -62,46 +84,37 @@ def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Pa
     return out
 
 
+def run_dir_of(config: RunConfig, out_dir: str | Path | None) -> Path:
+    """The run folder: ``out_dir`` (relative to the current folder), else ``runs/<preset>``."""
+    return (Path(out_dir).expanduser() if out_dir else REPO / "runs" / config.name).resolve()
+
+
 def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: list[str] | None = None,
-              seeds: list[int] | None = None) -> Path:
-    """Run the whole series (or the notebooks whose names start with ``only``) for a preset.
+              overrides: list[str] | tuple = ()) -> Path:
+    """Run the whole series (or the notebooks whose names start with ``only``) for a configuration.
 
-    ``seeds`` overrides the preset's training seeds of the learned rows. After a full run the
-    results table is in ``DIR/results.json``, ``results.csv`` and ``results.md`` (notebook 06).
+    ``overrides`` are dotted settings (``"score.lam=1"``) applied to the preset in every
+    notebook. After a full run the results table is in ``DIR/results.json``, ``results.csv``
+    and ``results.md`` (notebook 06), and ``DIR/config.json`` holds the resolved configuration.
     """
-    from esd_lib.config import get_preset
-
-    get_preset(preset)  # fail fast on a bad preset name
-    out_dir = Path(out_dir) if out_dir else REPO / "runs" / preset
-    out_dir = out_dir.resolve()
+    config = load_config(preset, overrides)  # ConfigError before any work
+    series = select_notebooks(only)
+    out_dir = run_dir_of(config, out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.json").write_text(json.dumps(
+        {"preset": preset, "overrides": list(overrides), "config": config.to_dict()}, indent=1) + "\n")
     kernel = ensure_kernel()
-    series = notebook_series()
-    if only:
-        series = [p for p in series if any(p.name.startswith(o) for o in only)]
-    if not series:
-        raise NotebookFailed(f"no notebooks to run in {NOTEBOOKS}")
-    params = {"preset": preset, "run_dir": str(out_dir)}
+    params = {"preset": preset, "overrides": list(overrides), "run_dir": str(out_dir)}
     started = time.perf_counter()
     for path in series:
         start = time.perf_counter()
         print(f"[reproduce] {path.name} ...", flush=True)
-        run_notebook(path, out_dir, {**params, "seeds": list(seeds)} if seeds and _takes(path, "seeds") else params,
-                     kernel)
+        run_notebook(path, out_dir, params, kernel)
         print(f"[reproduce] {path.name} done in {time.perf_counter() - start:.1f} s", flush=True)
     print(f"[reproduce] {len(series)} notebooks in {(time.perf_counter() - started) / 60:.1f} min", flush=True)
     if any(p.name.startswith("06") for p in series):
-        missing = [n for n in ("results.json", "results.csv", "results.md") if not (out_dir / n).exists()]
+        missing = [n for n in RESULT_FILES if not (out_dir / n).exists()]
         if missing:
             raise NotebookFailed(f"06_results_table.ipynb ran but did not write {missing} into {out_dir}")
         print((out_dir / "results.md").read_text(), flush=True)
     return out_dir
-
-
-def _takes(path: Path, name: str) -> bool:
-    """Whether a notebook's parameters cell defines ``name``."""
-    import nbformat
-
-    nb = nbformat.read(str(path), as_version=4)
-    cells = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
-    return any(line.split("=")[0].strip() == name for c in cells for line in c.source.splitlines())

@@ -1,9 +1,9 @@
 """Shared fixtures: small worlds rendered at 16 px, one torch thread (helpers are in tests/worlds.py)."""
-import numpy as np
 import pytest
 import torch
 
 from esd_lib.agent.world import load_world
+
 from worlds import SPEC16, MeanColourDescriber, stand_in_world
 
 

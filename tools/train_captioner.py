@@ -16,14 +16,14 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from esd_lib.captions.corpus import DEFAULT_CAPTIONER, caption_corpus, mistakes  # noqa: E402
-from esd_lib.captions.model import CaptionerConfig, caption_images, save_captioner, train_captioner  # noqa: E402
-from esd_lib.renders.views import RenderSpec, build_views  # noqa: E402
-from esd_lib.evaluation.caption_metrics import caption_metrics  # noqa: E402
-from esd_lib.config import get_preset  # noqa: E402
+from esd_lib.captions.corpus import caption_corpus, mistakes
+from esd_lib.captions.describers import DEFAULT_CAPTIONER
+from esd_lib.captions.files import save_captioner
+from esd_lib.captions.model import CaptionerConfig, caption_images
+from esd_lib.captions.training import train_captioner
+from esd_lib.config import load_config
+from esd_lib.evaluation.caption_metrics import caption_metrics
+from esd_lib.renders.views import build_views
 
 
 def main() -> None:
@@ -36,8 +36,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=DEFAULT_CAPTIONER)
     args = ap.parse_args()
 
-    preset = get_preset(args.preset)
-    spec = RenderSpec(size=preset.render_size)
+    preset = load_config(args.preset)
+    spec = preset.render
     start = time.perf_counter()
     build_views(preset.all_rooms(), spec)
     train = caption_corpus(preset.rooms("train"), spec, stride=args.stride, seed=args.seed)
@@ -60,7 +60,7 @@ def main() -> None:
         "mistakes": mistakes(val, candidates), "seconds": time.perf_counter() - start,
         "command": "python tools/train_captioner.py " + " ".join(sys.argv[1:]),
     }
-    save_captioner(args.out, model, model.vocab, config, report)
+    save_captioner(args.out, model, report)
     write_report(args.out.with_name("REPORT.md"), report, args.out)
     print(json.dumps({"out": str(args.out), **scores}))
 
@@ -84,7 +84,8 @@ def write_report(path: Path, report: dict, weights: Path) -> None:
         "## Typical mistakes (val/test views)",
         "",
         "| view | caption | a reference | wrong nouns |", "|---|---|---|---|",
-        *[f"| {e['view']} | {e['caption']} | {e['reference']} | {', '.join(e.get('wrong', [])) or '(names none of the objects)'} |"
+        *[f"| {e['view']} | {e['caption']} | {e['reference']} | "
+          f"{', '.join(e.get('wrong', [])) or '(names none of the objects)'} |"
           for e in report["mistakes"]],
         "",
         f"Weights: `{weights.name}` ({weights.stat().st_size / 2**20:.2f} MiB).",

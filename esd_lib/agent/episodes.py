@@ -186,7 +186,10 @@ def run_episodes(policy, worlds: list[RoomWorld], starts, T: int = HORIZON, gree
     finally:
         if was_training:
             policy.train()
-    cat = lambda k: np.concatenate([c[k] for c in chunks]) if chunks else np.zeros((0,))  # noqa: E731
+
+    def cat(k):
+        return np.concatenate([c[k] for c in chunks]) if chunks else np.zeros((0,))
+
     wi = starts[:, 0]
     nos, stopped = cat("nos").astype(np.int64), cat("stopped").astype(bool)
     viewpoints = cat("viewpoints").astype(np.int64).reshape(-1, T + 1)

@@ -18,11 +18,19 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import floyd_warshall
 
-from esd_lib.agent.actions import (DIRECTIONS, NUM_ACTIONS, NUM_MOVES, NUM_ROTATIONS, STOP, Move, action_index,
-                                   relative_move, split_action)
+from esd_lib.agent.actions import (
+    DIRECTIONS,
+    NUM_ACTIONS,
+    NUM_MOVES,
+    NUM_ROTATIONS,
+    STOP,
+    Move,
+    action_index,
+    relative_move,
+    split_action,
+)
 from esd_lib.paper import GRID_STEP, NUM_HEADINGS
 from esd_lib.sim import Room
-
 
 # --------------------------------------------------------------------------- position moves
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -31,7 +32,8 @@ import torch.nn.functional as F
 
 from esd_lib.agent.actions import NUM_ACTIONS
 from esd_lib.agent.world import RoomWorld, default_bow_vocabulary
-from esd_lib.config import VARIANTS
+from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.core.runtime import default_device
 from esd_lib.sim.classes import segmentation_palette
 
 VARIANT_CHANNELS = {"rgb": 3, "segm": 3, "rgb+segm": 6}
@@ -286,3 +288,11 @@ def count_weighted_layers(policy: NavPolicy) -> int:
     """Convolutions and linear layers on the main path (ResNet's count: no shortcuts, no embeddings)."""
     convs = [m for name, m in policy.cnn.named_modules() if isinstance(m, nn.Conv2d) and "shortcut" not in name]
     return len(convs) + 1  # + the final fully connected layer (the action head)
+
+
+def load_policy(path: Path, device=None) -> NavPolicy:
+    """The NavPolicy stored in a checkpoint (last.pt or best.pt), in eval mode on ``device``."""
+    state, meta = load_checkpoint(path)
+    net = NavPolicy(PolicyConfig.from_dict(meta["policy_config"]))
+    net.load_state_dict(state["model"])
+    return net.to(default_device(device)).eval()

@@ -1,7 +1,8 @@
 """Start points of the paper's validation and test episodes.
 
 Rooms are split by :func:`esd_lib.sim.room_split` (per category the first 25 rooms train, the
-last 5 are shared by validation and test). Start points in a val/test room: the floor grid is cut into 4 x 4 blocks of grid points,
+last 5 are shared by validation and test). Start points in a val/test room: the floor grid is cut
+into 4 x 4 blocks of grid points,
 block ``(ix // 4, iz // 4)`` with ``ix = round(x / 0.25)``, ``iz = round(z / 0.25)``. The point
 at the fixed offset :data:`VAL_OFFSET` inside every block is a validation start, the other 15
 are test starts; only reachable points count, so validation and test partition the reachable

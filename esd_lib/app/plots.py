@@ -8,9 +8,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Rectangle
 
-from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL, segmentation_palette
 from esd_lib.paper import ROTATION_STEP
-from esd_lib.sim import Room
+from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL, Room, segmentation_palette
 
 _SHELL = {CLASS_ID["Floor"], CLASS_ID["Ceiling"], CLASS_ID["Wall"]}
 

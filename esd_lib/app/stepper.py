@@ -21,13 +21,12 @@ import torch
 
 from esd_lib.agent.actions import NUM_MOVES, NUM_ROTATIONS, STOP, Move, action_index
 from esd_lib.agent.env import MAX_STEPS, ESDEnv
-from esd_lib.agent.policy import START_ACTION, NavPolicy, observation
+from esd_lib.agent.policy import START_ACTION, NavPolicy, load_policy, observation
 from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import colorize_segmentation
 from esd_lib.captions.describers import default_describer
 from esd_lib.config import RenderSpec
-from esd_lib.train.il import load_policy
 
 
 def as_worlds(source, describer=None, spec=None, root=None) -> list[RoomWorld]:

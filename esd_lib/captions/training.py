@@ -18,8 +18,16 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
-from esd_lib.captions.model import (BOS_ID, EOS_ID, PAD_ID, CaptionerConfig, ShowAndTell, Vocabulary,
-                                    check_images, num_parameters)
+from esd_lib.captions.model import (
+    BOS_ID,
+    EOS_ID,
+    PAD_ID,
+    CaptionerConfig,
+    ShowAndTell,
+    Vocabulary,
+    check_images,
+    num_parameters,
+)
 from esd_lib.core.runtime import default_device, deterministic_algorithms
 
 

@@ -82,6 +82,26 @@ def resume(run_dir: Path | str, run_key: dict, device=None, files=("last.pt", "b
     return None
 
 
+def resume_training(run_dir: Path | str, run_key: dict, model: torch.nn.Module, optimizer, device=None):
+    """Continue a run: ``run_dir/last.pt`` of the run ``run_key`` loaded into ``model`` and
+    ``optimizer``; returns its metadata, or None when the run starts fresh (see :func:`resume`)."""
+    resumed = resume(run_dir, run_key, device)
+    if resumed is None:
+        return None
+    state, meta = resumed
+    model.load_state_dict(state["model"])
+    optimizer.load_state_dict(state["optimizer"])
+    return meta
+
+
+def save_training(path: Path | str, model: torch.nn.Module, meta: dict, optimizer=None) -> Path:
+    """:func:`save_checkpoint` of a model (and its optimizer, to resume from)."""
+    state = {"model": model.state_dict()}
+    if optimizer is not None:
+        state["optimizer"] = optimizer.state_dict()
+    return save_checkpoint(path, state, meta)
+
+
 def state_dict_sha256(model: torch.nn.Module) -> str:
     """SHA-256 over a model's state dict (names, dtypes, shapes, bytes): a key for in-memory models."""
     h = hashlib.sha256()

@@ -23,8 +23,16 @@ import torch
 from tqdm.auto import tqdm
 
 from esd_lib.config import RenderSpec
-from esd_lib.core.cache import (CacheError, atomic_savez, cache_root, check_npz, content_key, get_or_build,
-                                key_hash, load_npz)
+from esd_lib.core.cache import (
+    CacheError,
+    atomic_savez,
+    cache_root,
+    check_npz,
+    content_key,
+    get_or_build,
+    key_hash,
+    load_npz,
+)
 from esd_lib.sim import DEFAULT_BACKEND, get_backend
 
 VIEWS_FORMAT = 1  # bump when the file layout changes

@@ -143,7 +143,8 @@ def scores_path(room_id: str, key: str, root: Path | None = None) -> Path:
 
 
 def build_scores(room_ids, describer, spec: RenderSpec = RenderSpec(), detector: DetectorConfig = DetectorConfig(),
-                 config: ScoreConfig = ScoreConfig(), root: Path | None = None, progress: bool = True) -> dict[str, Path]:
+                 config: ScoreConfig = ScoreConfig(), root: Path | None = None,
+                 progress: bool = True) -> dict[str, Path]:
     """Score every viewpoint of the rooms that are not scored yet (renders them first if needed).
 
     Runs in this process: describing is a batched torch forward pass that already uses every

@@ -13,12 +13,13 @@ that two identical strings have cosine 1.0 whether or not they are in the vocabu
 from __future__ import annotations
 
 import functools
+import gzip
 from pathlib import Path
 
 import numpy as np
 from gensim.models import KeyedVectors
 
-from esd_lib.core.cache import REPO, file_sha256
+from esd_lib.core.cache import REPO, file_sha256, key_hash
 
 #: Folder of the shipped subset (repository root / data / vectors).
 DEFAULT_DIR = REPO / "data" / "vectors"
@@ -29,9 +30,9 @@ _BINARY_EXT = (".bin", ".bin.gz")
 _TEXT_EXT = (".txt", ".txt.gz", ".vec", ".vec.gz", ".w2v", ".w2v.gz")
 
 
-def default_paths(directory: Path | str = DEFAULT_DIR) -> tuple[Path, Path]:
-    """(matrix .npy path, words .txt path) of the shipped subset."""
-    d = Path(directory)
+def default_paths(directory: Path | str | None = None) -> tuple[Path, Path]:
+    """(matrix .npy path, words .txt path) of the shipped subset (in :data:`DEFAULT_DIR` by default)."""
+    d = Path(DEFAULT_DIR if directory is None else directory)
     return d / f"{DEFAULT_STEM}.npy", d / f"{DEFAULT_STEM}.words.txt"
 
 
@@ -66,8 +67,7 @@ def load_default() -> KeyedVectors:
 @functools.lru_cache(maxsize=None)
 def default_fingerprint() -> str:
     """``"glove6b50d_subset:<first 12 hex of sha256>"`` of the shipped files, for cache keys."""
-    digest = file_sha256(default_paths()[0]) + file_sha256(default_paths()[1])
-    return f"{DEFAULT_STEM}:{digest[:12]}"
+    return f"{DEFAULT_STEM}:{key_hash(' '.join(file_sha256(p) for p in default_paths()))}"
 
 
 def load(path: str | Path, binary: bool | None = None) -> KeyedVectors:
@@ -102,8 +102,6 @@ def load(path: str | Path, binary: bool | None = None) -> KeyedVectors:
 
 def _has_w2v_header(path: Path) -> bool:
     """Whether a text vector file starts with word2vec's "<count> <dim>" header line."""
-    import gzip
-
     opener = gzip.open if path.name.lower().endswith(".gz") else open
     with opener(path, "rt", encoding="utf-8", errors="replace") as f:
         first = f.readline().split()

@@ -30,14 +30,15 @@ from __future__ import annotations
 
 import json
 import warnings
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
 from esd_lib.core.cache import cache_root, content_key, key_hash
+from esd_lib.paper import GRID_STEP
 from esd_lib.sim.ai2thor_room import ThorRoom, name_class_id, thor_room
 from esd_lib.sim.camera import Camera
-from esd_lib.paper import GRID_STEP
 from esd_lib.sim.room import check_viewpoints
 
 AI2THOR_BACKEND_VERSION = 1  # bump when the room mapping or the pixels it stores change
@@ -152,14 +153,13 @@ class AI2ThorBackend:
 
     # ------------------------------------------------------------------ backend interface
     def cache_fields(self) -> dict:
-        from importlib import metadata
-
         try:
             version = metadata.version("ai2thor")
         except metadata.PackageNotFoundError:
             version = "not installed"
         return {"ai2thor_backend": AI2THOR_BACKEND_VERSION, "ai2thor": version, "grid": self.grid_size,
-                "semantic": self.semantic, "controller": json.dumps(self.controller_kwargs, sort_keys=True, default=str)}
+                "semantic": self.semantic,
+                "controller": json.dumps(self.controller_kwargs, sort_keys=True, default=str)}
 
     def check_room_id(self, room_id: str) -> None:
         # any scene name of the build is allowed (RoboTHOR too); AI2-THOR's reset checks it
@@ -196,7 +196,8 @@ class AI2ThorBackend:
         reachable = [{k: float(p[k]) for k in "xyz"} for p in event.metadata["actionReturn"]]
         names = self._colour_names(event) or self._colour_names(self.controller.last_event)
         objects = [{"objectId": o["objectId"], "objectType": o["objectType"],
-                    **({"axisAlignedBoundingBox": o["axisAlignedBoundingBox"]} if o.get("axisAlignedBoundingBox") else {})}
+                    **({"axisAlignedBoundingBox": o["axisAlignedBoundingBox"]}
+                       if o.get("axisAlignedBoundingBox") else {})}
                    for o in event.metadata["objects"]]
         return {"reachable": reachable, "objects": objects, "names": names,
                 "bounds": event.metadata.get("sceneBounds")}

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from esd_lib.sim.classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES
 from esd_lib.paper import GRID_STEP
+from esd_lib.sim.classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES
 from esd_lib.sim.room import Room, room_category
 
 #: AI2-THOR object types that are not kit classes but near-synonyms of one. Any other type

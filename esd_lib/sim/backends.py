@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+from esd_lib.sim.ai2thor_backend import AI2ThorBackend
 from esd_lib.sim.camera import Camera
 from esd_lib.sim.generate import GENERATOR_VERSION, load_room
 from esd_lib.sim.render import RENDERER_VERSION, render
@@ -80,7 +81,8 @@ def register_backend(name: str, backend: Backend) -> Backend:
     """
     if not isinstance(name, str) or not name:
         raise ValueError(f"a backend name must be a non-empty string, got {name!r}")
-    missing = [m for m in ("load_room", "check_room_id", "render", "cache_fields") if not callable(getattr(backend, m, None))]
+    missing = [m for m in ("load_room", "check_room_id", "render", "cache_fields")
+               if not callable(getattr(backend, m, None))]
     if missing or not hasattr(backend, "parallel"):
         raise TypeError(f"{backend!r} is not a backend: missing {missing or ['parallel']}")
     BACKENDS[name] = backend
@@ -95,8 +97,6 @@ def get_backend(name: str = DEFAULT_BACKEND) -> Backend:
     ``AI2ThorBackend(...)`` under that name to choose a platform or a local build.
     """
     if name not in BACKENDS and name == "ai2thor":
-        from esd_lib.sim.ai2thor_backend import AI2ThorBackend
-
         BACKENDS[name] = AI2ThorBackend()
     try:
         return BACKENDS[name]

@@ -219,7 +219,8 @@ def counter_run(rng, w, with_sink=True, with_stove=True) -> Item:
             u = slots.pop()
             it.add(cls, u - gw / 2, 0.9, 0.08, u + gw / 2, 0.9 + gh, 0.08 + gd, obj=5 + k)
             if cls == "Microwave":
-                it.add(cls, u - gw / 2 + 0.04, 0.94, 0.08 + gd, u + gw / 5, 0.9 + gh - 0.04, 0.09 + gd, obj=5 + k, shade=2.5)
+                it.add(cls, u - gw / 2 + 0.04, 0.94, 0.08 + gd, u + gw / 5, 0.9 + gh - 0.04, 0.09 + gd,
+                       obj=5 + k, shade=2.5)
     return it.finish()
 
 
@@ -263,7 +264,8 @@ def vanity(rng, w) -> Item:
 def bathtub(rng, w=1.6, d=0.75) -> Item:
     it = Item("Bathtub", w, d).add("Bathtub", -w / 2, 0, 0, w / 2, 0.15, d)
     t = 0.08
-    for u0, v0, u1, v1 in ((-w / 2, 0, w / 2, t), (-w / 2, d - t, w / 2, d), (-w / 2, 0, -w / 2 + t, d), (w / 2 - t, 0, w / 2, d)):
+    sides = ((-w / 2, 0, w / 2, t), (-w / 2, d - t, w / 2, d), (-w / 2, 0, -w / 2 + t, d), (w / 2 - t, 0, w / 2, d))
+    for u0, v0, u1, v1 in sides:
         it.add("Bathtub", u0, 0.15, v0, u1, 0.58, v1)
     cw = w * rng.uniform(0.4, 0.7)
     it.add("ShowerCurtain", -w / 2, 0.65, d - 0.02, -w / 2 + cw, 2.0, d, obj=1)

@@ -14,9 +14,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from esd_lib.sim import furniture as F
-from esd_lib.sim.classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES, METAL, TILES, WOOD
+import esd_lib.sim.furniture as F
 from esd_lib.paper import GRID_STEP
+from esd_lib.sim.classes import CLASS_COLORS, CLASS_ID, CLASS_TEXTURES, METAL, TILES, WOOD
 from esd_lib.sim.room import Room, room_category
 
 GENERATOR_VERSION = 1  # bump whenever the rooms change; caches key on it

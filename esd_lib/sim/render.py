@@ -22,6 +22,7 @@ face's normal is -axis) and towards -axis when s = 0.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -144,8 +145,8 @@ def _build_scene(room: Room, device) -> _Scene:
                 raise ValueError(f"{room.room_id}: the room has no shell box on face {2 * axis + side}")
             face_box.append(int((area * on_side).argmax()))
     others = [k for k in range(len(room.boxes)) if k not in face_box]
-    f32 = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
-    i64 = lambda a: torch.as_tensor(a, dtype=torch.int64, device=device)  # noqa: E731
+    f32 = functools.partial(torch.as_tensor, dtype=torch.float32, device=device)
+    i64 = functools.partial(torch.as_tensor, dtype=torch.int64, device=device)
     far = torch.full((1, 3), _FAR_BOX, device=device)
     return _Scene(
         inner_lo=f32([hi[face_box[2 * a], a] for a in range(3)]),

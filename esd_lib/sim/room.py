@@ -18,6 +18,7 @@ from scipy import ndimage
 
 from esd_lib.paper import GRID_STEP, NUM_HEADINGS, NUM_TRAIN_PER_CATEGORY, ROTATION_STEP
 from esd_lib.sim.classes import CLASS_ID
+
 AGENT_RADIUS = 0.2  # metres; about AI2-THOR's agent
 AGENT_HEIGHT = 1.8  # metres; parts lower than this (and above the floor) block the agent
 

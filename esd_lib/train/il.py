@@ -32,7 +32,7 @@ from esd_lib.agent.episodes import random_baseline, run_episodes
 from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig
 from esd_lib.config import ILConfig
 from esd_lib.core.cache import arrays_sha256, content_key, key_hash
-from esd_lib.core.checkpoints import load_checkpoint, resume, save_checkpoint
+from esd_lib.core.checkpoints import resume_training, save_training
 from esd_lib.core.runtime import default_device, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
@@ -75,8 +75,8 @@ def batch_logits(net: NavPolicy, bank: ObservationBank, batch: dict) -> torch.Te
     pos = torch.as_tensor(np.flatnonzero(valid.reshape(-1)), device=net.device)
     feats = feats_u.new_zeros(keys.size, feats_u.shape[-1]).index_copy(
         0, pos, feats_u[torch.as_tensor(inverse.reshape(-1), device=net.device)])
-    dev = lambda a: torch.as_tensor(a, device=net.device)  # noqa: E731
-    logits, _ = net.forward_features(feats.view(*keys.shape, -1), dev(batch["mask"]), dev(batch["prev"]))
+    mask, prev = (torch.as_tensor(batch[k], device=net.device) for k in ("mask", "prev"))
+    logits, _ = net.forward_features(feats.view(*keys.shape, -1), mask, prev)
     return logits
 
 
@@ -103,14 +103,6 @@ def demo_loss(net: NavPolicy, demos: Demonstrations, bank: ObservationBank, tabl
 
 
 # --------------------------------------------------------------------------- checkpoints
-
-
-def load_policy(path: Path, device=None) -> NavPolicy:
-    """The NavPolicy stored in a checkpoint (last.pt or best.pt), in eval mode on ``device``."""
-    state, meta = load_checkpoint(path)
-    net = NavPolicy(PolicyConfig.from_dict(meta["policy_config"]))
-    net.load_state_dict(state["model"])
-    return net.to(default_device(device)).eval()
 
 
 def demos_fingerprint(demos: Demonstrations) -> str:
@@ -156,12 +148,8 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     net = NavPolicy(policy_config(config)).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history, start_epoch, best = _new_history(), 0, -float("inf")
-    last = run_dir / "last.pt"
-    resumed = resume(run_dir, run_key, device)
-    if resumed is not None:
-        state, meta = resumed
-        net.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
+    meta = resume_training(run_dir, run_key, net, opt, device)
+    if meta is not None:
         history, start_epoch, best = meta["history"], meta["epoch"], meta["best"]
     if start_epoch >= config.epochs:
         return net.eval(), history
@@ -207,8 +195,8 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
         meta = {**meta_base, "epoch": epoch + 1, "history": history}
         if score is not None and score > best:
             best = score
-            save_checkpoint(run_dir / "best.pt", {"model": net.state_dict()}, {**meta, "best": best})
-        save_checkpoint(last, {"model": net.state_dict(), "optimizer": opt.state_dict()}, {**meta, "best": best})
+            save_training(run_dir / "best.pt", net, {**meta, "best": best})
+        save_training(run_dir / "last.pt", net, {**meta, "best": best}, opt)
         (run_dir / "history.json").write_text(json.dumps(history, indent=1))  # for people; last.pt is the truth
     return net.eval(), history
 
@@ -229,7 +217,8 @@ def compare_to_random(policy: NavPolicy, worlds, starts, T: int = HORIZON, seed:
     return {"policy": mine, "random": rand, "SoL_gain": mine["SoL"] - rand["SoL"]}
 
 
-def assert_beats_random(policy: NavPolicy, worlds, starts, T: int = HORIZON, seed: int = 0, margin: float = 0.0) -> dict:
+def assert_beats_random(policy: NavPolicy, worlds, starts, T: int = HORIZON, seed: int = 0,
+                        margin: float = 0.0) -> dict:
     """AssertionError unless the policy's mean SoL exceeds Random's by more than ``margin``."""
     out = compare_to_random(policy, worlds, starts, T, seed)
     assert out["SoL_gain"] > margin, f"policy SoL {out['policy']['SoL']:.4f} vs random {out['random']['SoL']:.4f}"

@@ -13,7 +13,8 @@ The STOP step leaves the agent where it is, so its reward is -rho. ``RLConfig()`
 recipe; ``entropy_coef``, ``optimizer`` and ``episodes_per_update`` are the options the literature
 suggests when that recipe barely moves a policy (an entropy bonus, Adam, more episodes).
 
-Runs are resumable like IL runs (a stale checkpoint is replaced): ``run_dir/last.pt`` after every validation, ``run_dir/best.pt``
+Runs are resumable like IL runs (a stale checkpoint is replaced): ``run_dir/last.pt`` after every
+validation, ``run_dir/best.pt``
 with the best validation SoL; update u samples its episodes with seed (seed, u), so a resumed run
 draws exactly what an uninterrupted one would.
 """
@@ -32,7 +33,7 @@ from esd_lib.agent.episodes import Episodes, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank, PolicyConfig
 from esd_lib.config import RLConfig
 from esd_lib.core.cache import file_sha256
-from esd_lib.core.checkpoints import load_checkpoint, resume, save_checkpoint
+from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
 from esd_lib.core.runtime import default_device, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
@@ -97,12 +98,8 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
     history = {k: [] for k in ("update", "mean_return", "mean_SoL", "mean_NoS", "baseline", "val_update",
                                "val_SoL", "val_NoS", "seconds")}
     baseline, start, best = torch.zeros(HORIZON), 0, -float("inf")
-    last = run_dir / "last.pt"
-    resumed = resume(run_dir, run_key, device)
-    if resumed is not None:
-        state, meta = resumed
-        net.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
+    meta = resume_training(run_dir, run_key, net, opt, device)
+    if meta is not None:
         history, start, best = meta["history"], meta["update"], meta["best"]
         baseline = torch.tensor(meta["baseline"], dtype=torch.float32)
     if start >= config.updates:
@@ -148,10 +145,9 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
                 history["val_NoS"].append(s["NoS"])
                 if s["SoL"] > best:
                     best = s["SoL"]
-                    save_checkpoint(run_dir / "best.pt", {"model": net.state_dict()},
-                                    {**meta_base, "update": u + 1, "history": history, "best": best,
-                                     "baseline": baseline.tolist()})
+                    save_training(run_dir / "best.pt", net, {**meta_base, "update": u + 1, "history": history,
+                                                             "best": best, "baseline": baseline.tolist()})
             meta = {**meta_base, "update": u + 1, "history": history, "best": best, "baseline": baseline.tolist()}
-            save_checkpoint(last, {"model": net.state_dict(), "optimizer": opt.state_dict()}, meta)
+            save_training(run_dir / "last.pt", net, meta, opt)
             (run_dir / "history.json").write_text(json.dumps(history, indent=1))
     return net.eval(), history

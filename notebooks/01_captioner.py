@@ -1,0 +1,145 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python (ESD kit)
+#     language: python
+#     name: esd-kit
+# ---
+
+# %% [markdown]
+# # 01 · The scene describer U(I): a Show-and-Tell captioner
+#
+# room → viewpoints → renders → **descriptions** and detections → scores → demonstrations → policy → episodes → metrics → table
+#
+# The paper uses an off-the-shelf image captioner $\mathcal{U}$ and judges each viewpoint by how well
+# its caption $\mathcal{U}(\bm I)$ agrees with what a detector finds in $\bm I$. The method only makes
+# sense when the captioner is *imperfect in realistic ways*: it repeats "a white wall", names a couch
+# that is not there, misses small things. So the kit's $\mathcal{U}$ is a real learned model, a small
+# Show-and-Tell network (Vinyals et al. 2015): a CNN encodes the image, its embedding is the first
+# input of an LSTM that then emits one word per step,
+#
+# $$p(w_{t+1} \mid \bm I, w_{1..t}) = \mathrm{softmax}(W_o\, h_{t+1}),\qquad h_{t+1} = \mathrm{LSTM}(E\,w_t, h_t),\quad h_0 = \mathrm{LSTM}(\mathrm{CNN}(\bm I)).$$
+#
+# It is trained on renders of the **train rooms only**, against reference captions generated from
+# what each view really shows, in COCO-style words (couch, tv, refrigerator, dining table), so the
+# vocabularies of $\mathcal{U}$ and of the detector $\mathcal{O}$ (AI2-THOR labels: Sofa, Television,
+# Fridge, DiningTable) differ as in the paper and only word vectors bridge them.
+
+# %% tags=["parameters"]
+preset = "quick"
+# settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
+overrides = []
+run_dir = "runs/quick"
+epochs = 3              # a short demonstration run; the shipped weights trained much longer
+stride = 2              # every n-th viewpoint of the train rooms
+max_train_views = 6000  # cap on the demonstration run's images, whatever the preset
+
+# %%
+import json
+
+import numpy as np
+
+from esd_lib.app.plots import plot_score_curves, show_views
+from esd_lib.captions.corpus import caption_corpus, mistakes
+from esd_lib.captions.describers import DEFAULT_CAPTIONER
+from esd_lib.captions.files import load_captioner
+from esd_lib.captions.model import CaptionerConfig, caption_images
+from esd_lib.captions.references import references_for_views
+from esd_lib.captions.training import assert_loss_fell, train_captioner
+from esd_lib.config import load_config
+from esd_lib.evaluation.caption_metrics import caption_metrics
+from esd_lib.pipeline import run_folder
+from esd_lib.renders.views import build_views, load_views
+from esd_lib.sim import load_room
+
+config = load_config(preset, overrides)
+spec = config.render
+run_dir = run_folder(run_dir)
+build_views(config.all_rooms(), spec);
+
+# %% [markdown]
+# ## Reference captions: what each view really shows
+#
+# For every view the kit measures which objects are visible and how much of the image each covers
+# (from the renderer's instance segmentation), and writes five references with varied wording: the
+# scene type, the one to three most salient objects, colours, or, for views dominated by a wall,
+# what is on that wall. Here are views of a train room with their first two references.
+
+# %%
+room_id = config.rooms("train")[2]
+views = load_views(room_id, spec)
+refs = references_for_views(views, load_room(room_id), n=5)
+pick = np.linspace(0, len(views) - 1, 8).astype(int)
+show_views(views.rgb[pick], titles=[f"v{v}" for v in pick], ncols=8, size=2.2);
+for v in pick:
+    print(f"v{v:<5d}", " | ".join(refs[v][:2]))
+
+# %% [markdown]
+# ## Training a captioner (small, to see it learn)
+#
+# Teacher forcing with cross-entropy: at each epoch every image is paired with one of its five
+# references at random. This run is short; the weights the kit ships (`data/captioner/`) were
+# trained by `tools/train_captioner.py` on all 100 train rooms of the paper preset.
+
+# %%
+rooms = config.rooms("train")
+stride = max(stride, int(np.ceil(sum(len(load_room(r).all_viewpoints()) for r in rooms) / max_train_views)))
+train = caption_corpus(rooms, spec, stride=stride)
+val = caption_corpus(config.rooms("valtest"), spec, stride=4)
+print(f"{len(train)} train views, {len(val)} val/test views")
+model, history = train_captioner(train.images, train.references, CaptionerConfig(epochs=epochs),
+                                 val=(val.images, val.references))
+plot_score_curves(history, ["train_loss", "val_loss"], title="captioner cross-entropy");
+assert_loss_fell(history)
+print(f"{history['num_parameters']} parameters, {np.mean(history['images_per_s']):.0f} images/s")
+
+# %% [markdown]
+# ## The shipped captioner
+#
+# Trained on the paper preset's 100 train rooms. Its report was written by the training command;
+# below we re-measure it on this preset's val/test views (rooms it never saw), against the small
+# model just trained. BLEU and CIDEr are computed by `esd_lib.metrics.caption_metrics`
+# (pycocoevalcap), the whole corpus in one call.
+
+# %%
+shipped, meta = load_captioner(DEFAULT_CAPTIONER)
+print("report of the shipped weights:", json.dumps(meta["report"].get("metrics_on_valtest_views", {}), indent=1))
+cand_small = caption_images(model, val.images)
+cand_shipped = caption_images(shipped, val.images)
+table = {}
+for name, cands in [("small run (this notebook)", cand_small), ("shipped weights", cand_shipped)]:
+    references, candidates = val.as_dicts(cands)
+    table[name] = caption_metrics(references, candidates, metrics=("BLEU-1", "BLEU-4", "ROUGE_L", "CIDEr"))
+for name, row in table.items():
+    print(f"{name:28s}", "  ".join(f"{k} {v:.3f}" for k, v in row.items()))
+assert table["shipped weights"]["CIDEr"] > table["small run (this notebook)"]["CIDEr"] * 0.9
+
+# %% [markdown]
+# ## Captions on good and bad views
+#
+# Rich views (many objects) get captions that name real objects of the view most of the time; bare
+# walls get poor ones ("a white wall"). The score of notebook 02 exploits exactly this difference.
+
+# %%
+from esd_lib.captions.contents import view_contents
+
+room_id = config.rooms("valtest")[1]
+views = load_views(room_id, spec)
+room = load_room(room_id)
+counts = np.array([len(view_contents(views.class_ids[v], views.instance_ids[v], room.instance_class).objects)
+                   for v in range(len(views))])
+rich, bare = np.argsort(-counts, kind="stable")[:6], np.argsort(counts, kind="stable")[:6]
+captions = caption_images(shipped, views.rgb[np.concatenate([rich, bare])])
+show_views(views.rgb[np.concatenate([rich, bare])], titles=[c[:28] for c in captions], ncols=6, size=2.4);
+for v, c in zip(np.concatenate([rich, bare]), captions):
+    print(f"{'rich' if v in rich else 'bare'} v{v:<5d} {counts[v]} objects: {c}")
+
+# %% [markdown]
+# ## Typical mistakes
+#
+# Nouns in a caption that none of the view's references name (hallucinations), and rich views
+# described without any of their objects (omissions), on val/test views.
+
+# %%
+for m in mistakes(val, cand_shipped, limit=5):
+    print(f"{m['view']:18s} caption: {m['caption']!r:50s} reference: {m['reference']!r}", "wrong:" if m.get("wrong") else "", *m.get("wrong", []))

@@ -1,0 +1,110 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python (ESD kit)
+#     language: python
+#     name: esd-kit
+# ---
+
+# %% [markdown]
+# # 03 · Demonstrations: shortest paths to the best viewpoints
+#
+# room → viewpoints → renders → descriptions and detections → scores → **demonstrations** → policy → episodes → metrics → table
+#
+# The paper trains its navigation model by imitating an expert who knows the map. For a room
+# discretised into viewpoints $\mathcal S_D$, the best viewpoint is
+#
+# $$(x^*, z^*, \phi^*) = \arg\max_{(x, z, \phi) \in \mathcal S_D} \mathrm{score}(x, z, \phi), \qquad s_{max} = \mathrm{score}(x^*, z^*, \phi^*).$$
+#
+# A target is sampled among the viewpoints whose score lies in $[\gamma\, s_{max}, s_{max}]$ with
+# $\gamma = 0.95$ (several near-best targets prevent over-fitting to one view), a start is
+# sampled at random, and the demonstration is the shortest path between them, computed for all
+# pairs of grid points at once by Floyd–Warshall. An action moves first (one of 8 directions
+# relative to the heading, or not at all) and then turns by $k \cdot 45^\circ$: one step can both move
+# and turn, so reaching a viewpoint costs the position distance $d$ (plus one step when $d = 0$ and the
+# heading is wrong), and every demonstration ends with STOP (no move, no turn).
+
+# %% tags=["parameters"]
+preset = "quick"
+# settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
+overrides = []
+run_dir = "runs/quick"
+
+# %%
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from esd_lib.agent.actions import NUM_ACTIONS
+from esd_lib.agent.demonstrations import check_demonstrations, load_demonstrations
+from esd_lib.agent.navigation import nav_graph
+from esd_lib.app.instructions import describe_action
+from esd_lib.app.plots import best_per_position, plot_room_map
+from esd_lib.config import load_config
+from esd_lib.pipeline import load_worlds, run_folder
+
+config = load_config(preset, overrides)
+run_dir = run_folder(run_dir)
+train_worlds = load_worlds(config, "train")
+print(f"{len(train_worlds)} train rooms, {sum(w.num_viewpoints for w in train_worlds)} viewpoints, {NUM_ACTIONS} actions")
+
+# %% [markdown]
+# ## The all-pairs table
+#
+# `NavGraph.from_room(room).distances` is the (P, P) matrix of fewest moves between reachable
+# positions from `scipy.sparse.csgraph.floyd_warshall`, on the 8-neighbour move graph (a diagonal
+# step only when both orthogonal neighbours are free, so the agent never cuts a furniture corner).
+
+# %%
+world = train_worlds[0]
+graph = nav_graph(world.room)
+fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4.5))
+im = a0.imshow(graph.distances, cmap="magma")
+plt.colorbar(im, ax=a0, label="steps")
+a0.set_title(f"Floyd-Warshall distances, {world.room_id} ({graph.num_positions} positions)")
+p0 = int(np.argmin(np.linalg.norm(world.room.reachable_positions() - world.room.reachable_positions().mean(0), axis=1)))
+plot_room_map(world.room, ax=a1, values=graph.distances[p0], cmap="magma_r", label_objects=False,
+              colorbar_label=f"steps from position {p0}")
+fig.tight_layout()
+assert np.isfinite(graph.distances).all(), "the reachable area is connected"
+
+# %% [markdown]
+# ## Target candidates within $0.95\, s_{max}$
+#
+# Orange rings: positions with at least one heading in the target band; the star is the best
+# viewpoint. As in the paper's figure, the candidates cluster where the camera sees the room's
+# furniture.
+
+# %%
+fig, axes = plt.subplots(1, min(4, len(train_worlds)), figsize=(20, 5), squeeze=False)
+for ax, w in zip(axes[0], train_worlds[::max(1, len(train_worlds) // 4)]):
+    targets = w.targets(0.95)
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score), targets=w.viewpoint(targets)[:, :2],
+                  best=w.viewpoint(w.best), label_objects=False, colorbar_label="best score")
+    ax.set_title(f"{w.room_id}: {len(targets)} targets of {w.num_viewpoints} viewpoints")
+fig.tight_layout()
+
+# %% [markdown]
+# ## Sampled demonstrations
+#
+# Demonstrations are seeded per room and cached, so every run of the series trains on the same
+# ones. Each is checked step by step: every action is available, and it stops at a target.
+
+# %%
+demos = load_demonstrations(train_worlds, config.demos)
+check_demonstrations(demos, train_worlds, config.demos.gamma)
+print(f"{len(demos)} demonstrations, {demos.lengths.sum()} steps, mean length {demos.lengths.mean():.2f} "
+      f"(max {demos.lengths.max()}), {len(demos) // len(train_worlds)} per room")
+w = train_worlds[0]
+fig, axes = plt.subplots(1, 3, figsize=(15, 5))
+for ax, i in zip(axes, np.nonzero(demos.world_index == 0)[0][:3]):
+    views, acts = demos.trajectory(i)
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score), trajectory=w.viewpoint(views),
+                  best=w.viewpoint(w.best), label_objects=False)
+    ax.set_title(f"demo {i}: {len(acts) - 1} moves + STOP")
+    print(f"demo {i}:", "; ".join(describe_action(a) for a in acts))
+fig.tight_layout()
+plt.figure(figsize=(5, 3))
+plt.hist(demos.lengths, bins=np.arange(demos.lengths.max() + 2) - 0.5)
+plt.xlabel("steps (STOP included)")
+plt.ylabel("demonstrations");

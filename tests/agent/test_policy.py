@@ -1,0 +1,105 @@
+"""The navigation model: variants, masking, sequence/step agreement, observations."""
+import numpy as np
+import pytest
+import torch
+
+from esd_lib.agent.actions import NUM_ACTIONS, STOP
+from esd_lib.agent.policy import (
+    START_ACTION,
+    NavPolicy,
+    Observation,
+    ObservationBank,
+    PolicyConfig,
+    count_weighted_layers,
+    observation,
+    observe,
+    world_images,
+)
+from esd_lib.sim import segmentation_palette
+
+from worlds import stand_in_world
+
+
+@pytest.fixture(scope="module")
+def world():
+    return stand_in_world("FloorPlan420", size=16)
+
+
+def small(variant="rgb+segm", **kw):
+    torch.manual_seed(0)
+    return NavPolicy(PolicyConfig(variant=variant, image_size=16, hidden=32, **kw)).eval()
+
+
+@pytest.mark.parametrize("variant,channels", [("rgb", 3), ("segm", 3), ("rgb+segm", 6)])
+def test_variants_are_one_module_with_their_channels(world, variant, channels):
+    net = small(variant)
+    assert type(net) is NavPolicy and net.config.in_channels == channels
+    assert net.cnn.stem[0].in_channels == channels
+    assert count_weighted_layers(net) == 10, "stem + 4 blocks x 2 convs + final fc"
+    assert [b.conv2.out_channels for b in net.cnn.stages] == [32, 64, 128, 256]
+    obs = observe(world, [0, 5, 9], variant)
+    assert obs.images.dtype == torch.uint8 and obs.images.shape == (3, channels, 16, 16)
+    logits, state = net.step(obs, torch.ones(3, NUM_ACTIONS, dtype=torch.bool), torch.full((3,), START_ACTION))
+    assert logits.shape == (3, NUM_ACTIONS) and state[0].shape == (1, 3, 32)
+
+
+def test_unavailable_actions_get_zero_probability_even_untrained(world):
+    net = small()
+    v = np.arange(0, world.num_viewpoints, 7)
+    mask = torch.from_numpy(world.transitions[v] >= 0)
+    assert (~mask).any(), "the room must have walls"
+    logits, _ = net.step(observe(world, v, "rgb+segm"), mask, torch.full((len(v),), START_ACTION))
+    probs = torch.softmax(logits, -1)
+    assert torch.all(probs[~mask] == 0) and torch.isfinite(torch.log_softmax(logits, -1)).all()
+    assert torch.allclose(probs.sum(-1), torch.ones(len(v)))
+    draws = torch.multinomial(probs, 50, replacement=True, generator=torch.Generator().manual_seed(0))
+    assert mask.gather(1, draws).all()
+
+
+def test_forward_sequence_equals_stepping_and_ignores_padding(world):
+    net = small()
+    B, T = 3, 5
+    rng = np.random.default_rng(0)
+    v = rng.integers(0, world.num_viewpoints, (B, T))
+    obs = observe(world, v.reshape(-1), "rgb+segm")
+    obs_seq = Observation(obs.images.view(B, T, 6, 16, 16), obs.bow.view(B, T, -1))
+    mask = torch.from_numpy(world.transitions[v] >= 0)
+    prev = torch.from_numpy(np.concatenate([np.full((B, 1), START_ACTION), rng.integers(0, 72, (B, T - 1))], 1))
+    with torch.no_grad():
+        seq = net.forward_sequence(obs_seq, mask, prev)
+        state, steps = None, []
+        for t in range(T):
+            obs = Observation(obs_seq.images[:, t], obs_seq.bow[:, t])
+            logits, state = net.step(obs, mask[:, t], prev[:, t], state)
+            steps.append(logits)
+        torch.testing.assert_close(seq, torch.stack(steps, 1), rtol=1e-4, atol=1e-4)
+        lengths = torch.tensor([5, 2, 3])
+        padded = net.forward_sequence(obs_seq, mask, prev, lengths=lengths)
+        for b, n in enumerate(lengths.tolist()):
+            torch.testing.assert_close(padded[b, :n], seq[b, :n], rtol=1e-4, atol=1e-4)
+
+
+def test_observations_from_rgb_and_palette(world):
+    v = [3, 17]
+    both = observation(world, 3, "rgb+segm").images[0]
+    assert torch.equal(both[:3], torch.from_numpy(world.rgb[3]).permute(2, 0, 1))
+    assert torch.equal(both[3:], torch.from_numpy(segmentation_palette()[world.class_ids[3]]).permute(2, 0, 1))
+    bank = ObservationBank([world, world], "segm", 8)
+    a, b = bank([1, 0], v), observe([world, world], v, "segm", size=8, world_index=[1, 0])
+    assert torch.equal(a.images, b.images) and torch.equal(a.bow, b.bow)
+    assert a.images.shape == (2, 3, 8, 8)
+    full = world_images(world, "segm")[v].astype(np.float64)
+    pooled = full.reshape(2, 3, 8, 2, 8, 2).mean(axis=(3, 5))
+    assert np.abs(a.images.numpy() - pooled).max() <= 0.5 + 1e-9, "area resize of 16 -> 8 is a 2x2 mean"
+
+
+def test_model_resizes_other_image_sizes(world):
+    net = small()  # image_size 16: 32 px inputs are area-resized back to 16
+    big = observe(world, [0, 1], "rgb+segm")
+    up = Observation(torch.nn.functional.interpolate(big.images.float(), scale_factor=2, mode="nearest")
+                     .to(torch.uint8), big.bow)
+    with torch.no_grad():
+        mask = torch.ones(2, 72, dtype=torch.bool)
+        a, _ = net.step(big, mask, torch.full((2,), STOP))
+        b, _ = net.step(up, mask, torch.full((2,), STOP))
+    torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)

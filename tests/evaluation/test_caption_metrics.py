@@ -1,0 +1,275 @@
+"""Tests for esd_lib.evaluation.caption_metrics.
+
+Every METEOR run starts a JVM and loads its tables (seconds), so the Java-backed checks
+share module-scoped fixtures: the file runs our METEOR twice (caption_metrics,
+meteor_score) and pycocoevalcap's once.  Java failures (missing, broken, hanging, too
+slow, printing nonsense) are played by fake ``java`` scripts: milliseconds, no Java needed.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+
+import pytest
+from pycocoevalcap.bleu.bleu import Bleu
+from pycocoevalcap.cider.cider import Cider
+from pycocoevalcap.meteor.meteor import Meteor
+from pycocoevalcap.rouge.rouge import Rouge
+from pycocoevalcap.tokenizer.ptbtokenizer import PTBTokenizer
+
+from esd_lib.evaluation import caption_metrics as M
+
+REFERENCES = {
+    "room_00": ["a living room with a couch and a tv", "a couch facing a television in a living room",
+                "a small living room with a grey sofa", "a tv on a stand across from a couch"],
+    "room_01": ["a kitchen with a fridge and a stove", "a white fridge next to a stove",
+                "a small kitchen with wooden cabinets"],
+    "room_02": ["a bedroom with a bed and a lamp", "a lamp on a nightstand beside a bed",
+                "a double bed with white sheets", "a cozy bedroom with a bedside lamp", "a bed under a window"],
+    "room_03": ["a bathroom with a sink and a toilet", "a white toilet beside a sink",
+                "a small bathroom with a mirror over the sink"],
+    "room_04": ["a dining room with a table and four chairs", "four chairs around a wooden table",
+                "a dining table with chairs in a bright room", "a table set for dinner"],
+    "room_05": ["an office with a desk and a computer", "a computer on a desk next to a chair",
+                "a desk with a laptop and a lamp"],
+    "room_06": ["a living room with a fireplace and two armchairs", "two armchairs in front of a fireplace",
+                "a cozy room with a fireplace", "armchairs and a rug by the fire"],
+    "room_07": ["a kitchen with a microwave above the stove", "a microwave over a stove in a kitchen",
+                "a kitchen counter with a microwave", "a stove and a microwave"],
+    "room_08": ["a bedroom with a wardrobe and a mirror", "a tall wardrobe next to a mirror",
+                "a bed, a wardrobe and a mirror in a bedroom"],
+    "room_09": ["a hallway with a coat rack and a door", "a coat rack next to the front door",
+                "a narrow hallway leading to a door", "coats hanging by a door"],
+}
+CANDIDATES = {
+    "room_00": "a living room with a couch and a television",
+    "room_01": "a kitchen with a stove and a fridge",
+    "room_02": "a bed next to a lamp in a bedroom",
+    "room_03": "a bathroom with a toilet",
+    "room_04": "a table with chairs in a dining room",
+    "room_05": "a desk with a computer on it",
+    "room_06": "a room with a fireplace and chairs",
+    "room_07": "a microwave in a kitchen",
+    "room_08": "a bedroom with a mirror",
+    "room_09": "a door in a hallway",
+}
+PYTHON_ONLY = ("BLEU-1", "BLEU-2", "BLEU-3", "BLEU-4", "ROUGE_L", "CIDEr")
+
+java = pytest.mark.skipif(shutil.which("java") is None, reason="needs Java")
+
+
+def dirty(caption: str) -> str:
+    """``caption`` with line breaks and METEOR separators that sanitise back to it."""
+    return caption.replace(" a ", " a\n ", 1).replace(" with ", " |||with\r\n ", 1)
+
+
+# ---------------------------------------------------------------------------------------
+# Against pycocoevalcap itself
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ours():
+    """Our seven scores of the corpus, given with line breaks and ``|||`` that must not matter."""
+    dirty_refs = {k: [dirty(r) for r in v] for k, v in REFERENCES.items()}
+    dirty_cands = {k: dirty(c) for k, c in CANDIDATES.items()}
+    assert dirty_cands != CANDIDATES
+    return M.caption_metrics(dirty_refs, dirty_cands, tokenizer="ptb")
+
+
+@pytest.fixture(scope="module")
+def upstream():
+    """pycocoevalcap's tokens and its scorers' results, called directly as COCO does."""
+    tok = PTBTokenizer()
+    gts = tok.tokenize({k: [{"caption": c} for c in v] for k, v in REFERENCES.items()})
+    res = tok.tokenize({k: [{"caption": c}] for k, c in CANDIDATES.items()})
+    bleu, _ = Bleu(4).compute_score(gts, res, verbose=0)
+    meteor = Meteor()  # its persistent -stdio process; __del__ kills it
+    meteor_value, meteor_per_image = meteor.compute_score(gts, res)
+    del meteor
+    scores = {"BLEU-1": bleu[0], "BLEU-2": bleu[1], "BLEU-3": bleu[2], "BLEU-4": bleu[3],
+              "METEOR": meteor_value, "ROUGE_L": Rouge().compute_score(gts, res)[0],
+              "CIDEr": Cider().compute_score(gts, res)[0]}
+    return gts, res, scores, meteor_per_image
+
+
+@java
+def test_matches_pycocoevalcap_scorers(ours, upstream):
+    # ours was given dirty captions, so this also shows sanitising changes no token.  The
+    # rooms have 3 to 5 references, so METEOR's padding to 5 per segment is exercised.
+    _, _, expected, _ = upstream
+    assert list(ours) == list(M.ALL_METRICS)
+    assert all(type(v) is float for v in ours.values())
+    for name, value in expected.items():
+        assert ours[name] == pytest.approx(value, abs=1e-9), name
+    # METEOR's batch mode prints the very doubles its -stdio protocol answers.
+    assert ours["METEOR"] == expected["METEOR"]
+    assert 0.1 < ours["METEOR"] < 1 and ours["CIDEr"] > 0.1  # a real corpus, not all zeros
+
+
+@java
+def test_meteor_score_per_image_and_sanitised(upstream):
+    gts, res, expected, per_image = upstream
+    # Line breaks would shift METEOR's one-caption-per-line files: sanitised away.
+    dirty_gts = {k: [dirty(r) for r in v] for k, v in gts.items()}
+    dirty_res = {k: [dirty(c) for c in v] for k, v in res.items()}
+    assert dirty_gts != gts and all(M.sanitise_caption(dirty(c)) == c for v in gts.values() for c in v)
+    assert M.meteor_score(dirty_gts, dirty_res) == (expected["METEOR"], per_image)
+
+
+@java
+def test_ptb_tokenize_and_simple_tokenize_match_the_package(upstream):
+    gts, res, _, _ = upstream
+    assert M.ptb_tokenize({k: [dirty(r) for r in v] for k, v in REFERENCES.items()}) == gts
+    # The pure-Python fallback agrees with PTB on this corpus ...
+    assert {k: [M.simple_tokenize(c) for c in v] for k, v in REFERENCES.items()} == gts
+    assert {k: [M.simple_tokenize(c)] for k, c in CANDIDATES.items()} == res
+    # ... and on harder punctuation.
+    tricky = ["A Living-room, with a \"couch\" (and) TV.", "It's a t-shirt; don't touch... 50% & 3.5!",
+              "can't won't o'clock we're I'm", "a room: two chairs -- a lamp [x] {y}?", "the dogs' bed", ""]
+    assert [M.simple_tokenize(s) for s in tricky] == M.ptb_tokenize({0: tricky})[0]
+
+
+@java
+def test_perfect_candidate_scores_bleu_1_near_one():
+    perfect = {k: v[0] for k, v in REFERENCES.items()}
+    scores = M.caption_metrics(REFERENCES, perfect, metrics=("BLEU-1", "BLEU-4", "ROUGE_L"))
+    assert scores["BLEU-1"] == pytest.approx(1.0, abs=1e-6)
+    assert scores["BLEU-4"] == pytest.approx(1.0, abs=1e-6)
+    assert scores["ROUGE_L"] > 0.9
+
+
+# ---------------------------------------------------------------------------------------
+# Without a (working) Java
+# ---------------------------------------------------------------------------------------
+
+
+def test_missing_java(monkeypatch):
+    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: None)
+    with pytest.raises(M.JavaNotFoundError, match="METEOR needs Java 8.*apt-get install default-jre-headless"):
+        M.caption_metrics(REFERENCES, CANDIDATES)
+    with pytest.raises(M.JavaNotFoundError, match="conda install -c conda-forge openjdk"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR", tokenizer="simple")
+    with pytest.raises(M.JavaNotFoundError):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="BLEU-4", tokenizer="ptb")
+
+    with pytest.warns(UserWarning, match="simple_tokenize"):
+        auto = M.caption_metrics(REFERENCES, CANDIDATES, metrics=PYTHON_ONLY)  # tokenizer="auto"
+    assert list(auto) == list(PYTHON_ONLY)
+    assert auto == M.caption_metrics(REFERENCES, CANDIDATES, metrics=PYTHON_ONLY, tokenizer="simple")
+    assert 0 < auto["BLEU-4"] < auto["BLEU-1"] < 1 and auto["CIDEr"] > 0
+
+
+@java
+def test_python_only_metrics_without_java_equal_ptb_ones(monkeypatch, ours):
+    # simple_tokenize agrees with PTB on this corpus, so the numbers are the same.
+    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: None)
+    simple = M.caption_metrics(REFERENCES, CANDIDATES, metrics=PYTHON_ONLY, tokenizer="simple")
+    for name in PYTHON_ONLY:
+        assert simple[name] == pytest.approx(ours[name], abs=1e-12)
+
+
+def test_java_that_does_not_start(monkeypatch):
+    monkeypatch.setattr(M, "JAVA_PROBES", {})
+    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: "/nonexistent/bin/java")
+    with pytest.raises(M.JavaNotFoundError, match="does not start"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR")
+
+
+def fake_java(monkeypatch, tmp_path, script: str) -> None:
+    """Put a ``java`` shell script first on PATH and forget earlier probes."""
+    path = tmp_path / "bin" / "java"
+    path.parent.mkdir()
+    path.write_text("#!/bin/sh\n" + script + "\n")
+    path.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{path.parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    monkeypatch.setattr(M, "JAVA_PROBES", {})
+
+
+@pytest.mark.parametrize("script, message", [
+    ("exec sleep 30", r"-version` did not finish within 1.0 s"),
+    ("echo 'Error: broken JVM' >&2; exit 3", r"-version` failed \(exit 3\): Error: broken JVM"),
+])
+def test_broken_or_hanging_java_is_detected_once_per_process(monkeypatch, tmp_path, script, message):
+    fake_java(monkeypatch, tmp_path, script)
+    monkeypatch.setattr(M, "JAVA_PROBE_TIMEOUT", 1.0)
+    with pytest.raises(M.JavaNotFoundError, match=message):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR")
+    started = time.monotonic()
+    with pytest.raises(M.JavaNotFoundError, match=message):  # cached: no second probe
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR")
+    with pytest.warns(UserWarning, match="simple_tokenize"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="BLEU-4")
+    assert time.monotonic() - started < 0.5
+
+
+def test_java_runs_are_killed_after_the_timeout(monkeypatch, tmp_path):
+    # Answers the probe, then hangs like a stuck METEOR or PTBTokenizer would.
+    fake_java(monkeypatch, tmp_path, '[ "$1" = -version ] && exit 0\nexec sleep 30')
+    started = time.monotonic()
+    with pytest.raises(M.MetricTimeoutError, match="METEOR did not finish within 0.5 s; killed"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR", tokenizer="simple", timeout=0.5)
+    with pytest.raises(M.MetricTimeoutError, match="PTB tokenisation did not finish within 0.5 s"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="BLEU-4", tokenizer="ptb", timeout=0.5)
+    assert time.monotonic() - started < 5
+
+
+def test_java_that_fails_or_prints_nonsense(monkeypatch, tmp_path):
+    fake_java(monkeypatch, tmp_path, '[ "$1" = -version ] && exit 0\necho "Segment 1 score: 0.5"')
+    with pytest.raises(M.MetricProcessError, match="1 segment scores for 10 captions but no final score"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR", tokenizer="simple")
+    with pytest.raises(M.MetricProcessError, match="returned 1 lines for 47 captions"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="BLEU-4", tokenizer="ptb")
+    (tmp_path / "bin" / "java").write_text('#!/bin/sh\n[ "$1" = -version ] && exit 0\necho oops >&2; exit 1\n')
+    with pytest.raises(M.MetricProcessError, match=r"METEOR failed \(exit 1\): oops"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR", tokenizer="simple")
+
+
+# ---------------------------------------------------------------------------------------
+# Input validation (no Java reached)
+# ---------------------------------------------------------------------------------------
+
+
+def test_mismatched_keys_raise_with_the_missing_ids():
+    cands = dict(CANDIDATES)
+    del cands["room_03"]
+    cands["room_99"] = "a garage"
+    with pytest.raises(ValueError, match=r"without a candidate: 'room_03'.*without references: 'room_99'"):
+        M.caption_metrics(REFERENCES, cands)
+
+
+@pytest.mark.parametrize(
+    "refs, cands, kwargs, message",
+    [
+        ({"a": []}, {"a": "x"}, {}, "at least one reference"),
+        ({"a": "a room"}, {"a": "x"}, {}, "list of strings"),
+        ({"a": ["a room", 3]}, {"a": "x"}, {}, "non-strings"),
+        ({"a": ["a room"]}, {"a": ["x"]}, {}, "must be a string"),
+        ({}, {}, {}, "references is empty"),
+        ({"a": ["a room"]}, {}, {}, "candidates is empty"),
+        ({"a": ["a room"]}, {"a": "x"}, {"metrics": ("BLEU-5",)}, "unknown metric"),
+        ({"a": ["a room"]}, {"a": "x"}, {"metrics": ()}, "metrics is empty"),
+        ({"a": ["a room"]}, {"a": "x"}, {"tokenizer": "nltk"}, "tokenizer must be"),
+    ],
+)
+def test_invalid_inputs(refs, cands, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        M.caption_metrics(refs, cands, **kwargs)
+
+
+@pytest.mark.parametrize("refs", [{"a": ["", " \n "], "b": ["|||"]}, {"a": ["..."], "b": ["!", ""]}])
+def test_cider_with_only_empty_references_is_a_clear_error(refs):
+    cands = {"a": "a room", "b": "a bed"}
+    with pytest.raises(ValueError, match="CIDEr needs at least one non-empty reference"):
+        M.caption_metrics(refs, cands, metrics="CIDEr", tokenizer="simple")
+    # The other pure-Python metrics just score 0.
+    assert M.caption_metrics(refs, cands, metrics="ROUGE_L", tokenizer="simple") == {"ROUGE_L": 0.0}
+
+
+def test_single_image_cider_is_zero_and_warns():
+    with pytest.warns(UserWarning, match="single image"):
+        scores = M.caption_metrics({"a": REFERENCES["room_00"]}, {"a": CANDIDATES["room_00"]},
+                                   metrics="CIDEr", tokenizer="simple")
+    assert scores == {"CIDEr": 0.0}

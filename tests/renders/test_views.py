@@ -1,0 +1,82 @@
+"""The viewpoint cache: round trip, keys, corruption, resume, executors."""
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from esd_lib.config import RenderSpec
+from esd_lib.core.cache import CacheError
+from esd_lib.renders.views import build_views, is_cached, load_views, views_path
+from esd_lib.sim import Camera, load_room, render
+
+ROOM = "FloorPlan401"  # a small bathroom keeps this fast
+SPEC = RenderSpec(size=16)
+
+
+def test_round_trip_matches_direct_render(tmp_path):
+    paths = build_views([ROOM], SPEC, root=tmp_path, progress=False)
+    views = load_views(ROOM, SPEC, root=tmp_path, build=False)
+    room = load_room(ROOM)
+    assert paths[ROOM].exists()
+    np.testing.assert_array_equal(views.viewpoints, room.all_viewpoints())
+    direct = render(room, views.viewpoints[:40], size=SPEC.size)
+    np.testing.assert_array_equal(views.rgb[:40], direct["rgb"])
+    np.testing.assert_array_equal(views.class_ids[:40], direct["class_ids"])
+    np.testing.assert_array_equal(views.instance_ids[:40], direct["instance_ids"])
+    np.testing.assert_allclose(views.depth[:40], direct["depth"], rtol=2e-3, atol=2e-3)  # float16 on disk
+
+
+def test_key_changes_with_size_and_camera():
+    a = views_path(ROOM, SPEC)
+    assert views_path(ROOM, RenderSpec(size=32)) != a
+    assert views_path(ROOM, RenderSpec(size=16, camera=Camera(horizon_deg=0.0))) != a
+    assert views_path("FloorPlan402", SPEC) != a
+
+
+def test_missing_cache_raises_without_build(tmp_path):
+    with pytest.raises(CacheError, match="does not exist"):
+        load_views(ROOM, SPEC, root=tmp_path, build=False)
+
+
+def test_corrupt_file_is_detected_and_rebuilt(tmp_path):
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    good = load_views(ROOM, SPEC, root=tmp_path, build=False).rgb
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # a truncated file
+    assert not is_cached(ROOM, SPEC, root=tmp_path)
+    with pytest.raises(CacheError, match="corrupt"):
+        load_views(ROOM, SPEC, root=tmp_path, build=False)
+    with pytest.warns(UserWarning, match="rebuilding"):
+        build_views([ROOM], SPEC, root=tmp_path, progress=False)
+    np.testing.assert_array_equal(load_views(ROOM, SPEC, root=tmp_path, build=False).rgb, good)
+
+
+def test_stale_file_is_detected(tmp_path):
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    other = build_views(["FloorPlan402"], SPEC, root=tmp_path, progress=False)["FloorPlan402"]
+    path.write_bytes(other.read_bytes())  # right name, content of another room
+    with pytest.raises(CacheError, match="stale"):
+        load_views(ROOM, SPEC, root=tmp_path, build=False)
+
+
+def test_finished_rooms_are_not_rebuilt(tmp_path):
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    before = path.stat().st_mtime_ns
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        build_views([ROOM, "FloorPlan402"], SPEC, root=tmp_path, progress=False)
+    assert path.stat().st_mtime_ns == before
+    assert is_cached("FloorPlan402", SPEC, root=tmp_path)
+    assert not list(tmp_path.rglob("*.tmp")), "no temporary files are left behind"
+
+
+def test_any_executor_can_build(tmp_path):
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        build_views(["FloorPlan403", "FloorPlan404"], SPEC, executor=pool, root=tmp_path, progress=False)
+    assert is_cached("FloorPlan403", SPEC, root=tmp_path) and is_cached("FloorPlan404", SPEC, root=tmp_path)
+
+
+def test_bad_room_id_fails_before_any_work(tmp_path):
+    with pytest.raises(ValueError, match="unknown room id"):
+        build_views([ROOM, "FloorPlan999"], SPEC, root=tmp_path, progress=False)
+    assert not list(tmp_path.rglob("*.npz"))

@@ -1,0 +1,64 @@
+"""Scored viewpoints: captions, detections and scores per view, cached and invalidated."""
+import numpy as np
+import pytest
+
+from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
+from esd_lib.renders.views import load_views
+from esd_lib.scoring.scored_views import build_scores, load_scores, scores_key, scores_path
+
+from worlds import MeanColourDescriber
+
+ROOM = "FloorPlan401"
+SPEC = RenderSpec(size=16)
+
+
+def test_scores_cover_every_view_and_are_consistent(tmp_path):
+    scores = load_scores(ROOM, MeanColourDescriber(), SPEC, root=tmp_path)
+    views = load_views(ROOM, SPEC, root=tmp_path)
+    assert len(scores.score) == len(scores.captions) == len(scores.detections) == len(views)
+    np.testing.assert_allclose(scores.score, scores.sim + scores.richness, rtol=1e-6)
+    assert 0 <= scores.sim.min() and scores.sim.max() <= 1
+    assert scores.best == int(np.argmax(scores.score)) and scores.s_max == pytest.approx(scores.score.max())
+    band = scores.targets()
+    assert scores.best in band and np.all(scores.score[band] >= 0.95 * scores.s_max)
+    # a view whose caption names a detected toilet scores above one described as a wall
+    toilet = [v for v, o in enumerate(scores.object_words)
+              if "toilet" in o.split() and "toilet" in scores.noun_words[v]]
+    wall = [v for v, c in enumerate(scores.captions) if c == "a white wall" and "toilet" in scores.object_words[v]]
+    assert toilet and wall
+    assert scores.sim[toilet].mean() > scores.sim[wall].mean()
+
+
+def test_cached_scores_are_reused_and_invalidated(tmp_path):
+    d = MeanColourDescriber()
+    build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)
+    calls = d.calls
+    build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)
+    assert d.calls == calls, "a valid cache must not be recomputed"
+    keys = {
+        scores_key(ROOM, SPEC, d, DetectorConfig(), ScoreConfig()),
+        scores_key(ROOM, SPEC, MeanColourDescriber("other-weights"), DetectorConfig(), ScoreConfig()),
+        scores_key(ROOM, SPEC, d, DetectorConfig(noise=False), ScoreConfig()),
+        scores_key(ROOM, SPEC, d, DetectorConfig(), ScoreConfig(lam=2.0)),
+        scores_key(ROOM, RenderSpec(size=32), d, DetectorConfig(), ScoreConfig()),
+    }
+    assert len(keys) == 5, "describer, detector, score config and renders all key the file"
+
+
+def test_corrupt_scores_are_rebuilt(tmp_path):
+    d = MeanColourDescriber()
+    path = build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)[ROOM]
+    good = load_scores(ROOM, d, SPEC, root=tmp_path).score
+    path.write_bytes(b"not a zip file")
+    with pytest.warns(UserWarning, match="rebuilding the scores of"):
+        build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)
+    np.testing.assert_array_equal(load_scores(ROOM, d, SPEC, root=tmp_path, build=False).score, good)
+    assert path == scores_path(ROOM, scores_key(ROOM, SPEC, d, DetectorConfig(), ScoreConfig()), tmp_path)
+
+
+def test_dense_regions_weight_the_matching(tmp_path):
+    plain = load_scores(ROOM, MeanColourDescriber(), SPEC, root=tmp_path)
+    dense = load_scores(ROOM, MeanColourDescriber("dense", regions=True), SPEC, root=tmp_path)
+    # k = IoU * confidence <= 1 can only lower the matched weights
+    assert np.all(dense.sim <= plain.sim + 1e-6)
+    assert (dense.sim < plain.sim - 1e-6).any()

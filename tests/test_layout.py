@@ -1,0 +1,130 @@
+"""The package layout: imports run one way, stage to stage, and modules keep to their own names.
+
+Read from the source with ``ast`` (nothing is imported), so a violation names its file and line.
+"""
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "esd_lib"
+
+#: Layers in data-flow order: a module may import from its own layer and the layers before it.
+LAYERS = ["paper", "core", "sim", "config", "renders", "captions", "scoring", "agent", "train", "evaluation", "app",
+          "pipeline", "reproduce", "__main__"]
+#: Third-party packages that are optional extras: the only imports allowed inside functions.
+OPTIONAL = {"transformers", "ai2thor", "dask", "distributed", "sb3_contrib", "stable_baselines3"}
+
+
+def modules():
+    return sorted(p for p in PACKAGE.rglob("*.py"))
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def layer(name: str) -> int:
+    """Layer index of a module ``esd_lib.<stage>...`` (the package root itself is layer 0)."""
+    parts = name.split(".")
+    return LAYERS.index(parts[1]) if len(parts) > 1 else 0
+
+
+def kit_imports(tree: ast.AST, name: str):
+    """(line, imported module, imported names, inside a function) of every import of the kit."""
+    functions = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                 for n in ast.walk(f) if n is not f}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"{name}:{node.lineno}: relative import; the kit imports by absolute path"
+            yield node.lineno, node.module or "", [a.name for a in node.names], id(node) in functions
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                yield node.lineno, a.name, [], id(node) in functions
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_imports_run_one_way(path):
+    name = module_name(path)
+    tree = ast.parse(path.read_text())
+    for line, target, names, local in kit_imports(tree, name):
+        top = target.split(".")[0]
+        if local:
+            assert top in OPTIONAL, f"{name}:{line}: function-local import of {target}; import at the top " \
+                                    "(only optional extras may be imported inside functions)"
+        if top != "esd_lib":
+            continue
+        targets = [target] + [f"{target}.{n}" for n in names if (PACKAGE.parent / f"{target}.{n}".replace(".", "/")
+                                                               ).with_suffix(".py").exists()]
+        for t in targets:
+            assert layer(t) <= layer(name), f"{name}:{line}: imports {t}, a later stage of the data flow"
+        private = [n for n in names if n.startswith("_")]
+        assert not private, f"{name}:{line}: imports private names {private} from {target}"
+
+
+def test_no_import_cycles():
+    graph = {}
+    for path in modules():
+        name = module_name(path)
+        graph[name] = {t for _, t, _, _ in kit_imports(ast.parse(path.read_text()), name)
+                       if t.startswith("esd_lib") and t != name}
+    state = {}
+
+    def visit(node, stack):
+        state[node] = "open"
+        for nxt in graph.get(node, ()):
+            if state.get(nxt) == "open":
+                cycle = stack[stack.index(nxt):] + [nxt]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if nxt not in state:
+                visit(nxt, stack + [nxt])
+        state[node] = "done"
+
+    for node in graph:
+        if node not in state:
+            visit(node, [node])
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_writes_into_other_objects_private_fields(path):
+    for node in ast.walk(ast.parse(path.read_text())):
+        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(
+            node, (ast.AugAssign, ast.AnnAssign)) else []
+        for target in targets:
+            while isinstance(target, ast.Subscript):
+                target = target.value
+            if isinstance(target, ast.Attribute) and target.attr.startswith("_") and not target.attr.startswith("__"):
+                owner = target.value
+                assert isinstance(owner, ast.Name) and owner.id in ("self", "cls"), \
+                    f"{path.name}:{node.lineno}: writes {ast.unparse(target)}, a private field of another object"
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_long_modules_say_why(path):
+    text = path.read_text()
+    lines = text.count("\n")
+    if lines > 420:
+        doc = ast.get_docstring(ast.parse(text)) or ""
+        assert "longer than" in doc.lower(), f"{path.name} has {lines} lines and its docstring does not say why"
+
+
+def test_every_noqa_says_why():
+    root = PACKAGE.parent
+    for folder in ("esd_lib", "tests", "benchmarks", "tools", "notebooks"):
+        for path in (root / folder).rglob("*.py"):
+            for i, line in enumerate(path.read_text().splitlines(), 1):
+                marker = "# " + "noqa"  # spelled apart so this line is not a marker itself
+                if marker in line:
+                    reason = line.split(marker, 1)[1].split(":", 1)[-1].strip().split(maxsplit=1)
+                    assert len(reason) > 1, f"{path.relative_to(root)}:{i}: a noqa without a reason"
+
+
+def test_the_packages_read_as_the_data_flow():
+    stages = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    assert stages == {"core", "sim", "renders", "captions", "scoring", "agent", "train", "evaluation", "app"}
+    doc = ast.get_docstring(ast.parse((PACKAGE / "__init__.py").read_text()))
+    names = [re.split(r"\s{2,}", line.strip())[0] for line in doc.splitlines() if line.startswith("    ")]
+    order = [w.strip(",") for w in " ".join(names).split()]
+    assert [s for s in order if s in stages] == [s for s in LAYERS if s in stages]

@@ -1,0 +1,103 @@
+"""Imitation learning: the loss falls, the policy beats Random, checkpoints round-trip and resume."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from esd_lib.agent.actions import NUM_ACTIONS
+from esd_lib.agent.demonstrations import make_demonstrations
+from esd_lib.agent.episodes import all_starts, run_episodes
+from esd_lib.agent.policy import START_ACTION, ObservationBank, load_policy
+from esd_lib.config import DemoConfig, ILConfig
+from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.train import il
+from esd_lib.train.il import assert_beats_random, assert_loss_fell, train_il
+
+TINY = ILConfig(image_size=16, hidden=64, epochs=12, batch_trajectories=20, lr=3e-3, val_every=100,
+                progress=False, device="cpu")
+
+
+@pytest.fixture(scope="module")
+def worlds(stand_in_pair):
+    return stand_in_pair
+
+
+@pytest.fixture(scope="module")
+def trained(worlds, tmp_path_factory):
+    demos = make_demonstrations(worlds, DemoConfig(per_room=150, seed=0))
+    run_dir = tmp_path_factory.mktemp("il")
+    starts = all_starts(worlds, "train")[::8]
+    net, history = train_il(worlds, demos, worlds, starts, TINY, run_dir)
+    return net, history, run_dir
+
+
+def test_make_batch_pads_and_shifts_actions(worlds):
+    demos = make_demonstrations(worlds, DemoConfig(per_room=4))
+    bank = ObservationBank(worlds, "rgb", 16)
+    table = np.concatenate([w.transitions for w in worlds])
+    batch = il.make_batch(demos, [0, 5, 2], bank, table)
+    lengths = demos.lengths[[0, 5, 2]]
+    assert batch["keys"].shape == (3, lengths.max()) and batch["mask"].shape == (3, lengths.max(), NUM_ACTIONS)
+    np.testing.assert_array_equal(batch["valid"].sum(1), lengths)
+    for row, i in enumerate([0, 5, 2]):
+        views, acts = demos.trajectory(i)
+        n = len(acts)
+        np.testing.assert_array_equal(batch["targets"][row, :n], acts)
+        assert (batch["targets"][row, n:] == il.IGNORE).all()
+        np.testing.assert_array_equal(batch["prev"][row, :n], [START_ACTION, *acts[:-1]])
+        assert batch["mask"][row, np.arange(n), acts].all(), "demonstrated actions are available"
+        np.testing.assert_array_equal(batch["keys"][row, :n], bank.keys(demos.world_index[i], views))
+
+
+def test_tiny_il_run_lowers_its_loss_and_beats_random(trained, worlds):
+    net, history, _ = trained
+    assert_loss_fell(history, ratio=0.7)
+    assert history["epoch"] == list(range(1, 13)) and len(history["step_loss"]) == 12 * 15  # 285 kept trajectories / 20
+    assert history["val_loss"][-1] is not None and history["val_SoL"][-1] is not None
+    out = assert_beats_random(net, worlds, all_starts(worlds, "train"), T=40, margin=0.1)
+    assert out["policy"]["stopped"] > 0.8
+
+
+def test_checkpoints_round_trip_with_weights_only(trained, worlds):
+    net, history, run_dir = trained
+    for name in ("last.pt", "best.pt"):
+        obj = torch.load(run_dir / name, weights_only=True)  # tensors and plain containers only
+        assert "model" in obj and "meta" in obj
+    obj, meta = load_checkpoint(run_dir / "last.pt")
+    assert meta["epoch"] == 12 and meta["history"]["train_loss"] == pytest.approx(history["train_loss"])
+    assert "optimizer" in obj and json.loads((run_dir / "history.json").read_text())["epoch"][-1] == 12
+    back = load_policy(run_dir / "last.pt", device="cpu")
+    starts = all_starts(worlds, "train")[::5]
+    a, b = run_episodes(net, worlds, starts, T=10), run_episodes(back, worlds, starts, T=10)
+    np.testing.assert_array_equal(a.viewpoints, b.viewpoints)
+    torch.testing.assert_close(a.log_probs, b.log_probs)
+
+
+def test_resume_continues_and_matches_an_uninterrupted_run(worlds, tmp_path, monkeypatch):
+    demos = make_demonstrations(worlds, DemoConfig(per_room=20, seed=1))
+    starts = all_starts(worlds, "train")[::40]
+    cfg = ILConfig(image_size=16, hidden=32, epochs=3, batch_trajectories=10, progress=False, device="cpu")
+    _, straight = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "a")
+    _, part = train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, epochs=1), tmp_path / "b")
+    assert part["epoch"] == [1]
+    _, resumed = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+    assert resumed["epoch"] == [1, 2, 3]
+    assert resumed["step_loss"] == straight["step_loss"], "deterministic on CPU, resumed == uninterrupted"
+    assert resumed["val_SoL"] == straight["val_SoL"]
+
+    def no_training(*a, **k):
+        raise AssertionError("a finished run must just load")
+
+    monkeypatch.setattr(il, "batch_loss", no_training)
+    net, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+    assert again["step_loss"] == straight["step_loss"] and not net.training
+    monkeypatch.undo()
+    with pytest.warns(UserWarning, match="stale"):  # other inputs: the old checkpoint is replaced
+        _, fresh = train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, lr=0.1), tmp_path / "b")
+    assert fresh["epoch"] == list(range(1, cfg.epochs + 1))
+    (tmp_path / "b" / "last.pt").write_bytes(b"truncated")
+    with pytest.warns(UserWarning, match="cannot be read"):
+        _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+    assert again["step_loss"] == straight["step_loss"], "a rebuilt run is the same run"

@@ -1,0 +1,76 @@
+"""REINFORCE: the paper's rewards and returns, a run that learns, and resumable checkpoints."""
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from esd_lib.agent.episodes import all_starts, run_episodes
+from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.config import RLConfig
+from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
+
+from worlds import stand_in_world
+
+
+@pytest.fixture(scope="module")
+def worlds():
+    return [stand_in_world("FloorPlan401", size=16), stand_in_world("FloorPlan402", size=16)]
+
+
+def _episodes(worlds, n=24, seed=0):
+    torch.manual_seed(0)
+    net = NavPolicy(PolicyConfig(image_size=16))
+    starts = all_starts(worlds, "train")[np.random.default_rng(seed).integers(0, 500, n)]
+    return net, run_episodes(net, worlds, starts, T=40, greedy=False, seed=seed, train=True)
+
+
+def test_undiscounted_returns_telescope_to_the_papers_progress(worlds):
+    _, ep = _episodes(worlds)
+    r, g = episode_returns(ep, rho=0.01, beta=1.0)
+    steps = ep.step_mask.sum(1)
+    first, last = ep.scores[:, 0], ep.sol
+    np.testing.assert_allclose(r.sum(1).numpy(), last - first - 0.01 * steps, atol=1e-5)
+    np.testing.assert_allclose(g[:, 0].numpy(), r.sum(1).numpy(), atol=1e-5)
+    assert torch.all(g[~torch.as_tensor(ep.step_mask)] == 0)
+
+
+def test_stop_costs_rho(worlds):
+    _, ep = _episodes(worlds)
+    r, _ = episode_returns(ep, rho=0.01, beta=0.99)
+    stopped = np.nonzero(ep.stopped)[0]
+    assert len(stopped)
+    for i in stopped:
+        assert r[i, ep.nos[i]].item() == pytest.approx(-0.01)
+
+
+def test_loss_has_gradients(worlds):
+    net, ep = _episodes(worlds)
+    _, g = episode_returns(ep, 0.01, 0.99)
+    loss = reinforce_loss(ep, g, torch.zeros(40), entropy_coef=0.01)
+    loss.backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
+
+
+def test_rl_raises_the_return_of_a_random_start_policy(worlds, tmp_path):
+    starts = all_starts(worlds, "train")
+    cfg = RLConfig(image_size=16, updates=30, episodes_per_update=48, lr=3e-3, optimizer="adam",
+                   val_every=10, progress=False, entropy_coef=0.0)
+    net, hist = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl")
+    early, late = np.mean(hist["mean_return"][:5]), np.mean(hist["mean_return"][-5:])
+    # measured: early -0.176, late -0.030; a margin of a third of that gap still fails a run that learns nothing
+    assert late > early + 0.05, (early, late)
+    assert (tmp_path / "rl" / "last.pt").exists() and (tmp_path / "rl" / "best.pt").exists()
+
+
+def test_resumed_run_equals_uninterrupted(worlds, tmp_path):
+    starts = all_starts(worlds, "train")
+    cfg = RLConfig(image_size=16, updates=6, episodes_per_update=8, val_every=3, progress=False)
+    _, full = train_rl(worlds, starts, worlds, starts[::80], cfg, run_dir=tmp_path / "a")
+    train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, updates=3), run_dir=tmp_path / "b")
+    _, resumed = train_rl(worlds, starts, worlds, starts[::80], cfg, run_dir=tmp_path / "b")
+    np.testing.assert_allclose(resumed["mean_return"], full["mean_return"], rtol=1e-5)
+    with pytest.warns(UserWarning, match="stale"):
+        _, fresh = train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, lr=0.5),
+                            run_dir=tmp_path / "b")
+    assert fresh["update"] == list(range(1, cfg.updates + 1))
