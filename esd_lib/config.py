@@ -142,27 +142,38 @@ class DetectorConfig:
         return math.log(self.sure_prob / (1 - self.sure_prob)) / math.log(self.area_for_sure / self.area_half)
 
 
-NORMALISATIONS = ("max", "min", "mean")
+NORMALISATIONS = ("nouns", "objects", "max", "min", "mean")
+UNITS = ("classes", "words")
+STRUCTURAL_READINGS = ("none", "openings", "all")
 
 
 @dataclass(frozen=True)
 class ScoreConfig:
-    """The viewpoint score (:mod:`esd_lib.scoring.matching`); notebook 02 shows what each setting does."""
+    """The viewpoint score (:mod:`esd_lib.scoring.matching`); notebook 02 measures every reading."""
 
-    lam: float = 5.0
+    lam: float = 1.0
     """lambda >= 0, weight of the richness term lam * |O| / N (the paper gives no value)."""
-    normalise: str = "max"
-    """How the matched total becomes sim in [0, 1]: divided by "max", "min" or "mean" of (n, m)."""
+    normalise: str = "nouns"
+    """How the matched total T becomes sim in [0, 1]: T / m ("nouns", the caption's m nouns),
+    T / n ("objects", the n detected objects), or T over "max", "min" or "mean" of (n, m)."""
+    units: str = "classes"
+    """What one term is: a class ("classes": "coffee table" is one object, one noun) or a word
+    of a label ("words": coffee, table)."""
+    structural: str = "none"
+    """Structural classes that count as objects on both sides: "none", "openings" (doors and
+    windows) or "all" (also walls, floor and ceiling)."""
     clip_negative: bool = True
     """Clip negative cosines to 0 before matching (a negative cosine is no evidence)."""
-    num_words: int | None = None
-    """N of the paper (>= 1); None: the number of object words the detector can report."""
+    num_objects: int | None = None
+    """N of the paper (>= 1); None: the number of terms the detector can report under ``units``."""
 
     def __post_init__(self):
         _finite("score.lam", self.lam, 0)
         _choice("score.normalise", self.normalise, NORMALISATIONS)
-        if self.num_words is not None:
-            _count("score.num_words", self.num_words)
+        _choice("score.units", self.units, UNITS)
+        _choice("score.structural", self.structural, STRUCTURAL_READINGS)
+        if self.num_objects is not None:
+            _count("score.num_objects", self.num_objects)
 
 
 @dataclass(frozen=True)

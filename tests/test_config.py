@@ -23,9 +23,9 @@ def test_presets_are_run_configurations():
 
 def test_overrides_reach_nested_settings():
     config = load_config("quick", ["score.lam=1", "il.epochs=4", "render.camera.fov_deg=60", "seeds=0,1",
-                                   "score.num_words=none", "detector.noise=false"])
+                                   "score.num_objects=none", "detector.noise=false"])
     assert config.score.lam == 1.0 and config.il.epochs == 4 and config.render.camera.fov_deg == 60.0
-    assert config.seeds == (0, 1) and config.score.num_words is None and config.detector.noise is False
+    assert config.seeds == (0, 1) and config.score.num_objects is None and config.detector.noise is False
     assert config.demos == PRESETS["quick"].demos  # untouched groups stay as the preset has them
     assert load_config("quick") == PRESETS["quick"]
 

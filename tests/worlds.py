@@ -35,7 +35,7 @@ def stand_in_world(room_id: str, size: int = 16) -> RoomWorld:
                          else "a white wall" for p in present], dtype=str)
     vocab = default_bow_vocabulary()
     zeros = np.zeros(len(score), dtype=np.float32)
-    scores = RoomScores(room_id=room_id, captions=captions, object_words=captions, noun_words=captions,
+    scores = RoomScores(room_id=room_id, captions=captions, object_terms=captions, noun_terms=captions,
                         sim=zeros, richness=score, score=score, detections=[[] for _ in score])
     return RoomWorld(room=room, rgb=views["rgb"], class_ids=views["class_ids"].astype(np.uint8),
                      bow=np.stack([vocab.encode(c) for c in captions]), score=score,

@@ -116,8 +116,8 @@ def draw_matching(matching, ax=None, title=None):
     """The bipartite graph of a :class:`esd_lib.scoring.Matching`: object words on the left,
     caption nouns on the right, every edge's cosine R in grey, the chosen one-to-one matching
     in red with its weight."""
-    ax = ax or plt.subplots(figsize=(5, 0.5 + 0.45 * max(len(matching.object_words), len(matching.noun_words), 1)))[1]
-    n, m = len(matching.object_words), len(matching.noun_words)
+    ax = ax or plt.subplots(figsize=(5, 0.5 + 0.45 * max(len(matching.object_terms), len(matching.noun_terms), 1)))[1]
+    n, m = len(matching.object_terms), len(matching.noun_terms)
     yo = np.linspace(1, 0, n) if n > 1 else np.array([0.5])
     yn = np.linspace(1, 0, m) if m > 1 else np.array([0.5])
     chosen = set(matching.pairs)
@@ -130,9 +130,9 @@ def draw_matching(matching, ax=None, title=None):
                         va="bottom", zorder=4, bbox=dict(fc="white", ec="none", pad=0.5))
             elif r > 0:
                 ax.plot([0, 1], [yo[i], yn[j]], color="0.8", lw=0.5 + r, zorder=1)
-    for i, w in enumerate(matching.object_words):
+    for i, w in enumerate(matching.object_terms):
         ax.text(-0.03, yo[i], w, ha="right", va="center", fontsize=9)
-    for j, w in enumerate(matching.noun_words):
+    for j, w in enumerate(matching.noun_terms):
         ax.text(1.03, yn[j], w, ha="left", va="center", fontsize=9)
     ax.scatter(np.zeros(n), yo, c="#3a6ea5", zorder=5)
     ax.scatter(np.ones(m), yn, c="#d98c1f", zorder=5)

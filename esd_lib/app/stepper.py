@@ -122,7 +122,7 @@ class StepperModel:
         """score = sim + richness (richness = lambda |O| / N) of the current view, and the room's s_max."""
         s, v = self.world.scores, self.viewpoint
         return {"score": float(self.world.score[v]), "sim": float(s.sim[v]), "richness": float(s.richness[v]),
-                "objects": len(set(str(s.object_words[v]).split())), "s_max": self.world.s_max}
+                "objects": len(s.terms_of(v)[0]), "s_max": self.world.s_max}
 
     # ----------------------------------------------------------------------------- listeners
     def subscribe(self, callback) -> None:

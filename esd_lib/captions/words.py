@@ -71,6 +71,11 @@ SCENE_NOUNS: tuple[str, ...] = (
     "hall", "house", "home", "apartment", "restroom", "bed room", "lobby", "studio",
 )
 
+#: Nouns of the room's structure and the class each names: counted as objects only when the
+#: score counts that class (``ScoreConfig.structural``).
+STRUCTURAL_NOUNS: dict[str, str] = {"wall": "Wall", "floor": "Floor", "ceiling": "Ceiling", "door": "Door",
+                                    "window": "Window"}
+
 #: Nouns that more often modify the next noun ("an orange couch", "a glass table"): skipped
 #: when another lexicon noun follows them directly.
 MODIFIER_NOUNS: frozenset[str] = frozenset({"orange", "glass", "paper", "kitchen", "bathroom",

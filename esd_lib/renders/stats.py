@@ -1,8 +1,8 @@
 """What each render shows of each object: visible pixels and tight boxes per instance.
 
 renders -> **view statistics** -> the detector O(I) (:mod:`esd_lib.scoring.detector`) and the
-reference captions (:mod:`esd_lib.captions.references`). Structural pixels (floor, walls,
-windows, doors, ...) are not counted: they are not objects.
+reference captions (:mod:`esd_lib.captions.references`). By default structural pixels
+(floor, walls, windows, doors, ...) are not counted: they are not furniture.
 """
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ from esd_lib.sim import STRUCTURAL
 
 
 def view_stats(class_ids: np.ndarray, instance_ids: np.ndarray, num_instances: int,
-               chunk: int = 128) -> tuple[np.ndarray, np.ndarray]:
+               chunk: int = 128, skip=STRUCTURAL) -> tuple[np.ndarray, np.ndarray]:
     """Visible pixels and tight boxes of every instance in every view.
 
     Args:
-        class_ids: (V, S, S) or (S, S) class ids; structural pixels are not counted.
+        class_ids: (V, S, S) or (S, S) class ids; pixels of the ``skip`` classes are not counted.
         instance_ids: same shape, ids into an (I,) ``instance_class``.
         num_instances: I.
         chunk: views processed together (bounds the (chunk * I, S) temporaries).
@@ -32,7 +32,7 @@ def view_stats(class_ids: np.ndarray, instance_ids: np.ndarray, num_instances: i
     if inst.size and (inst.min() < 0 or inst.max() >= num_instances):
         raise ValueError(f"instance ids must lie in [0, {num_instances})")
     structural = np.zeros(max(256, int(cls.max(initial=0)) + 1), dtype=bool)
-    structural[list(STRUCTURAL)] = True
+    structural[list(skip)] = True
     pixels = np.zeros((v_count, num_instances), dtype=np.int64)
     boxes = np.zeros((v_count, num_instances, 4), dtype=np.float32)
     rows = np.broadcast_to(np.arange(size)[:, None], (size, size)).ravel()

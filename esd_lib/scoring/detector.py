@@ -17,8 +17,10 @@ it simulates a detector from it, with the imperfections a real one has:
 * **confidence** - p_detect of the box, jittered, lower when the label was confused.
 
 Boxes are exact (the tight box of the visible mask): the dense-captioning k(o, w) uses them
-as the detector's box. Structural classes (:data:`esd_lib.sim.STRUCTURAL`: floor, walls,
-windows, doors, ...) are never detected. The noise of a view is a hash of
+as the detector's box. Every class is detected the same way, the room's own structure too
+(walls, floor, doors, windows): which classes count as objects is a reading of the score
+(``ScoreConfig.structural``, :func:`esd_lib.scoring.matching.object_classes`); only Void and
+light switches are never detected. The noise of a view is a hash of
 (``config.seed``, a stable CRC-32 of the viewpoint key, instance id), so a view
 always yields the same detections and one object's fate does not depend on the others
 (counter-based uniforms, :func:`view_uniforms`; a whole room is decided in a few array ops).
@@ -30,10 +32,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from esd_lib.captions.words import label_words
 from esd_lib.config import DetectorConfig
 from esd_lib.renders.stats import view_stats
-from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL
+from esd_lib.sim import CLASS_ID, CLASS_NAMES
+from esd_lib.sim.classes import NEVER_OBJECTS
 
 
 @dataclass
@@ -120,8 +122,7 @@ def _confusion_matrix(config: DetectorConfig) -> tuple[np.ndarray, np.ndarray]:
 def _decide(pixels, boxes, instance_class, key_hashes, size, config):
     """Vectorised detector over (V, I): returns detected mask, reported class, confidence."""
     prob = detection_probability(pixels, boxes, size, config)
-    structural = np.isin(instance_class, list(STRUCTURAL))
-    prob[:, structural] = 0.0
+    prob[:, np.isin(instance_class, list(NEVER_OBJECTS))] = 0.0
     true_cls = np.broadcast_to(instance_class[None, :], prob.shape)
     if not config.noise:
         return prob > 0, true_cls.copy(), prob
@@ -164,7 +165,7 @@ def detect(class_ids: np.ndarray, instance_ids: np.ndarray, instance_class: np.n
     """
     instance_class = np.asarray(instance_class, dtype=np.int64)
     size = np.asarray(instance_ids).shape[-1]
-    pixels, boxes = view_stats(class_ids, instance_ids, len(instance_class))
+    pixels, boxes = view_stats(class_ids, instance_ids, len(instance_class), skip=NEVER_OBJECTS)
     decided = _decide(pixels, boxes, instance_class, [view_key_hash(viewpoint_key)], size, config)
     return _to_lists(*decided, pixels, boxes)[0]
 
@@ -173,16 +174,10 @@ def detect_views(views, room, config: DetectorConfig = DetectorConfig()) -> list
     """Detections of every view of a room (``RoomViews``); view v is keyed (room_id, v)."""
     instance_class = np.asarray(room.instance_class, dtype=np.int64)
     size = views.instance_ids.shape[-1]
-    pixels, boxes = view_stats(views.class_ids, views.instance_ids, len(instance_class))
+    pixels, boxes = view_stats(views.class_ids, views.instance_ids, len(instance_class), skip=NEVER_OBJECTS)
     hashes = [view_key_hash((views.room_id, v)) for v in range(len(pixels))]
     decided = _decide(pixels, boxes, instance_class, hashes, size, config)
     return _to_lists(*decided, pixels, boxes)
-
-
-# ----------------------------------------------------------------------------- words
-def object_words(detections: list[Detection]) -> list[str]:
-    """O(I): words of the detected labels, deduplicated in order (CoffeeTable -> coffee, table)."""
-    return list(dict.fromkeys(w for d in detections for w in label_words(d.label)))
 
 
 # ----------------------------------------------------------------------------- storage

@@ -1,4 +1,4 @@
-r"""The paper's viewpoint score: matching detected objects with description nouns.
+r"""The paper's viewpoint score: matching detected objects with the description's nouns.
 
 Section "Matching between scene image and description" of the paper:
 
@@ -7,104 +7,131 @@ Section "Matching between scene image and description" of the paper:
     R(o_i, w_j) = k(o_i, w_j)\,\cos\langle o_i, w_j\rangle, \qquad
     score(I) = sim(I, U(I)) + \lambda\,\frac{|O(I)|}{N}
 
-where O(I) = {o_1..o_n} are the words of the detected objects' labels, W(U(I)) = {w_1..w_m}
-the noun words of the description, and sim is the maximum one-to-one matching (Hungarian
-algorithm) between the two sets under weights R, "normalized to [0, 1]". k = 1 for captions and
-paragraphs; k = IoU(BB(o), BB(w)) * C(w) for dense captions (:func:`dense_weights`).
+where O(I) = {o_1..o_n} are the detected objects, W(U(I)) = {w_1..w_m} the nouns of the
+description, and sim is the maximum one-to-one matching (Hungarian algorithm) between the two
+sets under weights R, "normalized to [0, 1]". k = 1 for captions and paragraphs;
+k = IoU(BB(o), BB(w)) * C(w) for dense captions (:func:`dense_weights`).
 
-Choices the paper leaves open, made here (see :class:`esd_lib.config.ScoreConfig`):
+What the paper leaves open is a setting of :class:`esd_lib.config.ScoreConfig` (notebook 02
+measures every reading on the val/test rooms and shows why the defaults were chosen):
 
+* **Terms** (``units``): ``"classes"`` (default): a detected class is one term ("coffee table")
+  and a caption noun is one term ("dining table", "tv"); a two-word term's vector is the mean
+  of its words' unit vectors, so "floor lamp" is one object, never the word "floor".
+  ``"words"``: every word of a label is a term of its own (CoffeeTable -> coffee, table), N and
+  |O(I)| count words.
+* **Structural classes** (``structural``): ``"none"`` (default): walls, floor, ceiling, doors
+  and windows are neither detected objects nor object nouns; ``"openings"``: doors and windows
+  are objects on both sides; ``"all"``: walls, floor and ceiling too.
+* **Normalisation** of the matched total T (R in [0, 1]): ``"nouns"`` (default) T / m, the
+  share of the caption's nouns that name a detected object (a caption whose nouns are really
+  there scores 1); ``"objects"`` T / n; ``"max"`` T / max(n, m); ``"min"`` T / min(n, m);
+  ``"mean"`` T / ((n + m) / 2).
 * **Negative cosines are clipped to 0**: a negative cosine is no evidence of a match, and the
-  Hungarian algorithm on a rectangular matrix always pairs min(n, m) items, so without the clip
-  a forced pair of unrelated words would subtract from the score.
-* **Normalisation** of the matched total T = sum of R over matched pairs, with R in [0, 1]:
-  ``"max"`` (default) T / max(n, m): unmatched objects AND unmatched nouns both lower sim; it
-  is symmetric in the two sets and exactly 1 when they are identical. ``"min"`` T / min(n, m)
-  ignores the surplus of the larger set (a one-noun caption naming one of ten objects scores
-  1). ``"mean"`` T / ((n + m) / 2) lies between the two (Dice-like).
-* **Sets**: without weights the word lists are deduplicated (first occurrence kept), as O(I)
-  and W(U(I)) are sets; with dense weights each row/column is one word of one box, so repeats
-  are kept and the weights must be aligned with the lists as given.
-* **OOV words** (see :mod:`esd_lib.vectors`): cosine 0 with everything except the identical
-  string (cosine 1), so sim is always defined and identical sets give exactly 1.
+  Hungarian algorithm on a rectangular matrix always pairs min(n, m) items.
+* **Sets**: without dense weights the term lists are deduplicated (O(I) and W(U(I)) are sets);
+  with dense weights each row/column is one term of one box, aligned with the weights.
+* **Out-of-vocabulary words** (:mod:`esd_lib.scoring.vectors`): cosine 0 with everything except
+  the identical string (cosine 1), so sim is always defined and identical sets give exactly 1.
 """
 from __future__ import annotations
 
-import functools
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from gensim.models import KeyedVectors
 from scipy.optimize import linear_sum_assignment
 
-from esd_lib.captions.words import label_words
+from esd_lib.captions.words import STRUCTURAL_NOUNS, caption_nouns, label_words
 from esd_lib.config import NORMALISATIONS, ScoreConfig
 from esd_lib.scoring.vectors import cosine_matrix
-from esd_lib.sim.classes import CLASS_NAMES, STRUCTURAL
+from esd_lib.sim.classes import CLASS_ID, CLASS_NAMES, OPENINGS, SHELL, STRUCTURAL
 
 
-@functools.lru_cache(maxsize=None)
-def object_vocabulary() -> tuple[str, ...]:
-    """Unique words of the kit's detectable (non-structural) class labels, in class order."""
-    words = (w for i, name in enumerate(CLASS_NAMES) if i not in STRUCTURAL
-             for w in label_words(name))
-    return tuple(dict.fromkeys(words))
+# ----------------------------------------------------------------------------- terms
+def object_classes(config: ScoreConfig) -> frozenset[int]:
+    """Class ids that count as objects under ``config.structural`` (Void and light switches never)."""
+    extra = {"none": set(), "openings": OPENINGS, "all": OPENINGS | SHELL}[config.structural]
+    return frozenset(c for c in range(len(CLASS_NAMES)) if c not in STRUCTURAL or c in extra)
 
 
-def num_object_words() -> int:
-    """The number of distinct object words the kit's detector can report (the default N)."""
-    return len(object_vocabulary())
+def label_term(label: str) -> str:
+    """The term of a class label: "CoffeeTable" -> "coffee table"."""
+    return " ".join(label_words(label))
+
+
+def object_terms(labels, config: ScoreConfig) -> list[str]:
+    """O(I): the terms of the detected labels that count as objects, deduplicated in order."""
+    counted = object_classes(config)
+    kept = [lb for lb in labels if CLASS_ID[lb] in counted]
+    if config.units == "words":
+        return list(dict.fromkeys(w for lb in kept for w in label_words(lb)))
+    return list(dict.fromkeys(label_term(lb) for lb in kept))
+
+
+def noun_terms(text: str, config: ScoreConfig) -> list[str]:
+    """W(U(I)): the object nouns of a description, deduplicated in order.
+
+    Nouns of structural things (wall, floor, door, ...) count only when their class does.
+    """
+    counted = object_classes(config)
+    nouns = [n for n in caption_nouns(text)
+             if n not in STRUCTURAL_NOUNS or CLASS_ID[STRUCTURAL_NOUNS[n]] in counted]
+    if config.units == "words":
+        return list(dict.fromkeys(w for n in nouns for w in n.split()))
+    return nouns
 
 
 def resolved_n(config: ScoreConfig) -> int:
-    """N of the paper under ``config``: ``config.num_words``, or :func:`num_object_words`."""
-    return num_object_words() if config.num_words is None else config.num_words
+    """N of the paper: ``config.num_objects``, else the number of terms the detector can report."""
+    if config.num_objects is not None:
+        return config.num_objects
+    labels = [CLASS_NAMES[c] for c in sorted(object_classes(config))]
+    return len(object_terms(labels, config))
 
 
 # ----------------------------------------------------------------------------- matching
 @dataclass
 class Matching:
-    """A maximum one-to-one matching between object words and noun words.
+    """A maximum one-to-one matching between object terms (rows) and noun terms (columns).
 
-    ``R`` has shape (n, m) (rows = ``object_words``, columns = ``noun_words``, after
-    deduplication); ``pairs`` are the (i, j) index pairs with R > 0 (zero-weight pairs the
-    assignment was forced to make carry no evidence and are left out); ``total`` is the sum of
-    R over ``pairs`` and ``similarity`` the normalised total in [0, 1].
+    ``R`` has shape (n, m); ``pairs`` are the (i, j) index pairs with R > 0 (zero-weight pairs
+    the assignment was forced to make carry no evidence and are left out); ``total`` is the sum
+    of R over ``pairs`` and ``similarity`` the normalised total in [0, 1].
     """
 
-    object_words: list[str]
-    noun_words: list[str]
+    object_terms: list[str]
+    noun_terms: list[str]
     R: np.ndarray
     pairs: list[tuple[int, int]] = field(default_factory=list)
     total: float = 0.0
     similarity: float = 0.0
-    normalise: str = "max"
+    normalise: str = "nouns"
 
     def word_pairs(self) -> list[tuple[str, str, float]]:
-        """Matched (object word, noun word, R) triples, for drawing the bipartite graph."""
-        return [(self.object_words[i], self.noun_words[j], float(self.R[i, j]))
-                for i, j in self.pairs]
+        """Matched (object term, noun term, R) triples, for drawing the bipartite graph."""
+        return [(self.object_terms[i], self.noun_terms[j], float(self.R[i, j])) for i, j in self.pairs]
 
 
-def _denominator(n: int, m: int, normalise: str) -> float:
+def denominator(n: int, m: int, normalise: str) -> float:
     """Normaliser of the matched total for set sizes n, m (both > 0)."""
-    if normalise == "max":
-        return float(max(n, m))
-    if normalise == "min":
-        return float(min(n, m))
-    if normalise == "mean":
-        return (n + m) / 2.0
-    raise ValueError(f"normalise must be one of {NORMALISATIONS}, got {normalise!r}")
+    table = {"max": max(n, m), "min": min(n, m), "mean": (n + m) / 2.0, "objects": n, "nouns": m}
+    if normalise not in table:
+        raise ValueError(f"normalise must be one of {NORMALISATIONS}, got {normalise!r}")
+    return float(table[normalise])
 
 
-def match(object_words, noun_words, vectors: KeyedVectors, weights=None,
-          normalise: str = "max", clip_negative: bool = True) -> Matching:
-    """Maximum matching of ``object_words`` (n) and ``noun_words`` (m) with R = k * cos.
+def match(object_words, noun_words, vectors: KeyedVectors, weights=None, normalise: str = "nouns",
+          clip_negative: bool = True) -> Matching:
+    """Maximum matching of ``object_words`` (n terms) and ``noun_words`` (m terms) with R = k * cos.
 
     ``weights`` is an optional (n, m) array of k(o, w) in [0, 1] aligned with the lists as
-    given (see :func:`dense_weights`); ``None`` means k = 1 and deduplicated word sets.
-    Empty sets give similarity 0.
+    given (see :func:`dense_weights`); ``None`` means k = 1 and deduplicated term sets.
+    Empty sets give similarity 0. A word list must be a list of strings, not a string.
     """
+    for name, terms in (("object_words", object_words), ("noun_words", noun_words)):
+        if isinstance(terms, str):
+            raise TypeError(f"{name} must be a list of terms, got the string {terms!r}")
     objs, nouns = list(object_words), list(noun_words)
     if weights is None:
         objs, nouns = list(dict.fromkeys(objs)), list(dict.fromkeys(nouns))
@@ -112,28 +139,25 @@ def match(object_words, noun_words, vectors: KeyedVectors, weights=None,
     cos = cosine_matrix(vectors, objs, nouns)
     if clip_negative:
         cos = np.maximum(cos, 0.0)
+    R = cos
     if weights is not None:
         k = np.asarray(weights, dtype=np.float64)
         if k.shape != (n, m):
-            raise ValueError(f"weights shape {k.shape} != (len(object_words), "
-                             f"len(noun_words)) = {(n, m)}")
+            raise ValueError(f"weights shape {k.shape} != (len(object_words), len(noun_words)) = {(n, m)}")
         R = k * cos
-    else:
-        R = cos
     if n == 0 or m == 0:
         return Matching(objs, nouns, R, normalise=normalise)
     rows, cols = linear_sum_assignment(R, maximize=True)
     pairs = [(int(i), int(j)) for i, j in zip(rows, cols) if R[i, j] > 0]
     total = float(sum(R[i, j] for i, j in pairs))
-    sim = float(np.clip(total / _denominator(n, m, normalise), 0.0, 1.0))
+    sim = float(np.clip(total / denominator(n, m, normalise), 0.0, 1.0))
     return Matching(objs, nouns, R, pairs, total, sim, normalise)
 
 
-def match_similarity(object_words, noun_words, vectors: KeyedVectors, weights=None,
-                     normalise: str = "max", clip_negative: bool = True) -> float:
+def match_similarity(object_words, noun_words, vectors: KeyedVectors, weights=None, normalise: str = "nouns",
+                     clip_negative: bool = True) -> float:
     """sim(I, U(I)) in [0, 1]: the normalised maximum matching of :func:`match`."""
-    return match(object_words, noun_words, vectors, weights, normalise,
-                 clip_negative).similarity
+    return match(object_words, noun_words, vectors, weights, normalise, clip_negative).similarity
 
 
 # ----------------------------------------------------------------------------- dense captions
@@ -153,13 +177,11 @@ def box_iou(a, b) -> np.ndarray:
 def dense_weights(object_boxes, region_boxes, region_confidences) -> np.ndarray:
     """k(o, w) = IoU(BB(o), BB(w)) * C(w) for dense captioning; shape (n, m).
 
-    Rows are object words, columns noun words: give each word the box of the detection or
-    region it came from (a "CoffeeTable" detection yields two rows with the same box).
-    ``region_confidences`` (m,) must be probabilities in [0, 1] (apply a sigmoid to raw
-    logits first) so that R and sim stay in [0, 1].
+    Rows are object terms, columns noun terms: give each term the box of the detection or
+    region it came from. ``region_confidences`` (m,) must be probabilities in [0, 1].
     """
     conf = np.asarray(region_confidences, dtype=np.float64).reshape(-1)
-    if conf.size and (conf.min() < 0 or conf.max() > 1):
+    if conf.size and (not np.all(np.isfinite(conf)) or conf.min() < 0 or conf.max() > 1):
         raise ValueError("region_confidences must lie in [0, 1]")
     iou = box_iou(object_boxes, region_boxes)
     if iou.shape[1] != conf.size:
@@ -175,21 +197,22 @@ class ScoreTerms:
     sim: float
     """sim(I, U(I)) in [0, 1]."""
     richness: float
-    """lam * |O(I)| / N, |O(I)| the number of distinct object words."""
+    """lam * |O(I)| / N."""
     score: float
     """sim + richness."""
 
     def as_dict(self) -> dict[str, float]:
-        """The terms as a plain dict (for logging)."""
         return asdict(self)
 
 
 def viewpoint_score(object_words, noun_words, vectors: KeyedVectors, config: ScoreConfig = ScoreConfig(),
                     weights=None) -> ScoreTerms:
-    """score(I) = sim(I, U(I)) + lam * |O(I)| / N (the paper's Eq. "score") under ``config``.
+    """score(I) = sim(I, U(I)) + lam * |O(I)| / N (the paper's Eq. "score") of given term lists.
 
-    |O(I)| counts distinct object words; N is :func:`resolved_n`.
+    |O(I)| counts distinct object terms; N is :func:`resolved_n`.
     """
+    if isinstance(object_words, str):
+        raise TypeError(f"object_words must be a list of terms, got the string {object_words!r}")
     sim = match_similarity(object_words, noun_words, vectors, weights, config.normalise, config.clip_negative)
     richness = float(config.lam) * len(set(object_words)) / resolved_n(config)
     return ScoreTerms(sim=sim, richness=richness, score=sim + richness)

@@ -18,18 +18,25 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from esd_lib.captions.words import caption_noun_words, label_words
+from esd_lib.captions.describers import Description
 from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.core.cache import CacheError, cache_root, check_npz, content_key, get_or_build, key_hash, load_npz
 from esd_lib.paper import GAMMA
 from esd_lib.renders.views import RoomViews, load_views, views_key
 from esd_lib.scoring import vectors as vec
-from esd_lib.scoring.detector import Detection, detect_views, object_words, pack_detections, unpack_detections
-from esd_lib.scoring.matching import dense_weights, resolved_n, viewpoint_score
+from esd_lib.scoring.detector import Detection, detect_views, pack_detections, unpack_detections
+from esd_lib.scoring.matching import (
+    dense_weights,
+    noun_terms,
+    object_classes,
+    object_terms,
+    resolved_n,
+    viewpoint_score,
+)
 from esd_lib.sim import get_backend
 
-SCORES_FORMAT = 1
-SCORE_ARRAYS = ("captions", "object_words", "noun_words", "sim", "richness", "score")
+SCORES_FORMAT = 2  # 2: object and noun terms (not words), every class detected
+SCORE_ARRAYS = ("captions", "object_terms", "noun_terms", "sim", "richness", "score")
 
 
 class ScoreBand:
@@ -57,20 +64,59 @@ class RoomScores(ScoreBand):
     Attributes:
         room_id: the room.
         captions: (V,) str, U(I).
-        object_words: (V,) str, O(I) joined by spaces.
-        noun_words: (V,) str, W(U(I)) joined by spaces.
+        object_terms: (V,) str, the counted terms of O(I) joined by :data:`TERM_SEP`.
+        noun_terms: (V,) str, W(U(I)) joined by :data:`TERM_SEP`.
         sim, richness, score: float32 (V,); score = sim + richness.
         detections: per view, the detector's list of :class:`Detection`.
     """
 
     room_id: str
     captions: np.ndarray
-    object_words: np.ndarray
-    noun_words: np.ndarray
+    object_terms: np.ndarray
+    noun_terms: np.ndarray
     sim: np.ndarray
     richness: np.ndarray
     score: np.ndarray
     detections: list[list[Detection]]
+
+    def terms_of(self, v: int) -> tuple[list[str], list[str]]:
+        """(object terms, noun terms) of viewpoint ``v``."""
+        return split_terms(self.object_terms[v]), split_terms(self.noun_terms[v])
+
+
+TERM_SEP = " | "  # terms may hold spaces ("coffee table")
+
+
+def split_terms(joined) -> list[str]:
+    """The terms of a :data:`TERM_SEP`-joined string ("" gives [])."""
+    return [x for x in str(joined).split(TERM_SEP) if x]
+
+
+def score_description(dets: list[Detection], desc, config: ScoreConfig, vectors):
+    """(ScoreTerms, object terms, noun terms) of one view's detections and description.
+
+    For a plain caption or paragraph k = 1 (the paper). For dense captions each object term
+    carries the box of its detection, each noun the box and confidence of its region, and
+    k = IoU(box(o), box(w)) * C(w).
+    """
+    counted = object_classes(config)
+    kept = [d for d in dets if d.class_id in counted]
+    if not getattr(desc, "regions", None):
+        objs, nouns = object_terms([d.label for d in kept], config), noun_terms(desc.caption, config)
+        return viewpoint_score(objs, nouns, vectors, config), objs, nouns
+    rows, row_boxes, cols, col_boxes, col_conf = [], [], [], [], []
+    for d in kept:
+        for term in object_terms([d.label], config):
+            rows.append(term)
+            row_boxes.append(d.box)
+    for box, text, conf in desc.regions:
+        for term in noun_terms(text, config):
+            cols.append(term)
+            col_boxes.append(box)
+            col_conf.append(conf)
+    weights = dense_weights(row_boxes, col_boxes, col_conf) if rows and cols else None
+    terms = viewpoint_score(rows, cols, vectors, config, weights=weights)
+    return terms, list(dict.fromkeys(rows)), list(dict.fromkeys(cols))
 
 
 def score_views(views: RoomViews, describer, detector: DetectorConfig = DetectorConfig(),
@@ -86,47 +132,32 @@ def score_views(views: RoomViews, describer, detector: DetectorConfig = Detector
     descriptions = []
     for i in range(0, len(views), batch):
         descriptions.extend(describer.describe(views.rgb[i:i + batch]))
-    sims, rich, objs, nouns = [], [], [], []
-    for dets, desc in zip(detections, descriptions):
-        o_words, n_words, weights = _match_inputs(dets, desc)
-        terms = viewpoint_score(o_words, n_words, vectors, config, weights=weights)
-        sims.append(terms.sim)
-        rich.append(terms.richness)
-        objs.append(" ".join(object_words(dets)))
-        nouns.append(" ".join(dict.fromkeys(n_words)))
+    rows = [score_description(dets, desc, config, vectors) for dets, desc in zip(detections, descriptions)]
+    sim = np.array([r[0].sim for r in rows], dtype=np.float32)
+    richness = np.array([r[0].richness for r in rows], dtype=np.float32)
     return {
         "captions": np.array([d.caption for d in descriptions], dtype=str),
-        "object_words": np.array(objs, dtype=str),
-        "noun_words": np.array(nouns, dtype=str),
-        "sim": np.asarray(sims, dtype=np.float32),
-        "richness": np.asarray(rich, dtype=np.float32),
-        "score": np.asarray(sims, dtype=np.float32) + np.asarray(rich, dtype=np.float32),
+        "object_terms": np.array([TERM_SEP.join(r[1]) for r in rows], dtype=str),
+        "noun_terms": np.array([TERM_SEP.join(r[2]) for r in rows], dtype=str),
+        "sim": sim, "richness": richness, "score": sim + richness,
         **pack_detections(detections),
     }
 
 
-def _match_inputs(dets: list[Detection], desc):
-    """Object words, noun words and the k(o, w) weights (None unless dense captioning).
-
-    For a plain caption k = 1 (the paper). For dense captions each object word carries the box
-    of its detection, each noun the box and confidence of its region, and
-    k = IoU(box(o), box(w)) * C(w).
-    """
-    if not getattr(desc, "regions", None):
-        return object_words(dets), caption_noun_words(desc.caption), None
-    o_words, o_boxes, n_words, r_boxes, r_conf = [], [], [], [], []
-    for d in dets:
-        for w in label_words(d.label):
-            o_words.append(w)
-            o_boxes.append(d.box)
-    for box, text, conf in desc.regions:
-        for w in caption_noun_words(text):
-            n_words.append(w)
-            r_boxes.append(box)
-            r_conf.append(conf)
-    if not o_words or not n_words:
-        return o_words, n_words, None
-    return o_words, n_words, dense_weights(o_boxes, r_boxes, r_conf)
+def rescore(scores: RoomScores, config: ScoreConfig, vectors=None) -> dict[str, np.ndarray]:
+    """sim, richness and score (float32 (V,)) of a room's cached captions and detections under
+    another reading of the score (captions only: dense regions are not cached)."""
+    vectors = vec.load_default() if vectors is None else vectors
+    memo: dict = {}
+    out = np.zeros((3, len(scores.captions)), dtype=np.float32)
+    for v, (dets, caption) in enumerate(zip(scores.detections, scores.captions)):
+        key = (tuple(sorted({d.label for d in dets})), str(caption))
+        if key not in memo:
+            terms, _, _ = score_description(dets, Description(str(caption)), config, vectors)
+            memo[key] = (terms.sim, terms.richness)
+        out[0, v], out[1, v] = memo[key]
+    out[2] = out[0] + out[1]
+    return {"sim": out[0], "richness": out[1], "score": out[2]}
 
 
 def scores_key(room_id: str, spec: RenderSpec, describer, detector: DetectorConfig, config: ScoreConfig) -> str:
@@ -178,5 +209,5 @@ def load_scores(room_id: str, describer, spec: RenderSpec = RenderSpec(), detect
         key = scores_key(room_id, spec, describer, detector, config)
         arrays = load_npz(scores_path(room_id, key, root), key)
     dets = unpack_detections(arrays)
-    keep = ("captions", "object_words", "noun_words", "sim", "richness", "score")
+    keep = SCORE_ARRAYS
     return RoomScores(room_id=room_id, detections=dets, **{k: arrays[k] for k in keep})

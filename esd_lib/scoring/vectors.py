@@ -120,15 +120,28 @@ def word_vector(vectors: KeyedVectors, word: str) -> np.ndarray | None:
     return None
 
 
-def cosine(vectors: KeyedVectors, a: str, b: str) -> float:
-    """Cosine similarity of words ``a`` and ``b`` in [-1, 1].
+def term_vector(vectors: KeyedVectors, term: str) -> np.ndarray | None:
+    """Unit vector of a term of one or more words ("coffee table"): the normalised mean of its
+    words' unit vectors (out-of-vocabulary words left out); ``None`` when no word is known."""
+    words = term.split()
+    if len(words) == 1:
+        return word_vector(vectors, term)
+    known = [v for w in words if (v := word_vector(vectors, w)) is not None]
+    if not known:
+        return None
+    mean = np.mean(known, axis=0)
+    return (mean / np.linalg.norm(mean)).astype(np.float32)
 
-    Identical strings give 1.0 (even when OOV); otherwise an OOV word gives 0.0: no evidence
+
+def cosine(vectors: KeyedVectors, a: str, b: str) -> float:
+    """Cosine similarity of terms ``a`` and ``b`` in [-1, 1] (see :func:`term_vector`).
+
+    Identical strings give 1.0 (even when OOV); otherwise an OOV term gives 0.0: no evidence
     either way, which keeps the score defined for any label or noun.
     """
     if a == b:
         return 1.0
-    va, vb = word_vector(vectors, a), word_vector(vectors, b)
+    va, vb = term_vector(vectors, a), term_vector(vectors, b)
     if va is None or vb is None:
         return 0.0
     return float(np.clip(np.dot(va, vb), -1.0, 1.0))
@@ -141,8 +154,8 @@ def cosine_matrix(vectors: KeyedVectors, rows: list[str], cols: list[str]) -> np
         return out
     dim = vectors.vector_size
     zero = np.zeros(dim, dtype=np.float32)  # an OOV word's row: cosine 0 with everything
-    a = np.stack([v if (v := word_vector(vectors, w)) is not None else zero for w in rows])
-    b = np.stack([v if (v := word_vector(vectors, w)) is not None else zero for w in cols])
+    a = np.stack([v if (v := term_vector(vectors, w)) is not None else zero for w in rows])
+    b = np.stack([v if (v := term_vector(vectors, w)) is not None else zero for w in cols])
     out[:] = np.clip(a.astype(np.float64) @ b.astype(np.float64).T, -1.0, 1.0)
     same = np.array(rows, dtype=object)[:, None] == np.array(cols, dtype=object)[None, :]
     out[same] = 1.0  # string identity: exactly 1, in or out of the vocabulary

@@ -83,10 +83,18 @@ CLASS_COLORS = np.array([row[1] for row in _CLASS_TABLE], dtype=np.float32)  # (
 CLASS_TEXTURES = np.array([row[2] for row in _CLASS_TABLE], dtype=np.int64)  # (C,)
 NUM_CLASSES = len(CLASS_NAMES)
 
-#: Classes that belong to the room shell or are set into walls; the detector ignores them.
+#: Classes of the room itself rather than of its furniture: the shell, the openings set into
+#: walls, light switches and Void. Whether openings and the shell count as objects is a setting
+#: of the score (``ScoreConfig.structural``).
 STRUCTURAL = frozenset(
     CLASS_ID[n] for n in ("Void", "Floor", "Wall", "Ceiling", "Window", "Door", "LightSwitch")
 )
+#: The openings set into walls (doors and windows).
+OPENINGS = frozenset(CLASS_ID[n] for n in ("Window", "Door"))
+#: The room shell (walls, floor, ceiling).
+SHELL = frozenset(CLASS_ID[n] for n in ("Wall", "Floor", "Ceiling"))
+#: Never an object of any reading: nothing hit (Void) and light switches (a few pixels at most).
+NEVER_OBJECTS = frozenset(CLASS_ID[n] for n in ("Void", "LightSwitch"))
 
 
 def segmentation_palette(seed: int = 0) -> np.ndarray:

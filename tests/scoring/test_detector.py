@@ -12,17 +12,16 @@ from hypothesis import strategies as st
 from esd_lib.config import DEFAULT_CONFUSIONS, DetectorConfig
 from esd_lib.renders.stats import view_stats
 from esd_lib.scoring.detector import (
-    Detection,
     detect,
     detect_views,
     detection_probability,
-    object_words,
     pack_detections,
     unpack_detections,
     view_key_hash,
     view_uniforms,
 )
-from esd_lib.sim import CLASS_ID, STRUCTURAL, load_room, render
+from esd_lib.sim import CLASS_ID, load_room, render
+from esd_lib.sim.classes import NEVER_OBJECTS
 
 S = 64
 CLEAN = DetectorConfig(noise=False)
@@ -79,19 +78,19 @@ def test_noise_off_detects_exactly_the_big_enough_objects():
                ("Window", (2, 20, 30, 60)), ("Door", (20, 60, 55, 64))]
     cls, inst, ic = scene(objects)
     dets = detect(cls, inst, ic, ("r", 0), CLEAN)
-    assert {d.instance_id for d in dets} == {2, 3}
-    assert all(d.label == ("Sofa", "Vase")[d.instance_id - 2] for d in dets)
-    assert dets[0].label == "Sofa"  # biggest first
+    assert {d.label for d in dets} == {"Sofa", "Vase", "Window", "Door", "Floor", "Wall"}  # the Book is too small
+    furniture = [d for d in dets if d.label in ("Sofa", "Vase")]
+    assert [d.label for d in furniture] == ["Sofa", "Vase"]  # biggest first
     assert all(0 < d.confidence <= 1 for d in dets)
 
 
-def test_structural_never_detected():
+def test_structure_is_detected_like_any_object_but_light_switches_never():
     big = [("Window", (0, 40, 0, 64)), ("Door", (40, 64, 0, 30)), ("LightSwitch", (40, 50, 40, 50))]
     cls, inst, ic = scene(big)
+    assert {d.label for d in detect(cls, inst, ic, ("r", 0), CLEAN)} == {"Window", "Door", "Floor"}  # wall hidden
     cfg = DetectorConfig(seed=3)
     for v in range(100):
-        assert detect(cls, inst, ic, ("r", v), cfg) == []
-    assert detect(cls, inst, ic, ("r", 0), CLEAN) == []
+        assert "LightSwitch" not in {d.label for d in detect(cls, inst, ic, ("r", v), cfg)}
 
 
 def test_small_objects_missed_more_often_than_large():
@@ -132,6 +131,8 @@ def test_confusions_stay_within_the_table():
     confused = 0
     for dets in detect_views(views, room, cfg):
         for d in dets:
+            if d.instance_id < 2:  # the floor and the wall behind the objects
+                continue
             true = objects[d.instance_id - 2][0]
             if d.label != true:
                 confused += 1
@@ -189,7 +190,7 @@ def test_random_scenes_keep_invariants(rects, view):
     _check_boxes(cls, inst, ic, clean)
     counts = np.bincount(inst.ravel(), minlength=len(ic))
     expected = {i for i in range(len(ic)) if counts[i] >= CLEAN.min_pixels
-                and int(ic[i]) not in STRUCTURAL}
+                and int(ic[i]) not in NEVER_OBJECTS}
     assert {d.instance_id for d in clean} == expected
     noisy = detect(cls, inst, ic, ("r", view), DetectorConfig())
     assert {d.instance_id for d in noisy} <= expected
@@ -202,7 +203,7 @@ def test_detect_views_matches_detect():
     views, room = views_of(frames)
     cfg = DetectorConfig(seed=5)
     batch = detect_views(views, room, cfg)
-    assert batch[2] == []
+    assert {d.label for d in batch[2]} <= {"Floor", "Wall"}  # no furniture visible
     for v, (c, i, ic) in enumerate(frames):
         assert batch[v] == detect(c, i, ic, ("FloorPlan201", v), cfg)
 
@@ -227,15 +228,6 @@ def test_pack_unpack_round_trip():
     assert unpack_detections(pack_detections([])) == []
 
 
-def test_object_words_split_and_dedupe():
-    dets = [Detection(label, CLASS_ID[label], k, (0.0, 0.0, 1.0, 1.0), 0.9, 10)
-            for k, label in enumerate(["CoffeeTable", "TVStand", "HousePlant", "DiningTable",
-                                       "Sofa", "Curtains"])]
-    assert object_words(dets) == ["coffee", "table", "tv", "stand", "house", "plant",
-                                  "dining", "sofa", "curtain"]
-    assert object_words([]) == []
-
-
 def test_real_views():
     room = load_room("FloorPlan201")
     vp = room.all_viewpoints()[::200]
@@ -246,4 +238,4 @@ def test_real_views():
     assert any(dets)
     for v, ds in enumerate(dets):
         _check_boxes(out["class_ids"][v], out["instance_ids"][v], room.instance_class, ds)
-        assert all(CLASS_ID[d.label] not in STRUCTURAL for d in ds)
+        assert all(CLASS_ID[d.label] not in NEVER_OBJECTS for d in ds)

@@ -14,23 +14,26 @@ from esd_lib.scoring.matching import (
     dense_weights,
     match,
     match_similarity,
-    num_object_words,
-    object_vocabulary,
+    noun_terms,
+    object_classes,
+    object_terms,
     resolved_n,
     viewpoint_score,
 )
 from esd_lib.scoring.vectors import load_default
+from esd_lib.sim import CLASS_ID
 
 V = load_default()
 WORDS = ["sofa", "couch", "tv", "television", "table", "desk", "chair", "bed", "lamp",
          "fridge", "refrigerator", "stove", "wall", "window", "banana", "qwzxvbnm"]
 word_lists = st.lists(st.sampled_from(WORDS), max_size=6)
-NORMS = st.sampled_from(["max", "min", "mean"])
+NORMS = st.sampled_from(["max", "min", "mean"])  # the symmetric normalisations
+ALL_NORMS = st.sampled_from(["nouns", "objects", "max", "min", "mean"])
 FAST = settings(max_examples=60, deadline=None)
 
 
 @FAST
-@given(word_lists, word_lists, NORMS)
+@given(word_lists, word_lists, ALL_NORMS)
 def test_sim_in_unit_interval(a, b, norm):
     assert 0.0 <= match_similarity(a, b, V, normalise=norm) <= 1.0
 
@@ -53,7 +56,14 @@ def test_sim_symmetric_in_the_two_sets(a, b, norm):
 
 
 @FAST
-@given(st.lists(st.sampled_from(WORDS), min_size=1, max_size=6), NORMS)
+@given(word_lists, word_lists)
+def test_nouns_normalisation_is_objects_seen_from_the_other_side(a, b):
+    assert match_similarity(a, b, V, normalise="nouns") == pytest.approx(
+        match_similarity(b, a, V, normalise="objects"), abs=1e-9)
+
+
+@FAST
+@given(st.lists(st.sampled_from(WORDS), min_size=1, max_size=6), ALL_NORMS)
 def test_identical_sets_give_one(a, norm):
     assert match_similarity(a, list(reversed(a)), V, normalise=norm) == 1.0
 
@@ -81,7 +91,7 @@ def test_matching_equals_brute_force(n, m, seed):
     nouns = [f"w{j}" for j in range(m)]
     kv = vectors.from_arrays(objs + nouns, rng.normal(size=(n + m, 4)))
     k = rng.random((n, m))
-    got = match(objs, nouns, kv, weights=k)
+    got = match(objs, nouns, kv, weights=k, normalise="max")
     R = np.maximum(vectors.cosine_matrix(kv, objs, nouns), 0) * k
     np.testing.assert_allclose(got.R, R)
     assert got.total == pytest.approx(_brute_force(R), abs=1e-9)
@@ -94,6 +104,9 @@ def test_normalisations():
     assert match_similarity(a, b, V, normalise="max") == pytest.approx(2 / 3)
     assert match_similarity(a, b, V, normalise="min") == pytest.approx(1.0)
     assert match_similarity(a, b, V, normalise="mean") == pytest.approx(0.8)
+    assert match_similarity(a, b, V, normalise="objects") == pytest.approx(2 / 3)
+    assert match_similarity(a, b, V, normalise="nouns") == pytest.approx(1.0)  # every noun is there
+    assert match_similarity(b, a + ["bed"], V, normalise="nouns") == pytest.approx(2 / 4)
     with pytest.raises(ValueError):
         match_similarity(a, b, V, normalise="sum")
 
@@ -139,15 +152,46 @@ def test_box_iou_and_dense_weights():
         match_similarity(["sofa"], ["couch"], V, weights=k)
 
 
-def test_num_object_words():
-    vocab = object_vocabulary()
-    assert num_object_words() == len(vocab) == len(set(vocab))
-    assert {"coffee", "table", "tv", "stand", "sofa"} <= set(vocab)
-    assert not {"wall", "window", "door", "ceiling", "void"} & set(vocab)
+def test_a_label_is_one_term():
+    cfg, words = ScoreConfig(), ScoreConfig(units="words")
+    assert object_terms(["CoffeeTable", "Sofa", "CoffeeTable"], cfg) == ["coffee table", "sofa"]
+    assert object_terms(["CoffeeTable", "Sofa"], words) == ["coffee", "table", "sofa"]
+    assert noun_terms("a floor lamp next to a coffee table", cfg) == ["floor lamp", "coffee table"]
+    # one object counts once in |O| whatever its label's length
+    assert viewpoint_score(["coffee table"], ["coffee table"], V, cfg).richness == pytest.approx(1 / resolved_n(cfg))
+    # "floor lamp" is a lamp: the structural noun "floor" is not an object noun, so it cannot match
+    assert noun_terms("a floor lamp on the floor", cfg) == ["floor lamp"]
+    assert vectors.cosine(V, "floor lamp", "lamp") > vectors.cosine(V, "floor lamp", "sofa")
+
+
+def test_structural_classes_on_both_sides():
+    labels = ["Sofa", "Door", "Window", "Wall"]
+    none, openings, every = (ScoreConfig(structural=s) for s in ("none", "openings", "all"))
+    assert object_terms(labels, none) == ["sofa"]
+    assert object_terms(labels, openings) == ["sofa", "door", "window"]
+    assert object_terms(labels, every) == ["sofa", "door", "window", "wall"]
+    caption = "a door and a window next to a couch"
+    assert noun_terms(caption, none) == ["couch"] and noun_terms(caption, openings) == ["door", "window", "couch"]
+    assert resolved_n(none) < resolved_n(openings) < resolved_n(every)
+    assert object_classes(none).isdisjoint({CLASS_ID["Door"], CLASS_ID["Wall"], CLASS_ID["Void"]})
+
+
+def test_n_counts_what_the_detector_can_report():
+    n_classes, n_words = resolved_n(ScoreConfig()), resolved_n(ScoreConfig(units="words"))
+    assert n_classes == len(object_classes(ScoreConfig())) == 44
+    assert n_words > n_classes  # two-word labels count twice in words
+    assert resolved_n(ScoreConfig(num_objects=7)) == 7
+
+
+def test_word_lists_must_be_lists():
+    with pytest.raises(TypeError, match="string"):
+        viewpoint_score("sofa", "sofa", V)
+    with pytest.raises(TypeError, match="string"):
+        match(["sofa"], "sofa", V)
 
 
 def test_viewpoint_score_terms():
-    t = viewpoint_score(["sofa", "television", "sofa"], ["couch", "tv"], V, ScoreConfig(lam=1.0, num_words=50))
+    t = viewpoint_score(["sofa", "television", "sofa"], ["couch", "tv"], V, ScoreConfig(lam=1.0, num_objects=50))
     assert t.richness == pytest.approx(2 / 50)
     assert t.score == pytest.approx(t.sim + t.richness)
     assert viewpoint_score([], [], V).score == 0.0
@@ -155,8 +199,7 @@ def test_viewpoint_score_terms():
 
 def test_score_config():
     cfg = ScoreConfig()
-    assert cfg.lam == 5.0 and cfg.normalise == "max" and cfg.clip_negative
-    assert resolved_n(cfg) == num_object_words() and resolved_n(ScoreConfig(num_words=7)) == 7
-    assert viewpoint_score(["sofa"], ["couch"], V, cfg).richness == pytest.approx(5.0 / num_object_words())
+    assert cfg.normalise == "nouns" and cfg.units == "classes" and cfg.structural == "none" and cfg.clip_negative
+    assert viewpoint_score(["sofa"], ["couch"], V, cfg).richness == pytest.approx(cfg.lam / resolved_n(cfg))
     with pytest.raises(ValueError):
         ScoreConfig(normalise="sum")

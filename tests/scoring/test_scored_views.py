@@ -4,7 +4,7 @@ import pytest
 
 from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.renders.views import load_views
-from esd_lib.scoring.scored_views import build_scores, load_scores, scores_key, scores_path
+from esd_lib.scoring.scored_views import build_scores, load_scores, rescore, scores_key, scores_path
 
 from worlds import MeanColourDescriber
 
@@ -22,9 +22,9 @@ def test_scores_cover_every_view_and_are_consistent(tmp_path):
     band = scores.targets()
     assert scores.best in band and np.all(scores.score[band] >= 0.95 * scores.s_max)
     # a view whose caption names a detected toilet scores above one described as a wall
-    toilet = [v for v, o in enumerate(scores.object_words)
-              if "toilet" in o.split() and "toilet" in scores.noun_words[v]]
-    wall = [v for v, c in enumerate(scores.captions) if c == "a white wall" and "toilet" in scores.object_words[v]]
+    terms = [scores.terms_of(v) for v in range(len(scores.captions))]
+    toilet = [v for v, (objs, nouns) in enumerate(terms) if "toilet" in objs and "toilet" in nouns]
+    wall = [v for v, c in enumerate(scores.captions) if c == "a white wall" and "toilet" in terms[v][0]]
     assert toilet and wall
     assert scores.sim[toilet].mean() > scores.sim[wall].mean()
 
@@ -62,3 +62,14 @@ def test_dense_regions_weight_the_matching(tmp_path):
     # k = IoU * confidence <= 1 can only lower the matched weights
     assert np.all(dense.sim <= plain.sim + 1e-6)
     assert (dense.sim < plain.sim - 1e-6).any()
+
+
+def test_rescore_equals_scoring_from_scratch(tmp_path):
+    d = MeanColourDescriber()
+    scores = load_scores(ROOM, d, SPEC, root=tmp_path)
+    for config in (ScoreConfig(), ScoreConfig(lam=3.0, normalise="max", units="words"),
+                   ScoreConfig(structural="openings")):
+        again = rescore(scores, config)
+        fresh = load_scores(ROOM, d, SPEC, config=config, root=tmp_path)
+        np.testing.assert_allclose(again["score"], fresh.score, rtol=1e-6)
+        np.testing.assert_allclose(again["sim"], fresh.sim, rtol=1e-6)

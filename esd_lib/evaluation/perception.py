@@ -1,0 +1,137 @@
+"""What the score asks the agent to find, measured: the target band of each reading of the score.
+
+scores -> **perception figures** -> ``DIR/perception.json`` and notebook 02. For a reading of the
+score (a :class:`~esd_lib.config.ScoreConfig`) and the val/test rooms of a run:
+
+(a) ``band_grounded_fraction``: the share of the target band [gamma s_max, s_max] whose caption
+    nouns all name objects really visible in the view (from the renderer's class segmentation:
+    at least :data:`MIN_VISIBLE_PIXELS` pixels of a class the noun can name; a caption without
+    object nouns is not grounded);
+(b) ``band_mean_visible_objects`` against ``room_median_visible_objects``: object instances with
+    at least :data:`MIN_VISIBLE_PIXELS` pixels, per view;
+(c) ``no_object_share`` and ``no_object_mean_score`` (relative to s_max): viewpoints that see no
+    object at all;
+(d) ``stay_sol_over_smax`` and ``random_sol_over_smax``: SoL / s_max of an agent that stops at
+    once and of the Random baseline from the test starts.
+
+Each figure is a mean over the rooms (each room weighs the same).
+"""
+from __future__ import annotations
+
+import dataclasses
+from functools import lru_cache
+
+import numpy as np
+
+from esd_lib.agent.episodes import random_baseline
+from esd_lib.agent.world import RoomWorld
+from esd_lib.captions.references import CATEGORY_NAMES, COCO_NAMES
+from esd_lib.captions.words import STRUCTURAL_NOUNS, caption_nouns
+from esd_lib.config import ScoreConfig
+from esd_lib.evaluation.table import evaluation_starts
+from esd_lib.renders.stats import view_stats
+from esd_lib.renders.views import RoomViews
+from esd_lib.scoring.matching import label_term, object_classes
+from esd_lib.scoring.scored_views import rescore
+from esd_lib.sim import CLASS_ID, NUM_CLASSES
+
+#: An object (or a class, for grounding) is visible when it covers at least this many pixels of a
+#: 64 x 64 render (0.5 % of the image).
+MIN_VISIBLE_PIXELS = 20
+
+
+@lru_cache(maxsize=1)
+def noun_classes() -> dict[str, frozenset[int]]:
+    """Caption noun -> the classes it can name: the reference captions' names of each class, the
+    class's own label term, and a label's head noun ("table" names every kind of table)."""
+    table: dict[str, set[int]] = {}
+    for name, names in COCO_NAMES.items():
+        term = label_term(name)
+        for n in (*names, term, term.split()[-1]):
+            table.setdefault(n, set()).add(CLASS_ID[name])
+    for per_class in CATEGORY_NAMES.values():
+        for name, names in per_class.items():
+            for n in names:
+                table.setdefault(n, set()).add(CLASS_ID[name])
+    for noun, name in STRUCTURAL_NOUNS.items():
+        table.setdefault(noun, set()).add(CLASS_ID[name])
+    return {n: frozenset(c) for n, c in table.items()}
+
+
+@dataclasses.dataclass
+class RoomTruth:
+    """What a room's views really show: per view, visible classes and the number of visible objects."""
+
+    room_id: str
+    visible_classes: list[frozenset[int]]
+    visible_objects: np.ndarray  # int64 (V,)
+
+    @classmethod
+    def of(cls, views: RoomViews, instance_class) -> RoomTruth:
+        pixels, _ = view_stats(views.class_ids, views.instance_ids, len(instance_class))  # structural skipped
+        objects = (pixels >= MIN_VISIBLE_PIXELS).sum(axis=1)
+        counts = np.stack([np.bincount(c.ravel(), minlength=NUM_CLASSES) for c in views.class_ids])
+        visible = [frozenset(np.flatnonzero(row >= MIN_VISIBLE_PIXELS).tolist()) for row in counts]
+        return cls(views.room_id, visible, objects.astype(np.int64))
+
+
+def is_grounded(caption: str, visible: frozenset[int], config: ScoreConfig) -> bool:
+    """Whether every object noun of ``caption`` (as ``config`` counts them) names a visible class."""
+    counted = object_classes(config)
+    nouns = [n for n in caption_nouns(caption) if n not in STRUCTURAL_NOUNS
+             or CLASS_ID[STRUCTURAL_NOUNS[n]] in counted]
+    known = noun_classes()
+    return bool(nouns) and all(known.get(n, frozenset()) & visible for n in nouns)
+
+
+def reading_figures(worlds: list[RoomWorld], truths: list[RoomTruth], config: ScoreConfig, vectors=None,
+                    gamma: float = 0.95, seed: int = 0) -> dict:
+    """Figures (a)-(d) of the module docstring for one reading of the score, on val/test worlds."""
+    rescored = [dataclasses.replace(w, score=rescore(w.scores, config, vectors)["score"]) for w in worlds]
+    rows = []
+    for world, truth in zip(rescored, truths):
+        score, s_max = world.score, world.s_max
+        band = world.targets(gamma)
+        captions = world.scores.captions
+        grounded = [is_grounded(str(captions[v]), truth.visible_classes[v], config) for v in band]
+        none = truth.visible_objects == 0
+        rows.append({
+            "band_grounded_fraction": float(np.mean(grounded)),
+            "band_mean_visible_objects": float(truth.visible_objects[band].mean()),
+            "room_median_visible_objects": float(np.median(truth.visible_objects)),
+            "band_size": int(len(band)),
+            "no_object_share": float(none.mean()),
+            "no_object_mean_score": float((score[none] / s_max).mean()) if none.any() else 0.0,
+        })
+    out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+    out["rooms_with_band_above_median"] = int(sum(r["band_mean_visible_objects"] > r["room_median_visible_objects"]
+                                                  for r in rows))
+    starts = evaluation_starts(rescored, "test")
+    s_max = np.array([w.s_max for w in rescored])[starts[:, 0]]
+    stay = np.array([rescored[w].score[v] for w, v in starts]) / s_max
+    rand = random_baseline(rescored, starts, seed=seed)
+    out["stay_sol_over_smax"] = float(stay.mean())
+    out["random_sol_over_smax"] = float((rand.sol / rand.s_max).mean())
+    return out
+
+
+def candidate_readings(default: ScoreConfig) -> dict[str, ScoreConfig]:
+    """The readings notebook 02 and ``benchmarks/bench_score_readings.py`` compare: the kit's
+    previous default, the default, and the default changed in one setting at a time."""
+    replace = dataclasses.replace
+    out = {"previous default (max, words, lam 5)": ScoreConfig(lam=5.0, normalise="max", units="words"),
+           "default": default}
+    for norm in ("objects", "max", "min", "mean"):
+        out[f"normalise={norm}"] = replace(default, normalise=norm)
+    out["units=words"] = replace(default, units="words")
+    for structural in ("openings", "all"):
+        out[f"structural={structural}"] = replace(default, structural=structural)
+    for lam in (0.0, 1.0, 2.0, 3.0, 5.0):
+        if lam != default.lam:
+            out[f"lam={lam:g}"] = replace(default, lam=lam)
+    return out
+
+
+def truths_of(worlds: list[RoomWorld], views_of) -> list[RoomTruth]:
+    """:class:`RoomTruth` of every world; ``views_of(room_id)`` gives its :class:`RoomViews`."""
+    return [RoomTruth.of(views_of(w.room_id), w.room.instance_class) for w in worlds]
