@@ -1,25 +1,33 @@
-"""METEOR and the full caption metrics: one batch run per corpus against pycocoevalcap's process.
+"""METEOR and the full caption metrics: our Java runs against pycocoevalcap's process.
 
-    .venv/bin/python benchmarks/bench_metrics.py [--candidates 600]
+    .venv/bin/python benchmarks/bench_metrics.py [--candidates 600] [--corpora 8] [--corpus-candidates 400]
 
 Scores a deterministic corpus of templated room captions (5 references per candidate)
-three ways and prints one JSON line of seconds:
+several ways and prints one JSON line of seconds:
 
-* ``meteor_new_s``: ``caption_metrics.meteor_score`` -- one ``java -jar meteor-1.5.jar``
-  batch run, JVM start-up and table loading included;
+* ``meteor_new_s``: ``caption_metrics.meteor_score`` -- one ``java -jar meteor-1.5.jar -stdio``
+  process fed every SCORE line, then the EVAL line, then EOF; JVM start-up and table loading
+  included;
 * ``meteor_pycocoevalcap_s``: pycocoevalcap's ``Meteor()`` -- starting its persistent
   ``-stdio`` process plus one ``compute_score``; ``meteor_pycocoevalcap_warm_s`` is a second
   ``compute_score`` on the same, already started process (what a long-lived process buys);
-* ``all_metrics_new_s``: ``caption_metrics`` with all seven metrics, PTB tokenisation included.
+* ``all_metrics_new_s``: ``caption_metrics`` with all seven metrics, PTB tokenisation included;
+* ``many_s``: ``caption_metrics_many`` of ``corpora`` corpora of ``corpus_candidates``
+  candidates each (the same references, each corpus its own candidates, like the rows of the
+  results table), all seven metrics: one PTB run and one METEOR process in all;
+  ``one_by_one_s``: the same corpora in one ``caption_metrics`` call each;
+  ``many_equal``: whether both gave exactly the same numbers.
 
 Both METEOR runs score the same PTB tokens (tokenised untimed beforehand); ``meteor_abs_diff``
 is how far their corpus scores differ.
 
-measured 2026-12-15 (2 vCPUs shared with other work, load ~2.7, OpenJDK 17.0.15, first run):
-{"candidates": 600, "meteor_new_s": 13.96, "meteor_pycocoevalcap_s": 13.49, "meteor_pycocoevalcap_warm_s": 0.51,
-"all_metrics_new_s": 11.53, "meteor_abs_diff": 0.0}
-JVM start-up and METEOR's tables dominate both cold runs (a second run gave 8.35 s and 8.47 s), so a
-persistent process only pays off when one process scores many corpora.
+measured 2026-12-15 (2 vCPUs shared with other work, load ~5-6, OpenJDK 17.0.15):
+{"candidates": 600, "meteor_new_s": 15.87, "meteor_pycocoevalcap_s": 14.68, "meteor_pycocoevalcap_warm_s": 1.06,
+"all_metrics_new_s": 18.68, "meteor_abs_diff": 0.0, "corpora": 8, "corpus_candidates": 400, "many_s": 22.88,
+"one_by_one_s": 121.59, "many_equal": true}
+JVM start-up and METEOR's tables dominate every cold run (the warm compute_score takes ~1 s), so
+eight table rows in one ``caption_metrics_many`` call, one METEOR start-up in all, take about a
+fifth of eight ``caption_metrics`` calls, with the very same numbers.
 """
 from __future__ import annotations
 
@@ -30,7 +38,7 @@ import time
 
 from pycocoevalcap.meteor.meteor import Meteor
 
-from esd_lib.evaluation.caption_metrics import caption_metrics, meteor_score, ptb_tokenize
+from esd_lib.evaluation.caption_metrics import caption_metrics, caption_metrics_many, meteor_score, ptb_tokenize
 
 ROOMS = ("kitchen", "bedroom", "living room", "bathroom", "office", "hallway")
 OBJECTS = ("couch", "tv", "bed", "lamp", "table", "chair", "sink", "toilet", "fridge", "stove", "desk", "mirror")
@@ -58,10 +66,21 @@ def corpus(n: int) -> tuple[dict[str, list[str]], dict[str, str]]:
     return refs, cands
 
 
+def table_corpora(k: int, n: int) -> dict[str, tuple[dict[str, list[str]], dict[str, str]]]:
+    """``k`` corpora on the references of :func:`corpus` ``(n)``: corpus ``m`` gives view ``i``
+    the candidate of view ``i + m``, so that their scores differ like methods' do."""
+    refs, cands = corpus(n)
+    ids = list(refs)
+    return {f"method_{m}": (refs, {i: cands[ids[(j + m) % n]] for j, i in enumerate(ids)}) for m in range(k)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--candidates", type=int, default=600)
-    n = parser.parse_args().candidates
+    parser.add_argument("--corpora", type=int, default=8)
+    parser.add_argument("--corpus-candidates", type=int, default=400)
+    args = parser.parse_args()
+    n = args.candidates
     refs, cands = corpus(n)
     tokens = ptb_tokenize({**{("ref", i): refs[i] for i in refs}, **{("cand", i): [cands[i]] for i in refs}})
     gts = {i: tokens[("ref", i)] for i in refs}
@@ -84,10 +103,21 @@ def main() -> None:
     caption_metrics(refs, cands)
     all_new_s = time.perf_counter() - start
 
+    corpora = table_corpora(args.corpora, args.corpus_candidates)
+    start = time.perf_counter()
+    many = caption_metrics_many(corpora)
+    many_s = time.perf_counter() - start
+    start = time.perf_counter()
+    one_by_one = {name: caption_metrics(refs, cands) for name, (refs, cands) in corpora.items()}
+    one_by_one_s = time.perf_counter() - start
+
     print(json.dumps({"candidates": n, "meteor_new_s": round(meteor_new_s, 2),
                       "meteor_pycocoevalcap_s": round(meteor_old_s, 2),
                       "meteor_pycocoevalcap_warm_s": round(meteor_old_warm_s, 2),
-                      "all_metrics_new_s": round(all_new_s, 2), "meteor_abs_diff": abs(new - old)}))
+                      "all_metrics_new_s": round(all_new_s, 2), "meteor_abs_diff": abs(new - old),
+                      "corpora": args.corpora, "corpus_candidates": args.corpus_candidates,
+                      "many_s": round(many_s, 2), "one_by_one_s": round(one_by_one_s, 2),
+                      "many_equal": many == one_by_one}))
 
 
 if __name__ == "__main__":

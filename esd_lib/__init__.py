@@ -16,4 +16,4 @@ The packages follow the data flow, each stage importing only from the stages bef
 """
 import gymnasium
 
-gymnasium.register(id="ESD-v0", entry_point="esd_lib.agent.env:ESDEnv")
+gymnasium.register(id="ESD-v0", entry_point="esd_lib.pipeline:make_env")

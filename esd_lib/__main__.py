@@ -1,7 +1,7 @@
 """Command line of the kit.
 
     python -m esd_lib reproduce --preset quick [--out DIR] [--only 00 01] [--seeds 0 1] [--set KEY=VALUE ...]
-    python -m esd_lib build-views --preset paper [--set render.size=32]
+    python -m esd_lib build-views --preset paper [--set render.size=32] [--dask | --scheduler tcp://HOST:8786]
 
 ``--set`` changes any setting of the run configuration (:mod:`esd_lib.config`) for the whole
 series, e.g. ``--set score.lam=1 --set il.epochs=4``. Every error is one line naming the
@@ -14,6 +14,7 @@ import sys
 import time
 
 from esd_lib.config import PRESETS, ConfigError, load_config
+from esd_lib.renders.distributed import dask_executor
 from esd_lib.renders.views import build_views
 from esd_lib.reproduce import NotebookFailed, reproduce
 
@@ -32,6 +33,11 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
     rep.add_argument("--only", nargs="*", default=None, help="run only notebooks whose names start so, e.g. 00 01")
     rep.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: the preset's)")
+    engine = build.add_mutually_exclusive_group()
+    engine.add_argument("--dask", action="store_true",
+                        help="render on a local dask.distributed cluster (2 worker processes, 1 thread each)")
+    engine.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                        help="render on the workers of a running dask scheduler (they must share the cache folder)")
     return parser
 
 
@@ -61,7 +67,11 @@ def _run(args) -> int:
         return 0
     if args.command == "build-views":
         start = time.perf_counter()
-        paths = build_views(config.all_rooms(), config.render)
+        if args.dask or args.scheduler:
+            with dask_executor(args.scheduler) as executor:
+                paths = build_views(config.all_rooms(), config.render, executor=executor)
+        else:
+            paths = build_views(config.all_rooms(), config.render)
         size = sum(p.stat().st_size for p in paths.values())
         print(f"[build-views] {len(paths)} rooms cached in {time.perf_counter() - start:.1f} s, "
               f"{size / 2**20:.1f} MiB")

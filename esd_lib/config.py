@@ -176,6 +176,9 @@ class ScoreConfig:
             _count("score.num_objects", self.num_objects)
 
 
+EXPERTS = ("face-motion", "keep-heading")
+
+
 @dataclass(frozen=True)
 class DemoConfig:
     """How demonstrations are drawn (:mod:`esd_lib.agent.demonstrations`)."""
@@ -188,9 +191,13 @@ class DemoConfig:
     """Seed of the per-room generators (combined with each room id)."""
     max_len: int = paper.T
     """Longest demonstration in steps, STOP included (>= 1); farther starts are redrawn."""
+    expert: str = "face-motion"
+    """Which of the tied shortest paths the expert walks: "face-motion" (turns toward its next
+    move, so it sees where it goes) or "keep-heading" (keeps its heading until the last move)."""
 
     def __post_init__(self):
         _count("demos.per_room", self.per_room)
+        _choice("demos.expert", self.expert, EXPERTS)
         _finite("demos.gamma", self.gamma, 0, 1, low_open=True)
         _count("demos.max_len", self.max_len)
 
@@ -218,6 +225,11 @@ class ILConfig:
     """Side of the images the CNN sees, >= 8 (renders are area-resized to it)."""
     hidden: int = 256
     """LSTM hidden size (>= 1)."""
+    norm: str = "group"
+    """Normalisation in the policy's CNN: "group" (GroupNorm) or "batch" (BatchNorm); see
+    :class:`esd_lib.agent.policy.PolicyConfig`."""
+    stop_weight: float = 1.0
+    """Weight of the STOP steps in the imitation loss relative to the moves (> 0)."""
     epochs: int = 10
     """Passes over the training demonstrations (>= 1); raise it later to continue a finished run."""
     batch_trajectories: int = 100
@@ -239,10 +251,13 @@ class ILConfig:
     progress: bool = True
     """Show a progress bar."""
     threads: int | None = 1
-    """torch CPU threads during the run (None = torch's default, one per core)."""
+    """torch CPU threads during the run (None = torch's default, one per core). Part of the run
+    key: trained numbers are reproducible for a given thread count (on CPU)."""
 
     def __post_init__(self):
         _check_training("il", self)
+        _choice("il.norm", self.norm, ("group", "batch"))
+        _finite("il.stop_weight", self.stop_weight, 0, low_open=True)
         for name in ("hidden", "epochs", "batch_trajectories", "val_every"):
             _count(f"il.{name}", getattr(self, name))
         _finite("il.weight_decay", self.weight_decay, 0)
@@ -250,9 +265,11 @@ class ILConfig:
         _require(self.val_fraction < 1, f"il.val_fraction must be < 1, got {self.val_fraction!r}")
 
     def run_key(self) -> dict:
-        """What must match to resume a run: everything but epochs, device, progress and threads."""
+        """What must match to resume a run: everything but epochs, device and progress. The
+        thread count is part of it: torch's CPU kernels sum in another order with another count,
+        so a run resumed with other threads would not give the numbers of an uninterrupted one."""
         d = dataclasses.asdict(self)
-        for k in ("epochs", "device", "progress", "threads"):
+        for k in ("epochs", "device", "progress"):
             d.pop(k)
         return d
 
@@ -306,15 +323,17 @@ class RLConfig:
         _finite("rl.entropy_coef", self.entropy_coef, 0)
 
     def run_key(self) -> dict:
-        """What must match to resume a run: everything but updates, device, threads and progress."""
+        """What must match to resume a run: everything but updates, device and progress (the thread
+        count included, see :meth:`ILConfig.run_key`)."""
         d = dataclasses.asdict(self)
-        for k in ("updates", "device", "threads", "progress"):
+        for k in ("updates", "device", "progress"):
             d.pop(k)
         return d
 
 
 # ----------------------------------------------------------------------------- the run
 DESCRIBERS = ("captioner",)
+SEGMENTATIONS = ("learned", "oracle")
 
 
 @dataclass(frozen=True)
@@ -327,10 +346,18 @@ class RunConfig:
     """Train rooms per category, 1..25 (None: all 25, the paper's split)."""
     valtest_per_category: int | None = None
     """Val/test rooms per category, 1..5 (None: all 5)."""
+    extra_train_per_category: int = 0
+    """Extra procedural training rooms per category (>= 0), an extension beyond the paper's
+    100 train rooms (ids ``Extra-<category>-<k>``; never val/test rooms)."""
     describer: str = "captioner"
     """U(I): "captioner" (the kit's Show-and-Tell model, data/captioner/)."""
+    segmentation: str = "learned"
+    """The policy's Segm. input: "learned" (the kit's segmenter, data/segmenter/, as the paper's
+    PSPNet) or "oracle" (the renderer's exact class map)."""
     seeds: tuple[int, ...] = (0, 1, 2)
     """Training seeds of the learned rows (distinct, >= 0); tables report mean and std over them."""
+    meteor: bool = True
+    """Compute METEOR in the results table (needs Java); false leaves it out and says so."""
     render: RenderSpec = field(default_factory=RenderSpec)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     score: ScoreConfig = field(default_factory=ScoreConfig)
@@ -344,7 +371,9 @@ class RunConfig:
             if value is not None:
                 _require(isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= most,
                          f"{name} must be an integer in 1..{most} or None, got {value!r}")
+        _count("extra_train_per_category", self.extra_train_per_category, 0)
         _choice("describer", self.describer, DESCRIBERS)
+        _choice("segmentation", self.segmentation, SEGMENTATIONS)
         seeds = tuple(self.seeds)
         _require(len(seeds) > 0 and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds),
                  f"seeds must be non-negative integers, got {self.seeds!r}")
@@ -353,8 +382,10 @@ class RunConfig:
 
     def rooms(self, split: str) -> tuple[str, ...]:
         """Room ids of ``split`` ("train" or "valtest"), category by category."""
-        per = self.train_per_category if split == "train" else self.valtest_per_category
-        return rooms_of(split, per_category=per)
+        if split == "train":
+            return rooms_of(split, per_category=self.train_per_category,
+                            extra_per_category=self.extra_train_per_category)
+        return rooms_of(split, per_category=self.valtest_per_category)
 
     def all_rooms(self) -> tuple[str, ...]:
         return self.rooms("train") + self.rooms("valtest")
@@ -416,6 +447,8 @@ def set_value(obj, key: str, text: str, prefix: str = ""):
     except ConfigError as err:
         if rest:
             raise  # already names the key
+        raise ConfigError(f"bad value {full}={text!r}: {err}") from None
+    except ValueError as err:  # a settings class outside this module (Camera) checks itself
         raise ConfigError(f"bad value {full}={text!r}: {err}") from None
 
 

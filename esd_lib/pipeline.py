@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.describers import default_describer
-from esd_lib.config import RunConfig
+from esd_lib.config import RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.renders.views import build_views
 
@@ -23,11 +24,19 @@ METHOD_DIRS = {
     "IL (RGB)": "il_rgb",
     "IL (Segm.)": "il_segm",
     "IL (RGB+Segm.)": "il_rgb+segm",
+    "IL (RGB+oracle Segm.)": "il_rgb+oracle_segm",
     "RL (RGB+Segm.)": "rl_rgb+segm",
     "IL+RL (RGB+Segm.)": "il+rl_rgb+segm",
     "IL+RL (RGB+Segm.), entropy + Adam": "il+rl_rgb+segm_tuned",
 }
-IL_VARIANTS = {"IL (RGB)": "rgb", "IL (Segm.)": "segm", "IL (RGB+Segm.)": "rgb+segm"}
+#: The imitation-learning rows: (policy input, where its Segm. channels come from).
+IL_METHODS = {"IL (RGB)": ("rgb", "learned"), "IL (Segm.)": ("segm", "learned"),
+              "IL (RGB+Segm.)": ("rgb+segm", "learned"), "IL (RGB+oracle Segm.)": ("rgb+segm", "oracle")}
+
+
+def segmentation_of(method: str, config: RunConfig) -> str:
+    """The Segm. input a method's policy reads: "oracle" for the oracle-segmentation row, else the run's."""
+    return "oracle" if IL_METHODS.get(method, ("", ""))[1] == "oracle" else config.segmentation
 
 
 def run_folder(run_dir: Path | str) -> Path:
@@ -46,12 +55,16 @@ def make_describer(config: RunConfig):
     raise ValueError(f"unknown describer {config.describer!r}")  # RunConfig checked the name already
 
 
-def load_worlds(config: RunConfig, split: str, describer=None) -> list[RoomWorld]:
-    """The run's ``split`` rooms ("train" or "valtest") as scored RoomWorlds (caches built as needed)."""
+def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str | None = None) -> list[RoomWorld]:
+    """The run's ``split`` rooms ("train" or "valtest") as scored RoomWorlds (caches built as needed).
+
+    ``segmentation`` overrides ``config.segmentation`` ("learned" or "oracle").
+    """
     describer = make_describer(config) if describer is None else describer
     room_ids = config.rooms(split)
     build_views(room_ids, config.render)
-    return [load_world(r, describer, config.render, config.detector, config.score) for r in room_ids]
+    seg = config.segmentation if segmentation is None else segmentation
+    return [load_world(r, describer, config.render, config.detector, config.score, seg) for r in room_ids]
 
 
 def checkpoint_dir(run_dir: Path | str, method: str, seed: int) -> Path:
@@ -69,3 +82,37 @@ def best_checkpoint(run_dir: Path | str, method: str, seed: int) -> Path:
             return folder / name
     raise FileNotFoundError(f"no checkpoint of {method!r} seed {seed} in {folder}: run the notebook that trains it "
                             "(04 for IL, 05 for RL) with the same run_dir")
+
+
+def make_env(preset: str | RunConfig | None = None, split: str = "train", overrides=(),
+             worlds: list[RoomWorld] | None = None, **kwargs) -> ESDEnv:
+    """ESD-v0's entry point: ``gymnasium.make("ESD-v0", preset="quick", split="train")``.
+
+    With ``preset`` (a preset name or a RunConfig, plus dotted ``overrides`` as in
+    :func:`esd_lib.config.load_config`) it builds the run's worlds itself with :func:`load_worlds`
+    (caches built as needed): ``split="train"`` gives the train rooms and their train starts,
+    "val" / "test" the val/test rooms and their validation / test starts. With ``worlds`` it
+    uses those RoomWorlds as they are (starts from ``starts=``, default every viewpoint; ``split``
+    is not used). Other keyword arguments (``max_steps``, ``rho``, ``invalid_action``,
+    ``render_mode``, or ``starts`` to replace the split's) go to :class:`ESDEnv`. ValueError for
+    an unknown preset or split, a bad override, or both or neither of ``preset`` and ``worlds``.
+    """
+    if worlds is not None:
+        if preset is not None or overrides:
+            raise ValueError("ESD-v0 takes either worlds= or preset= (with overrides=), not both")
+        if split != "train":
+            raise ValueError(f"split={split!r} picks a preset's rooms; with worlds= choose the starts with starts=")
+        return ESDEnv(worlds, **kwargs)
+    if preset is None:
+        raise ValueError('ESD-v0 needs preset= (e.g. gymnasium.make("ESD-v0", preset="quick", split="train")) '
+                         "or worlds=[RoomWorld, ...]")
+    splits = {"train": ("train", "train"), "val": ("valtest", "val"), "test": ("valtest", "test")}  # rooms, starts
+    if split not in splits:
+        raise ValueError(f"split must be one of {list(splits)}, got {split!r}")
+    rooms, starts = splits[split]
+    config = load_config(preset, overrides)  # ConfigError (a ValueError) for an unknown preset or override
+    kwargs.setdefault("starts", starts)
+    return ESDEnv(load_worlds(config, rooms), **kwargs)
+
+
+make_env.metadata = ESDEnv.metadata  # gymnasium.make reads the entry point's render modes (wrappers for "human")

@@ -95,7 +95,8 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
 
     ``overrides`` are dotted settings (``"score.lam=1"``) applied to the preset in every
     notebook. After a full run the results table is in ``DIR/results.json``, ``results.csv``
-    and ``results.md`` (notebook 06), and ``DIR/config.json`` holds the resolved configuration.
+    and ``results.md`` (notebook 06), the segmentation and score figures in ``DIR/perception.json``
+    (notebooks 00 and 02), and ``DIR/config.json`` holds the resolved configuration.
     """
     config = load_config(preset, overrides)  # ConfigError before any work
     series = select_notebooks(only)
@@ -112,6 +113,12 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
         run_notebook(path, out_dir, params, kernel)
         print(f"[reproduce] {path.name} done in {time.perf_counter() - start:.1f} s", flush=True)
     print(f"[reproduce] {len(series)} notebooks in {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+    if any(p.name.startswith("02") for p in series):
+        path = out_dir / "perception.json"
+        perception = json.loads(path.read_text()) if path.exists() else {}
+        missing = [k for k in ("segmentation", "score") if k not in perception]
+        if missing:
+            raise NotebookFailed(f"notebooks 00 and 02 ran but {path} lacks {missing}")
     if any(p.name.startswith("06") for p in series):
         missing = [n for n in RESULT_FILES if not (out_dir / n).exists()]
         if missing:

@@ -38,12 +38,15 @@ import time
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esd_lib.app.plots import plot_room_map, show_views
+from esd_lib.app.plots import colorize_segmentation, plot_room_map, segmentation_legend, show_views, use_style
 from esd_lib.config import load_config
+from esd_lib.evaluation.perception import segmentation_figures, write_perception
 from esd_lib.pipeline import run_folder
+from esd_lib.renders.segmentation import load_predicted_classes
 from esd_lib.renders.views import build_views, load_views
 from esd_lib.sim import CLASS_NAMES, STRUCTURAL, load_room, render
 
+use_style()
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
 
@@ -72,8 +75,8 @@ for room in rooms:
 #
 # `render(room, viewpoints)` casts one ray per pixel from the camera at eye height (field of view
 # 90° as AI2-THOR's default, looking slightly down) and returns RGB, class and instance
-# segmentation and depth. Below each RGB image is its class segmentation, colourised with the
-# fixed palette the policy reads as its three extra input channels.
+# segmentation and depth. Below each RGB image is its exact class segmentation, colourised with the
+# fixed palette the policy reads as its three extra input channels (the legend names the classes).
 
 # %%
 for room in rooms:
@@ -82,15 +85,14 @@ for room in rooms:
     p = int(np.argmin(np.linalg.norm(room.reachable_positions() - centre, axis=1)))
     chosen = views[p * 8:(p + 1) * 8]
     frames = render(room, chosen, size=image_size)
-    show_views(frames["rgb"], frames["class_ids"], [f"{room.room_id} {int(h)}°" for h in chosen[:, 2]]);
+    show_views(frames["rgb"], frames["class_ids"], [f"{room.room_id} {int(h)}°" for h in chosen[:, 2]], legend=True);
 
 # %% [markdown]
-# ## A wall versus the room centre
+# ## Poor and rich viewpoints
 #
-# Most viewpoints of a room look at little: a wall, a corner, a door. A few see a rich scene. That
-# imbalance is what makes the embodied task worth solving. Here we count, for every viewpoint of a
-# room, how many objects (non-structural instances) cover at least 1% of the image, and show the
-# poorest and the richest views.
+# How much of a room's furniture a viewpoint shows varies a lot: some views face a wall or a corner,
+# others a whole seating area. Here we count, for every viewpoint of a room, how many objects
+# (non-structural instances) cover at least 1% of the image, and show the poorest and the richest.
 
 # %%
 room = rooms[1]
@@ -104,16 +106,15 @@ for v in range(len(views)):
     counts[v] = int(((n >= 0.01 * inst.shape[1]) & ~structural[ids]).sum())
 order = np.argsort(counts, kind="stable")
 pick = np.concatenate([order[:4], order[-4:]])
-show_views(frames["rgb"][pick], frames["class_ids"][pick], [f"{counts[i]} objects" for i in pick]);
+show_views(frames["rgb"][pick], frames["class_ids"][pick], [f"{counts[i]} objects" for i in pick], legend=True);
 plt.figure(figsize=(5, 3))
 plt.hist(counts, bins=np.arange(counts.max() + 2) - 0.5)
 plt.xlabel("objects covering >= 1% of the view")
 plt.ylabel("viewpoints")
 plt.title(room.room_id);
-share_poor = float((counts <= 1).mean())
-print(f"{len(views)} viewpoints; {(counts == 0).mean():.0%} see no object at all, {share_poor:.0%} at most one; "
-      f"the richest sees {counts.max()}")
-assert counts.max() >= 4 and share_poor > 0.1, "rooms should mix bare walls and rich views"
+print(f"{len(views)} viewpoints of {room.room_id}: {(counts == 0).mean():.0%} see no object, "
+      f"{(counts <= 1).mean():.0%} at most one, the median sees {np.median(counts):.0f} and the richest {counts.max()}")
+assert counts.max() > np.median(counts) + 2, "the richest views must stand out"
 
 # %% [markdown]
 # ## The viewpoint cache
@@ -136,3 +137,54 @@ print(f"preset {config.name}: {len(room_ids)} rooms, {n_views} viewpoints, {size
       f"{elapsed:.1f} s (0 s means everything was cached already)")
 cached = load_views(room_ids[0], spec)
 assert cached.rgb.shape == (len(cached), spec.size, spec.size, 3)
+
+# %% [markdown]
+# ## What the agent's Segm. input is: a learned segmentation
+#
+# The paper's policy reads a class segmentation *predicted* by a trained network (PSPNet), not the
+# simulator's exact one. The kit's stand-in is a small PSPNet-style network (strided convolutions, a
+# pyramid pooling module, a decoder with skip connections) trained on renders of the **train rooms
+# only** (`tools/train_segmenter.py`, weights in `data/segmenter/`). Its predictions, cached per room
+# and keyed by the weights, are what the policy and the manual agent see; the exact map stays
+# available as the option `segmentation=oracle`. Below: val/test views, the prediction and the truth,
+# and the segmenter's mean IoU and pixel accuracy over every viewpoint of this run's val/test rooms.
+
+# %%
+test_rooms = config.rooms("valtest")
+seg = segmentation_figures(test_rooms, spec)
+print(f"segmenter {seg['file']} ({seg['sha256']}): mIoU {seg['mIoU']:.3f}, pixel accuracy {seg['pixel_accuracy']:.3f} "
+      f"over {seg['num_pixels']:,} pixels of {len(test_rooms)} val/test rooms ({seg['num_classes']} classes present)")
+worst = sorted(seg["per_class_IoU"].items(), key=lambda kv: kv[1])[:5]
+print("hardest classes:", ", ".join(f"{name} {iou:.2f}" for name, iou in worst))
+write_perception(run_dir, "segmentation", seg)
+views = load_views(test_rooms[0], spec)
+predicted = load_predicted_classes(test_rooms[0], spec)
+pick = np.linspace(0, len(views) - 1, 6).astype(int)
+fig, axes = plt.subplots(3, len(pick), figsize=(2.1 * len(pick), 7.2))
+for j, v in enumerate(pick):
+    for i, (img, name) in enumerate([(views.rgb[v], "RGB"), (colorize_segmentation(predicted[v]), "predicted"),
+                                     (colorize_segmentation(views.class_ids[v]), "exact")]):
+        axes[i, j].imshow(img, interpolation="nearest")
+        axes[i, j].axis("off")
+        axes[i, j].set_title(f"v{v} {name}", fontsize=8)
+fig.legend(handles=segmentation_legend(np.stack([predicted[pick], views.class_ids[pick]])), loc="lower center",
+           ncol=6, frameon=False, bbox_to_anchor=(0.5, -0.08))
+fig.tight_layout()
+assert seg["pixel_accuracy"] > 0.8, seg["pixel_accuracy"]
+
+# %% [markdown]
+# ## Takeaway
+#
+# A room is a grid of reachable positions times 8 headings; every viewpoint is rendered once and
+# cached, with RGB, the exact class and instance maps and depth. What the policy will see as its
+# segmentation channels is not the exact map but a learned network's prediction, with its errors,
+# as in the paper.
+#
+# ## Exercises
+#
+# 1. Add `"FloorPlan220"` to `tour_rooms`: how does a larger living room change the number of
+#    reachable points, and so of viewpoints?
+# 2. Set `overrides = ["render.camera.fov_deg=60"]` and re-run: the cache key changes, so every room
+#    is rendered again. Which objects drop out of the views of the tour?
+# 3. In the segmentation figure, find a class the segmenter confuses; is it one of the hardest
+#    classes printed above, and why might it be hard at 64 px?

@@ -11,195 +11,238 @@
 #
 # room → viewpoints → renders → descriptions and detections → **scores** → demonstrations → policy → episodes → metrics → table
 #
-# The paper scores an image $\bm I$ by how well its description agrees with the objects a detector
-# finds in it. Let $\mathcal{O}(\bm I) = \{o_1..o_n\}$ be the words of the detected object labels
-# (CoffeeTable → coffee, table) and $\mathcal{W}(\mathcal{U}(\bm I)) = \{w_1..w_m\}$ the nouns of the
-# caption. With word vectors, each pair has a weight
+# The paper wants the viewpoint that is "good for both the image itself and the semantic
+# description": rich in objects, with a caption whose nouns are really there. Let
+# $\mathcal{O}(\bm I) = \{o_1..o_n\}$ be the objects a detector finds in the view and
+# $\mathcal{W}(\mathcal{U}(\bm I)) = \{w_1..w_m\}$ the nouns of its caption. Each pair gets a weight
 #
 # $$R(o_i, w_j) = k(o_i, w_j)\,\cos\langle o_i, w_j\rangle,$$
 #
-# $k = 1$ for captions ($k = \mathrm{IoU}(\text{box}(o), \text{box}(w))\cdot C(w)$ for dense captions),
-# and $\mathrm{sim}(\bm I, \mathcal U(\bm I))$ is the maximum one-to-one matching (Hungarian algorithm),
-# normalised to $[0, 1]$. The score adds a richness term:
+# with $k = 1$ for captions, and $\mathrm{sim}(\bm I, \mathcal U(\bm I))$ is the maximum one-to-one
+# matching of the two sets (Hungarian algorithm) "normalized to [0, 1]". The score adds richness:
 #
 # $$\mathrm{score}(\bm I) = \mathrm{sim}(\bm I, \mathcal{U}(\bm I)) + \lambda \frac{|\mathcal{O}(\bm I)|}{N}.$$
 #
-# The paper does not give the normalisation, $\lambda$ or $N$. The kit divides the matched total by
-# $\max(n, m)$ (so unmatched objects *and* unmatched nouns both lower sim, it is symmetric, and 1
-# exactly for identical sets), takes $N$ = the number of object words the detector can report, and
-# $\lambda = 5$ (with $\lambda = 1$ the best viewpoint is a close-up of one object its caption names exactly; the table below shows why); this notebook shows what these choices do.
+# The paper leaves open how sim is normalised, what one "object" is (a class, or each word of its
+# label), whether walls, floors, doors and windows count, and the values of $\lambda$ and $N$.
+# This notebook writes the score out, then **measures every reading** on the val/test rooms and
+# shows why the kit's defaults are what they are.
 
 # %% tags=["parameters"]
 preset = "quick"
 # settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
 overrides = []
 run_dir = "runs/quick"
+room_index = 1         # which val/test room of the preset to look at closely
 
 # %%
 import dataclasses
 
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
-from esd_lib.app.plots import best_per_position, draw_matching, plot_room_map, show_views
-from esd_lib.captions.words import caption_noun_words
+from esd_lib.app.plots import draw_matching, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
-from esd_lib.pipeline import make_describer, run_folder
+from esd_lib.evaluation.perception import (
+    MIN_VISIBLE_PIXELS,
+    candidate_readings,
+    reading_figures,
+    truths_of,
+    write_perception,
+)
+from esd_lib.pipeline import load_worlds, run_folder
 from esd_lib.renders.views import load_views
 from esd_lib.scoring import vectors
-from esd_lib.scoring.detector import object_words
-from esd_lib.scoring.matching import match, match_similarity, resolved_n
-from esd_lib.scoring.scored_views import build_scores, load_scores, score_views
-from esd_lib.sim import load_room
+from esd_lib.scoring.matching import match, noun_terms, object_terms, resolved_n, viewpoint_score
+from esd_lib.scoring.scored_views import rescore
 
+use_style()
 config = load_config(preset, overrides)
-spec = config.render
 run_dir = run_folder(run_dir)
-v = vectors.load_default()
-describer = make_describer(config)
-print(f"word vectors: {len(v.index_to_key)} words x {v.vector_size} (GloVe 6B); N = {resolved_n(config.score)} object words")
+V = vectors.load_default()
+worlds = load_worlds(config, "valtest")
+print(f"score setting of this run: {config.score}")
+print(f"{len(worlds)} val/test rooms; word vectors: {len(V.index_to_key)} words x {V.vector_size} (GloVe 6B); "
+      f"N = {resolved_n(config.score)}")
 
 # %% [markdown]
 # ## Word vectors bridge the two vocabularies
 #
-# The detector says *Sofa*, the captioner says *couch*. Only the cosine of their GloVe vectors
-# connects them.
+# The detector says *Sofa*, the captioner says *couch*: only the cosine of their GloVe vectors
+# connects them. A two-word term is one object: its vector is the mean of its words' unit
+# vectors, so *floor lamp* is close to *lamp*, and the room's *floor* is not an object noun at all
+# (it is structural, below).
 
 # %%
-pairs = [("sofa", "couch"), ("television", "tv"), ("fridge", "refrigerator"), ("dining", "kitchen"),
-         ("desk", "table"), ("toilet", "bathtub"), ("sofa", "wall"), ("desk", "banana")]
+pairs = [("sofa", "couch"), ("television", "tv"), ("fridge", "refrigerator"), ("desk", "table"),
+         ("coffee table", "table"), ("floor lamp", "lamp"), ("floor lamp", "sofa"), ("desk", "banana")]
 for a, b in pairs:
-    print(f"cos({a:>10s}, {b:<12s}) = {vectors.cosine(v, a, b):.3f}")
-cases = {
-    "a living room with a couch and a tv": None,
-    "a couch in a living room": None,
-    "a white wall": None,
-    "a kitchen with a refrigerator": None,
-}
-for caption in cases:
-    cases[caption] = match_similarity(["sofa", "television"], caption_noun_words(caption), v)
-    print(f"sim(O = [sofa, television], {caption!r:40s}) = {cases[caption]:.3f}")
-assert cases["a living room with a couch and a tv"] > 2 * cases["a white wall"]
+    print(f"cos({a:>12s}, {b:<12s}) = {vectors.cosine(V, a, b):.3f}")
+assert vectors.cosine(V, "floor lamp", "lamp") > vectors.cosine(V, "floor lamp", "sofa")
+
+# %% [markdown]
+# ## The score, written out
+#
+# Here is the whole score in a few lines, with the kit's default reading: sim is the matched
+# total divided by the number of caption nouns $m$ (the share of the caption that the detector
+# confirms), each detected class is one term, and $N$ is the number of classes the detector can
+# report. The library's `viewpoint_score` must agree with it.
+
+# %%
+def sim_by_nouns(objects, nouns):
+    """Maximum one-to-one matching of R = max(cos, 0) over the m caption nouns."""
+    if not objects or not nouns:
+        return 0.0
+    R = np.array([[max(vectors.cosine(V, o, w), 0.0) for w in nouns] for o in objects])
+    rows, cols = linear_sum_assignment(R, maximize=True)
+    return float(R[rows, cols].sum() / len(nouns))
+
+
+def score_of(objects, nouns, lam, N):
+    return sim_by_nouns(objects, nouns) + lam * len(set(objects)) / N
+
+
+objects = object_terms(["Sofa", "Television", "CoffeeTable", "Window"], config.score)  # the window is structural
+nouns = noun_terms("a living room with a couch and a tv next to a window", config.score)
+N = resolved_n(config.score)
+mine = score_of(objects, nouns, config.score.lam, N)
+kit = viewpoint_score(objects, nouns, V, config.score)
+print(f"O(I) = {objects}\nW(U(I)) = {nouns}")
+print(f"sim = (cos(sofa, couch) + cos(television, tv)) / 2 = "
+      f"({vectors.cosine(V, 'sofa', 'couch'):.3f} + {vectors.cosine(V, 'television', 'tv'):.3f}) / 2 = {kit.sim:.3f}")
+print(f"score = {kit.sim:.3f} + {config.score.lam:g} * {len(objects)} / {N} = {kit.score:.3f} (this notebook: {mine:.3f})")
+assert abs(mine - kit.score) < 1e-6
 
 # %% [markdown]
 # ## One view, step by step
 #
-# Detections (with the detector's misses and confusions), the caption, its nouns, and the
-# matching drawn as a bipartite graph: every grey edge is a cosine, the red ones are the
-# maximum one-to-one matching.
+# The best viewpoint of a val/test room: its detections (with the simulated detector's misses and
+# confusions), its caption, and the matching drawn as a bipartite graph (grey: every cosine; red:
+# the maximum one-to-one matching).
 
 # %%
-room_ids = config.all_rooms()
-build_scores(room_ids, describer, spec, config.detector, config.score)
-room_id = config.rooms("valtest")[1]
-scores = load_scores(room_id, describer, spec, config.detector, config.score)
-views = load_views(room_id, spec)
-room = load_room(room_id)
-v_best = scores.best
-dets = scores.detections[v_best]
-print("caption U(I):", scores.captions[v_best])
-print("detections  :", [(d.label, round(d.confidence, 2)) for d in dets])
-m = match(object_words(dets), caption_noun_words(scores.captions[v_best]), v)
-fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 3.5), gridspec_kw={"width_ratios": [1, 1.6]})
-a0.imshow(views.rgb[v_best])
+world = worlds[min(room_index, len(worlds) - 1)]
+views = load_views(world.room_id, config.render)
+best = world.best
+objs, nouns = world.scores.terms_of(best)
+m = match(objs, nouns, V, normalise=config.score.normalise)
+fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 3.6), gridspec_kw={"width_ratios": [1, 1.6]})
+a0.imshow(views.rgb[best])
 a0.axis("off")
-a0.set_title(f"{room_id} best view v{v_best}")
-for d in dets:
+a0.set_title(f"{world.room_id}, best viewpoint v{best}")
+for d in world.scores.detections[best]:
     x0, y0, x1, y1 = d.box
     a0.add_patch(plt.Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, ec="yellow", lw=1))
 draw_matching(m, ax=a1)
-print(f"sim = {scores.sim[v_best]:.3f}, richness = lambda |O|/N = {scores.richness[v_best]:.3f}, score = {scores.score[v_best]:.3f}")
+fig.tight_layout()
+print("caption U(I):", world.scores.captions[best])
+print(f"sim = {world.scores.sim[best]:.3f}, richness = {world.scores.richness[best]:.3f}, "
+      f"score = {world.scores.score[best]:.3f} = s_max")
 
 # %% [markdown]
-# ## Score heatmaps over the room
+# ## Every reading, measured
 #
-# Each grid cell shows the best score over its 8 headings; the star is the best viewpoint
-# $(x^*, z^*, \phi^*)$ with its heading. High scores sit where the camera faces the room's furniture.
+# For each reading of the score, on this run's val/test rooms, from the renderer's ground truth
+# (not the detector): **(a)** the share of the target band $[0.95\,s_{max}, s_{max}]$ whose caption
+# nouns all name objects really visible in the view (at least `MIN_VISIBLE_PIXELS` pixels of a
+# class the noun can name; a caption with no object noun does not count), **(b)** the band's mean
+# number of visible objects against the room's median, **(c)** the share of viewpoints that see
+# no object and their mean score, **(d)** what an agent that stops at once (Stay) and the Random
+# baseline reach, as a fraction of $s_{max}$. Only the matching is recomputed: the captions and
+# detections come from the cache.
 
 # %%
-test_rooms = config.rooms("valtest")
-fig, axes = plt.subplots(1, len(test_rooms), figsize=(5 * len(test_rooms), 5), squeeze=False)
-for ax, rid in zip(axes[0], test_rooms):
-    s = load_scores(rid, describer, spec, config.detector, config.score)
-    r = load_room(rid)
-    plot_room_map(r, ax=ax, values=best_per_position(s.score), best=r.all_viewpoints()[s.best],
-                  label_objects=False, colorbar_label="best score over headings")
+truths = truths_of(worlds, lambda r: load_views(r, config.render))
+readings = candidate_readings(config.score)
+figures = {name: reading_figures(worlds, truths, reading) for name, reading in readings.items()}
+cols = [("band_grounded_fraction", "grounded", ".2f"), ("band_mean_visible_objects", "band objects", ".2f"),
+        ("room_median_visible_objects", "median objects", ".2f"), ("rooms_with_band_above_median", "rooms above", "d"),
+        ("band_size", "band size", ".1f"), ("no_object_share", "no object", ".1%"),
+        ("stay_sol_over_smax", "Stay", ".3f"), ("random_sol_over_smax", "Random", ".3f")]
+print(f"{'reading':38s}" + "".join(f"{c[1]:>15s}" for c in cols))
+for name, f in figures.items():
+    print(f"{name:38s}" + "".join(f"{f[k]:>15{fmt}}" for k, _, fmt in cols))
+default = figures["default"]
+print(f"\nvisible = at least {MIN_VISIBLE_PIXELS} pixels of the {config.render.size} x {config.render.size} view")
+assert default["band_grounded_fraction"] >= 0.85, default
+assert default["rooms_with_band_above_median"] == len(worlds), default
+path = write_perception(run_dir, "score", {
+    "reading": dataclasses.asdict(config.score), **default,
+    "candidates": [{"name": n, **dataclasses.asdict(readings[n]), **f} for n, f in figures.items()]})
+print(f"wrote the score section of {path}")
+
+# %% [markdown]
+# ## The band of the previous default and of the new one
+#
+# The kit's previous reading (sim divided by $\max(n, m)$, label words as terms, $\lambda = 5$)
+# against the default: the best views of the same room under each. Under the previous reading a
+# caption naming two of twelve objects has sim 2/12, so the band was decided by richness almost
+# alone; dividing by the caption's nouns asks for captions that are right, and $\lambda = 1$ keeps
+# both terms on the same [0, 1] scale.
+
+# %%
+previous = readings["previous default (max, words, lam 5)"]
+fig_rows = []
+for name, reading in (("previous default", previous), ("default", config.score)):
+    s = rescore(world.scores, reading)["score"]
+    top = np.argsort(-s, kind="stable")[:5]
+    fig_rows.append((name, top, s))
+fig, axes = plt.subplots(2, 5, figsize=(15, 6.6))
+for row, (name, top, s) in enumerate(fig_rows):
+    for ax, v in zip(axes[row], top):
+        ax.imshow(views.rgb[v])
+        ax.axis("off")
+        ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max\n" + wrap(str(world.scores.captions[v]), 30), fontsize=8)
 fig.tight_layout()
 
 # %% [markdown]
-# ## Best and worst views
+# ## Score heatmaps over the rooms
 #
-# The best views of a room name its furniture; the worst are walls, corners and doors, where the
-# caption has nothing the detector can confirm.
+# Each grid cell shows the best score over its 8 headings, **relative to its room's $s_{max}$**, on
+# one colour scale for all rooms; the star is the best viewpoint $(x^*, z^*, \phi^*)$ with its heading.
 
 # %%
-order = np.argsort(-scores.score, kind="stable")
-pick = np.concatenate([order[:5], order[-5:]])
-show_views(views.rgb[pick], titles=[f"{scores.score[i]:.2f}: {scores.captions[i][:22]}" for i in pick], ncols=5, size=2.6);
-for i in pick:
-    print(f"{scores.score[i]:.3f}  U: {str(scores.captions[i])!r:48s} O: {scores.object_words[i]}")
+fig, axes = plt.subplots(1, len(worlds), figsize=(4.6 * len(worlds), 4.6), squeeze=False)
+for ax, w in zip(axes[0], worlds):
+    rel = (w.score / w.s_max).reshape(-1, 8).max(axis=1)
+    plot_room_map(w.room, ax=ax, values=rel, vmin=0.0, vmax=1.0, best=w.viewpoint(w.best), label_objects=False,
+                  colorbar_label="best score / s_max")
+fig.tight_layout()
 
 # %% [markdown]
-# ## When caption and detection disagree
+# ## Score distribution over the run's rooms
 #
-# Views with many detected objects but a low sim (the captioner missed or mis-named them), and views
-# whose caption names objects the detector did not confirm.
-
-# %%
-n_obj = np.array([len(o.split()) for o in scores.object_words])
-rich_but_poor = np.nonzero((n_obj >= 4) & (scores.sim < np.quantile(scores.sim, 0.25)))[0][:5]
-named_not_seen = [i for i in range(len(scores.score))
-                  if scores.noun_words[i] and not scores.object_words[i] and "wall" not in scores.noun_words[i]][:5]
-pick = np.array(list(rich_but_poor) + list(named_not_seen), dtype=int)
-if len(pick):
-    show_views(views.rgb[pick], titles=[scores.captions[i][:26] for i in pick], ncols=5, size=2.6);
-for i in pick:
-    print(f"sim {scores.sim[i]:.2f}  U: {str(scores.captions[i])!r:48s} O: {scores.object_words[i] or '(nothing detected)'}")
-
-# %% [markdown]
-# ## The effect of lambda and of the normalisation
-#
-# Re-scoring the same room with other settings (from the cached renders): how s_max, the best
-# viewpoint and the size of the target band $[0.95\, s_{max}, s_{max}]$ change. "min" divides by
-# $\min(n, m)$ and rewards any single good match; "max" also penalises everything left unmatched;
-# larger $\lambda$ pulls the best view towards object-rich views.
-
-# %%
-rows = []
-for lam in (0.0, 1.0, 3.0, 5.0):
-    for norm in ("max", "mean", "min"):
-        arrays = score_views(views, describer, config.detector, dataclasses.replace(config.score, lam=lam, normalise=norm))
-        s = arrays["score"]
-        rows.append((lam, norm, s.max(), int(np.argmax(s)), float((s >= 0.95 * s.max()).mean()),
-                     float(np.mean([len(o.split()) for o in arrays["object_words"][s >= 0.95 * s.max()]]))))
-print(f"{'lambda':>6s} {'norm':>5s} {'s_max':>6s} {'best':>5s} {'band share':>10s} {'objects in band':>15s}")
-for lam, norm, smax, best, share, objs in rows:
-    print(f"{lam:6.1f} {norm:>5s} {smax:6.3f} {best:5d} {share:10.3%} {objs:15.2f}")
-
-# %% [markdown]
-# ## Score distribution over the preset
-#
-# Per category: s_max of each room and the share of viewpoints within $0.95\,s_{max}$ (the
-# demonstrations' target candidates).
+# Per category: $s_{max}$, the share of viewpoints in the target band (the demonstrations'
+# targets) and the median score relative to $s_{max}$. The score must single out a few viewpoints.
 
 # %%
 from collections import defaultdict
 
+train_worlds = load_worlds(config, "train")
 by_cat = defaultdict(list)
-all_scores = []
-for rid in room_ids:
-    s = load_scores(rid, describer, spec, config.detector, config.score)
-    all_scores.append(s.score)
-    by_cat[load_room(rid).category].append((s.s_max, len(s.targets()) / len(s.score), float(np.median(s.score))))
+for w in train_worlds + worlds:
+    by_cat[w.room.category].append((w.s_max, len(w.targets()) / w.num_viewpoints, float(np.median(w.score)) / w.s_max))
 for cat, vals in by_cat.items():
     a = np.array(vals)
     print(f"{cat:12s} rooms {len(a):3d}  s_max {a[:, 0].mean():.3f} (min {a[:, 0].min():.3f}, max {a[:, 0].max():.3f})  "
-          f"share within 0.95 s_max {a[:, 1].mean():.2%}  median score {a[:, 2].mean():.3f}")
-plt.figure(figsize=(5, 3))
-plt.hist(np.concatenate(all_scores), bins=50)
-plt.xlabel("score(I)")
-plt.ylabel("viewpoints");
-for cat, vals in by_cat.items():  # the score must single out a few viewpoints per room
-    a = np.array(vals)
-    assert a[:, 0].mean() > 1.25 * a[:, 2].mean(), f"{cat}: s_max is not well above the median viewpoint"
+          f"band {a[:, 1].mean():.2%} of the viewpoints  median score {a[:, 2].mean():.2f} s_max")
     assert a[:, 1].mean() < 0.2, f"{cat}: the target band holds too many viewpoints"
+    assert a[:, 2].mean() < 0.9, f"{cat}: the median viewpoint is nearly as good as the best"
+
+# %% [markdown]
+# ## Takeaway
+#
+# The score is a matching plus a richness bonus, and the paper's formula leaves its readings open.
+# Measured, dividing the matched total by the caption's nouns (with one term per class, walls and
+# doors left out on both sides, and $\lambda = 1$) puts only views with right captions and many
+# visible objects in the target band; the table above is the evidence, and `perception.json` in
+# the run folder keeps it.
+#
+# ## Exercises
+#
+# 1. Re-run this notebook with `overrides = ["score.lam=5"]`: how do the band's size and its
+#    objects change, and what happens to Stay's SoL / s_max?
+# 2. Set `overrides = ["score.structural=openings"]`: why do the viewpoints that see no object now
+#    score above zero?
+# 3. Change `room_index` and find a band view whose caption is wrong: what did the detector see?

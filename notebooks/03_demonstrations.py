@@ -31,18 +31,18 @@ overrides = []
 run_dir = "runs/quick"
 
 # %%
-
 import matplotlib.pyplot as plt
 import numpy as np
 
 from esd_lib.agent.actions import NUM_ACTIONS
 from esd_lib.agent.demonstrations import check_demonstrations, load_demonstrations
-from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.navigation import nav_graph, rollout
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import best_per_position, plot_room_map
+from esd_lib.app.plots import best_per_position, plot_room_map, use_style
 from esd_lib.config import load_config
 from esd_lib.pipeline import load_worlds, run_folder
 
+use_style()
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
 train_worlds = load_worlds(config, "train")
@@ -69,42 +69,96 @@ fig.tight_layout()
 assert np.isfinite(graph.distances).all(), "the reachable area is connected"
 
 # %% [markdown]
-# ## Target candidates within $0.95\, s_{max}$
+# ## Target candidates within $0.95\, s_{max}$, written out
 #
-# Orange rings: positions with at least one heading in the target band; the star is the best
-# viewpoint. As in the paper's figure, the candidates cluster where the camera sees the room's
-# furniture.
+# The band is one comparison; the library's `targets` must give the same viewpoints. Orange rings:
+# positions with at least one heading in the band; the star is the best viewpoint.
 
 # %%
-fig, axes = plt.subplots(1, min(4, len(train_worlds)), figsize=(20, 5), squeeze=False)
-for ax, w in zip(axes[0], train_worlds[::max(1, len(train_worlds) // 4)]):
-    targets = w.targets(0.95)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score), targets=w.viewpoint(targets)[:, :2],
-                  best=w.viewpoint(w.best), label_objects=False, colorbar_label="best score")
-    ax.set_title(f"{w.room_id}: {len(targets)} targets of {w.num_viewpoints} viewpoints")
+def target_band(score, gamma):
+    return np.flatnonzero(score >= gamma * score.max())
+
+
+gamma = config.demos.gamma
+shown = train_worlds[::max(1, len(train_worlds) // 4)][:4]
+fig, axes = plt.subplots(1, len(shown), figsize=(5 * len(shown), 5.6), squeeze=False)
+for ax, w in zip(axes[0], shown):
+    band = target_band(w.score, gamma)
+    assert np.array_equal(band, w.targets(gamma))
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
+                  targets=w.viewpoint(band)[:, :2], best=w.viewpoint(w.best), label_objects=False,
+                  colorbar_label="best score / s_max", legend=ax is axes[0, 0])
+    ax.set_title(f"{w.room_id}: {len(band)} of {w.num_viewpoints} viewpoints in the band")
+fig.tight_layout()
+sizes = [len(w.targets(gamma)) for w in train_worlds]
+print(f"band size per train room: min {min(sizes)}, median {int(np.median(sizes))}, max {max(sizes)} viewpoints")
+
+# %% [markdown]
+# ## Two experts on one map
+#
+# Shortest paths tie: many position paths have the same length, and a move can be taken at any
+# heading. The kit's default expert (`face-motion`) turns toward its next move as it walks, so
+# every view it records shows where it goes next, and turns to the target's heading on its last
+# move; the previous expert (`keep-heading`) kept its start heading and walked sideways or
+# backwards until the last move. Red arrows follow the motion, the short dark ticks the heading.
+
+# %%
+w = train_worlds[0]
+graph = nav_graph(w.room)
+rng = np.random.default_rng(3)
+far = [int(v) for v in rng.permutation(w.num_viewpoints) if graph.viewpoint_distance(int(v), w.best) >= 5][:1]
+start = far[0] if far else 0
+fig, axes = plt.subplots(1, 2, figsize=(11, 5.8))
+for ax, expert in zip(axes, ("face-motion", "keep-heading")):
+    actions = graph.shortest_actions(start, w.best, expert)
+    path = rollout(w.room, start, actions)
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
+                  trajectory=w.viewpoint(path), target=w.viewpoint(w.best), label_objects=False,
+                  legend=expert == "face-motion")
+    ax.set_title(f"{expert}: {len(actions) - 1} moves + STOP")
+    print(f"{expert:12s}:", "; ".join(describe_action(a) for a in actions))
 fig.tight_layout()
 
 # %% [markdown]
 # ## Sampled demonstrations
 #
 # Demonstrations are seeded per room and cached, so every run of the series trains on the same
-# ones. Each is checked step by step: every action is available, and it stops at a target.
+# ones. A start is any viewpoint but the held-out selection positions (notebook 04 selects
+# checkpoints there). Each demonstration is checked step by step: every action is available, and
+# it stops at a target (the ringed cross).
 
 # %%
 demos = load_demonstrations(train_worlds, config.demos)
 check_demonstrations(demos, train_worlds, config.demos.gamma)
-print(f"{len(demos)} demonstrations, {demos.lengths.sum()} steps, mean length {demos.lengths.mean():.2f} "
-      f"(max {demos.lengths.max()}), {len(demos) // len(train_worlds)} per room")
+turning = np.mean([any(a % 8 for a in demos.trajectory(i)[1][:-2]) for i in range(len(demos))])
+print(f"{len(demos)} demonstrations ({config.demos.expert} expert), {demos.lengths.sum()} steps, mean length "
+      f"{demos.lengths.mean():.2f} (max {demos.lengths.max()}), {len(demos) // len(train_worlds)} per room; "
+      f"{turning:.0%} turn before their last move")
 w = train_worlds[0]
-fig, axes = plt.subplots(1, 3, figsize=(15, 5))
+fig, axes = plt.subplots(1, 3, figsize=(15, 5.8))
 for ax, i in zip(axes, np.nonzero(demos.world_index == 0)[0][:3]):
     views, acts = demos.trajectory(i)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score), trajectory=w.viewpoint(views),
-                  best=w.viewpoint(w.best), label_objects=False)
-    ax.set_title(f"demo {i}: {len(acts) - 1} moves + STOP")
-    print(f"demo {i}:", "; ".join(describe_action(a) for a in acts))
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
+                  trajectory=w.viewpoint(views), target=w.viewpoint(demos.target[i]), label_objects=False,
+                  legend=ax is axes[0])
+    ax.set_title(f"demonstration {i}: {len(acts) - 1} moves + STOP")
+    print(f"demonstration {i}:", "; ".join(describe_action(a) for a in acts))
 fig.tight_layout()
 plt.figure(figsize=(5, 3))
 plt.hist(demos.lengths, bins=np.arange(demos.lengths.max() + 2) - 0.5)
 plt.xlabel("steps (STOP included)")
 plt.ylabel("demonstrations");
+
+# %% [markdown]
+# ## Takeaway
+#
+# A demonstration is a shortest path from a random start to a viewpoint of the target band; the
+# all-pairs table makes every one of them a lookup. Which of the tied shortest paths the expert
+# walks decides what its views show, and so what a policy can learn from them.
+#
+# ## Exercises
+#
+# 1. Set `overrides = ["demos.expert=keep-heading"]`: how many demonstrations now turn before
+#    their last move?
+# 2. Lower the band with `overrides = ["demos.gamma=0.8"]`: how much larger do the bands get?
+# 3. Find, in the distance matrix above, the two positions farthest apart in the first room.

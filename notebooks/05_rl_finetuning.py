@@ -11,20 +11,24 @@
 #
 # room → viewpoints → renders → descriptions and detections → scores → demonstrations → **policy** → episodes → metrics → table
 #
-# Imitation gives a good start; the paper then optimises the score the agent actually reaches with
-# REINFORCE. The progress at step $t$ is the score of the current view minus a time penalty,
+# Imitation copies the expert's actions; the paper then optimises the score the agent actually
+# reaches with REINFORCE. The progress at step $t$ is the score of the current view minus a time
+# penalty, and the reward is its change:
 #
 # $$p_t = \mathrm{score}(\bm I_t) - \rho\, t, \qquad r_t = p_t - p_{t-1}, \qquad \rho = 0.01,$$
 #
-# so a return telescopes to "final score minus start score minus $\rho$ times the steps". With
-# discounted returns $G_t = \sum_{k \ge t} \beta^{k-t} r_k$ ($\beta = 0.99$, $T = 40$) and a
-# moving-average baseline $b_t$, the gradient step (SGD, learning rate $10^{-3}$) follows
+# so an episode's undiscounted return telescopes to "final score minus start score minus $\rho$
+# times the steps". With discounted returns $G_t = \sum_{k \ge t} \beta^{k-t} r_k$ ($\beta = 0.99$,
+# $T = 40$) and a moving-average baseline $b_t$, the gradient step (SGD, learning rate $10^{-3}$)
+# follows
 #
 # $$\nabla_\theta J \approx \frac{1}{N}\sum_{n}\sum_t (G^n_t - b_t)\,\nabla_\theta \log \pi_\theta(a^n_t \mid \text{history}).$$
 #
 # Three runs: **IL+RL** (the paper's recipe from the IL (RGB+Segm.) checkpoint), **RL** (the same
-# recipe from scratch) and, because the paper's recipe barely moves an IL policy (the paper saw
-# +0.004 SoL), an option the literature suggests: an entropy bonus, Adam and twice the episodes.
+# recipe from scratch) and one option beyond the paper (an entropy bonus, Adam and twice the
+# episodes). Each is validated on the train rooms' held-out starts, never on the starts notebook 06
+# reports. The policy normalises with GroupNorm: an image is normalised alone, so the function the
+# rollouts sample from is the one REINFORCE differentiates and no BatchNorm statistics go stale.
 
 # %% tags=["parameters"]
 preset = "quick"
@@ -37,76 +41,156 @@ import dataclasses
 
 import matplotlib.pyplot as plt
 import numpy as np
+import torch
 
-from esd_lib.agent.episodes import all_starts, run_episodes
+from esd_lib.agent.episodes import StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import load_policy
-from esd_lib.app.plots import best_per_position, plot_room_map
+from esd_lib.app.plots import method_colour, plot_room_map, use_style
 from esd_lib.config import load_config
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import best_checkpoint, checkpoint_dir, load_worlds, run_folder
-from esd_lib.train.rl import train_rl
+from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
 
+use_style()
 config = load_config(preset, overrides)
-seeds = config.seeds
 run_dir = run_folder(run_dir)
+seeds = config.seeds
 train_worlds = load_worlds(config, "train")
-val_worlds = load_worlds(config, "valtest")
 train_starts = all_starts(train_worlds, "train")
-val_starts = evaluation_starts(val_worlds, "val")
+select = evaluation_starts(train_worlds, "select")
 paper = config.rl
 tuned = dataclasses.replace(paper, optimizer="adam", lr=1e-4, entropy_coef=0.01,
                             episodes_per_update=2 * paper.episodes_per_update)
 print("paper recipe:", paper)
+
+# %% [markdown]
+# ## Returns, baseline and loss, written out
+#
+# A hand-checked 3-step episode: scores 0.5 → 0.7 → 0.9 and STOP. The rewards are
+# $0.2 - \rho$, $0.2 - \rho$, $-\rho$ (STOP stays put), so the undiscounted return is
+# $0.9 - 0.5 - 3\rho = 0.37$; the library's `episode_returns` must give the same discounted
+# returns as the few lines below.
+
+# %%
+def returns_of(scores, rho, beta):
+    """Scores s_0..s_T of one episode (the STOP step repeats the last) -> rewards and returns G_t."""
+    p = np.array(scores) - rho * np.arange(len(scores))
+    r = np.diff(p)
+    g = np.zeros_like(r)
+    running = 0.0
+    for t in reversed(range(len(r))):
+        running = r[t] + beta * running
+        g[t] = running
+    return r, g
+
+
+r, g = returns_of([0.5, 0.7, 0.9, 0.9], paper.rho, paper.beta)
+print("rewards", np.round(r, 4), " returns G_t", np.round(g, 4), " undiscounted", round(r.sum(), 4))
+assert abs(r.sum() - (0.9 - 0.5 - 3 * paper.rho)) < 1e-12
+
+# the library on the same episode (a real policy's rollout, with its scores replaced)
+ep = run_episodes(StayPolicy(), train_worlds, train_starts[:1])
+ep.scores = np.full((1, ep.scores.shape[1]), np.nan, dtype=np.float32)
+ep.scores[0, :4] = [0.5, 0.7, 0.9, 0.9]
+ep.step_mask = np.zeros_like(ep.step_mask)
+ep.step_mask[0, :3] = True
+_, kit = episode_returns(ep, paper.rho, paper.beta)
+assert np.allclose(kit[0, :3].numpy(), g, atol=1e-6), (kit[0, :3], g)
+
+
+def reinforce(log_probs, returns, baseline, mask):
+    """-(1/N) sum over the steps taken of (G_t - b_t) log pi(a_t): the advantage is a constant."""
+    return -((returns - baseline[None, :]).detach() * log_probs * mask).sum() / len(log_probs)
+
+
+lp = torch.log(torch.tensor([[0.5, 0.25, 0.9, 0.0]])).clamp(min=-50).requires_grad_()
+G = torch.tensor([[0.37, 0.18, -0.01, 0.0]])
+b = torch.tensor([0.1, 0.1, 0.0, 0.0])
+mask = torch.tensor([[1.0, 1.0, 1.0, 0.0]])
+three = dataclasses.replace(ep, step_mask=mask.bool().numpy(), log_probs=lp, entropies=torch.zeros_like(lp))
+assert torch.allclose(reinforce(lp, G, b, mask), reinforce_loss(three, G, b, entropy_coef=0.0))
+
+# %% [markdown]
+# ## Three REINFORCE runs
 
 # %%
 runs = {}
 for seed in seeds:
     il_ckpt = best_checkpoint(run_dir, "IL (RGB+Segm.)", seed)
     for method, rl_config, init in [("IL+RL (RGB+Segm.)", paper, il_ckpt),
-                                 ("RL (RGB+Segm.)", paper, None),
-                                 ("IL+RL (RGB+Segm.), entropy + Adam", tuned, il_ckpt)]:
-        policy, history = train_rl(train_worlds, train_starts, val_worlds, val_starts,
-                                   dataclasses.replace(rl_config, seed=seed), run_dir=checkpoint_dir(run_dir, method, seed),
-                                   init=init)
+                                    ("RL (RGB+Segm.)", paper, None),
+                                    ("IL+RL (RGB+Segm.), entropy + Adam", tuned, il_ckpt)]:
+        _, history = train_rl(train_worlds, train_starts, train_worlds, select, dataclasses.replace(rl_config, seed=seed),
+                              run_dir=checkpoint_dir(run_dir, method, seed), init=init)
         runs[(method, seed)] = history
+        v = history["val_SoL/s_max"]
         print(f"{method:36s} seed {seed}: mean return {np.mean(history['mean_return'][:5]):+.3f} -> "
-              f"{np.mean(history['mean_return'][-5:]):+.3f}, val SoL {history['val_SoL'][0]:.4f} -> {history['val_SoL'][-1]:.4f}")
+              f"{np.mean(history['mean_return'][-5:]):+.3f}; selection SoL/s_max {v[0]:.3f} at update "
+              f"{history['val_update'][0]} -> {v[-1]:.3f} at update {history['val_update'][-1]} (best {max(v):.3f})")
 
 # %% [markdown]
-# ## Returns, the baseline and validation SoL
+# ## Learning curves
+#
+# The mean return $G_0$ of each update's episodes, the baseline $b_0$ and the greedy SoL / s_max on
+# the selection starts. The IL start is the dotted line: fine-tuning is worth it where the curve
+# rises above it.
 
 # %%
-fig, axes = plt.subplots(1, 3, figsize=(15, 3.5))
+fig, axes = plt.subplots(1, 3, figsize=(16, 3.8))
 for (method, seed), h in runs.items():
-    axes[0].plot(h["update"], h["mean_return"], label=f"{method} s{seed}", alpha=0.8)
-    axes[1].plot(h["update"], h["baseline"], label=f"{method} s{seed}")
-    axes[2].plot(h["val_update"], h["val_SoL"], marker="o", label=f"{method} s{seed}")
-for ax, title in zip(axes, ["mean return G_0 per update", "moving-average baseline b_0", "validation SoL"]):
-    ax.set_title(title)
-    ax.set_xlabel("update")
-    ax.legend(fontsize=6)
+    c = method_colour(method)
+    style = "--" if "Adam" in method else "-"
+    axes[0].plot(h["update"], h["mean_return"], color=c, ls=style, alpha=0.8, label=f"{method} s{seed}")
+    axes[1].plot(h["update"], h["baseline"], color=c, ls=style, label=f"{method} s{seed}")
+    axes[2].plot(h["val_update"], h["val_SoL/s_max"], color=c, ls=style, marker="o", label=f"{method} s{seed}")
+il_start = run_episodes(load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0])), train_worlds, select)
+axes[2].axhline(il_start.summary()["SoL/s_max"], color=method_colour("IL (RGB+Segm.)"), ls=":", label="IL start")
+for ax, title in zip(axes, ["mean return G_0 per update", "moving-average baseline b_0", "SoL / s_max, selection starts"]):
+    ax.set(title=title, xlabel="update")
+axes[2].legend(loc="center left", bbox_to_anchor=(1.0, 0.5))
 fig.tight_layout()
 assert all(np.isfinite(h["mean_return"]).all() for h in runs.values())
 
 # %% [markdown]
 # ## Before and after
 #
-# The same validation starts, greedy, with the IL policy and with its REINFORCE fine-tuning.
+# The same validation starts of a val/test room, greedy, with the IL policy and its REINFORCE
+# fine-tuning: where does fine-tuning send the agent?
 
 # %%
 seed = seeds[0]
+val_worlds = load_worlds(config, "valtest")
 before = load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seed))
 after = load_policy(best_checkpoint(run_dir, "IL+RL (RGB+Segm.)", seed))
-w_idx = 0
-w = val_worlds[w_idx]
-starts = val_starts[val_starts[:, 0] == w_idx][:2]
-fig, axes = plt.subplots(2, len(starts), figsize=(5 * len(starts), 10), squeeze=False)
+w = val_worlds[0]
+starts = evaluation_starts(val_worlds, "val")
+starts = starts[starts[:, 0] == 0][:2]
+fig, axes = plt.subplots(2, len(starts), figsize=(5 * len(starts), 10.5), squeeze=False)
+same = True
 for row, (name, pol) in enumerate([("IL", before), ("IL+RL", after)]):
     ep = run_episodes(pol, val_worlds, starts)
     for i in range(len(starts)):
-        plot_room_map(w.room, ax=axes[row, i], values=best_per_position(w.score), trajectory=w.viewpoint(ep.trajectory(i)),
-                      best=w.viewpoint(w.best), label_objects=False)
-        axes[row, i].set_title(f"{name}: NoS {ep.nos[i]}, SoL {ep.sol[i]:.3f}")
+        plot_room_map(w.room, ax=axes[row, i], values=(w.score / w.s_max).reshape(-1, 8).max(1), vmin=0, vmax=1,
+                      trajectory=w.viewpoint(ep.trajectory(i)), best=w.viewpoint(w.best), label_objects=False,
+                      legend=row == 0 and i == 0)
+        axes[row, i].set_title(f"{name}: NoS {ep.nos[i]}, SoL {ep.sol[i] / w.s_max:.2f} s_max")
+    if row == 0:
+        first = [ep.trajectory(i) for i in range(len(starts))]
+    else:
+        same = all(first[i] == ep.trajectory(i) for i in range(len(starts)))
 fig.tight_layout()
-for name, pol in [("IL", before), ("IL+RL", after)]:
-    print(name, run_episodes(pol, val_worlds, val_starts).summary())
+print("fine-tuning left these episodes unchanged" if same else "fine-tuning changed where these episodes go")
+
+# %% [markdown]
+# ## Takeaway
+#
+# REINFORCE optimises the reached score directly, but with the paper's recipe (SGD, a moving-average
+# baseline) a few dozen updates move an imitation policy little; the curves above show how much
+# each run moved on starts the table never reports.
+#
+# ## Exercises
+#
+# 1. Give REINFORCE four times the updates (`overrides = ["rl.updates=240"]`): does the selection
+#    curve of IL+RL keep rising?
+# 2. Set `rl.rho=0.05`: what happens to the number of steps (NoS) of the fine-tuned policy?
+# 3. Check the telescoping by hand for a 5-step episode of your own in the first code cell.

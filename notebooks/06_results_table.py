@@ -11,18 +11,23 @@
 #
 # room → viewpoints → renders → descriptions and detections → scores → demonstrations → policy → episodes → **metrics → table**
 #
-# The paper's Table I, reproduced on the kit's rooms. For every method and every start point of
-# the val/test rooms (one heading per start position, fixed by the room), the agent runs greedily
-# for at most $T = 40$ steps; its last caption is compared with the room's ground-truth annotation,
-# the captions of all viewpoints scoring in $[0.95\, s_{max}, s_{max}]$.
+# The paper's Table I, reproduced on the kit's rooms, with the trivial baselines beside it. For
+# every method and every start point of the val/test rooms (one heading per start position, fixed
+# by the room), the agent runs greedily for at most $T = 40$ steps; its last caption is compared
+# with the room's ground-truth annotation, the captions of all viewpoints scoring in
+# $[0.95\, s_{max}, s_{max}]$.
 #
-# - **NoS** steps before STOP, **SoL** the score where it stopped (test starts), **SoL\*** the same on
-#   validation starts, **SoL/s_max** SoL relative to the room's best (comparable across rooms);
-# - **BLEU-1..4, METEOR, ROUGE_L, CIDEr** of the final captions against the annotation (pycocoevalcap;
-#   CIDEr's document frequencies come from the whole evaluation corpus).
+# - **NoS** steps before STOP, **SoL** the score where it stopped (test starts), **SoL\*** and
+#   **NoS\*** the same on validation starts, **SoL/s_max** SoL relative to the room's best (the kit's
+#   score scale is its own, so compare rows on SoL/s_max);
+# - **stop_rate** the share of episodes that called STOP within $T$ (the others are scored where
+#   they stood after $T$ steps), **SoL/s_max stopped** the same over the stopped episodes only;
+# - **BLEU-1..4, METEOR, ROUGE_L, CIDEr** of the final captions against the annotation.
 #
-# Learned rows are the mean ± std over the preset's seeds; Random is sampled once per seed; Oracle
-# walks the shortest path to the best viewpoint (an upper bound the paper does not report).
+# **Stay** stops at once, **Random** picks uniformly among the available actions, **Oracle** walks
+# the shortest path to the best viewpoint. Learned rows are the mean ± std over the run's seeds; a
+# single run shows its standard error over starts. No checkpoint was chosen on these starts
+# (notebooks 04 and 05 select on the train rooms' held-out starts).
 
 # %% tags=["parameters"]
 preset = "quick"
@@ -40,125 +45,173 @@ from IPython.display import Markdown, display
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import best_per_position, plot_room_map
+from esd_lib.app.plots import method_colour, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
+from esd_lib.core.cache import REPO
+from esd_lib.evaluation.caption_metrics import ALL_METRICS
 from esd_lib.evaluation.table import (
     METHODS,
+    ORDERINGS,
     PAPER_ROWS,
-    aggregate,
-    baseline_rows,
+    Run,
+    baseline_runs,
     check_paper_order,
-    evaluate_policy,
+    evaluate_runs,
     evaluation_starts,
+    ground_truth,
     results_markdown,
     write_results,
 )
-from esd_lib.pipeline import METHOD_DIRS, best_checkpoint, load_worlds, run_folder
+from esd_lib.pipeline import METHOD_DIRS, best_checkpoint, load_worlds, run_folder, segmentation_of
 
+use_style()
 config = load_config(preset, overrides)
 seeds = config.seeds
 run_dir = run_folder(run_dir)
-worlds = load_worlds(config, "valtest")
-starts = {k: evaluation_starts(worlds, k) for k in ("val", "test")}
-print(f"{len(worlds)} val/test rooms: {len(starts['test'])} test starts, {len(starts['val'])} validation starts; "
-      f"seeds {seeds}")
+worlds = {seg: load_worlds(config, "valtest", segmentation=seg) for seg in (config.segmentation, "oracle")}
+test_worlds = worlds[config.segmentation]
+starts = {k: evaluation_starts(test_worlds, k) for k in ("val", "test")}
+metrics = ALL_METRICS if config.meteor else tuple(m for m in ALL_METRICS if m != "METEOR")
+print(f"{len(test_worlds)} val/test rooms: {len(starts['test'])} test starts, {len(starts['val'])} validation "
+      f"starts; seeds {seeds}" + ("" if config.meteor else "; METEOR left out (meteor=false)"))
+
+# %% [markdown]
+# ## SoL and NoS, written out
+#
+# Both are plain means over the test episodes: NoS the steps taken before STOP ($T$ if the agent
+# never stopped), SoL the score of the viewpoint it ended at. Here for Random, computed from the
+# episodes directly and checked against the table's row below.
 
 # %%
-results = baseline_rows(worlds, seeds=seeds)
+runs = baseline_runs(test_worlds, seeds)
 for method in METHOD_DIRS:
-    rows = [evaluate_policy(load_policy(best_checkpoint(run_dir, method, s)), worlds, starts=starts) for s in seeds]
-    results[method] = aggregate(rows)
-    print(f"{method:36s} SoL {results[method]['SoL']:.4f}  NoS {results[method]['NoS']:.2f}  CIDEr {results[method]['CIDEr']:.3f}")
+    for seed in seeds:
+        runs.append(Run(method, load_policy(best_checkpoint(run_dir, method, seed)),
+                        worlds[segmentation_of(method, config)], seed))
+results = evaluate_runs(runs, starts, metrics=metrics)
+ep = run_episodes(runs[2].policy, test_worlds, starts["test"], greedy=False, seed=runs[2].seed)
+nos, sol = ep.nos.mean(), ep.sol.mean()
+print(f"Random seed {runs[2].seed}: NoS = mean steps = {nos:.2f}, SoL = mean final score = {sol:.4f}, "
+      f"stopped {ep.stopped.mean():.0%}")
+if len(seeds) == 1:
+    assert abs(results["Random"]["NoS"] - nos) < 1e-9 and abs(results["Random"]["SoL"] - sol) < 1e-9
+
+# %% [markdown]
+# ## How the references are built
+#
+# The ground-truth annotation of a room is every distinct caption of its target band, best first;
+# every episode in that room is scored against all of them.
+
+# %%
+w = test_worlds[0]
+refs = ground_truth(w)
+print(f"{w.room_id}: {len(w.targets())} viewpoints in [0.95 s_max, s_max], {len(refs)} distinct captions:")
+for r in refs[:6]:
+    print("  ", r)
+
+# %% [markdown]
+# ## The table
+
+# %%
 main = {m: results[m] for m in METHODS}
 extra = {m: r for m, r in results.items() if m not in METHODS}
 paths = write_results(main, run_dir, extra={"preset": config.name, "seeds": list(seeds),
-                                            "test starts": len(starts["test"]), "val starts": len(starts["val"])})
+                                            "test starts": len(starts["test"]), "val starts": len(starts["val"]),
+                                            "metrics": list(metrics)})
 (run_dir / "results_extra.json").write_text(json.dumps(extra, indent=1) + "\n")
 display(Markdown(results_markdown(results)))
 
 # %% [markdown]
-# ## SoL and CIDEr per method, beside the paper's
+# ## SoL / s_max per method, this run beside the committed paper-preset run
+#
+# SoL / s_max is comparable across rooms and presets; the paper's own SoL is on another scale and
+# is not drawn. Error bars: the seeds' std where there are several seeds, else the standard error
+# over starts.
 
 # %%
-names = list(METHODS) + list(extra)
-fig, axes = plt.subplots(1, 2, figsize=(14, 4))
-for ax, key in zip(axes, ["SoL", "CIDEr"]):
-    kit = [results[m][key] for m in names]
-    err = [results[m].get(f"{key}_std", 0.0) for m in names]
-    paper = [PAPER_ROWS[m][key] if m in PAPER_ROWS else np.nan for m in names]
+committed_path = REPO / "data" / "results" / "paper" / "results.json"
+committed = json.loads(committed_path.read_text()) if committed_path.exists() else {}
+names = [m for m in METHODS if m in results]
+fig, axes = plt.subplots(1, 2, figsize=(14, 4.2))
+for ax, key, label in ((axes[0], "SoL/s_max", "SoL / s_max (test starts)"), (axes[1], "NoS", "NoS (test starts)")):
     x = np.arange(len(names))
-    ax.bar(x - 0.2, kit, 0.4, yerr=err, label="this kit")
-    ax.bar(x + 0.2, paper, 0.4, label="paper (AI2-THOR)")
+    for offset, table, name in ((-0.2, results, f"this run ({config.name})"), (0.2, committed, "committed paper preset")):
+        if not table:
+            continue
+        vals = [table.get(m, {}).get(key, np.nan) for m in names]
+        errs = [table.get(m, {}).get(f"{key}_std", table.get(m, {}).get(f"{key}_se", 0.0)) for m in names]
+        ax.bar(x + offset, vals, 0.4, yerr=errs, color=[method_colour(m) for m in names],
+               alpha=1.0 if offset < 0 else 0.45, edgecolor="k", label=name)
     ax.set_xticks(x)
-    ax.set_xticklabels(names, rotation=30, ha="right", fontsize=7)
-    ax.set_title(key)
+    ax.set_xticklabels([wrap(m, 14) for m in names], fontsize=8)
+    ax.set_ylabel(label)
     ax.legend()
 fig.tight_layout()
 
 # %% [markdown]
 # ## Where the agent goes, and what it would say
 #
-# Greedy episodes of the best IL+RL policy from three test starts, with the instruction a person
+# Greedy episodes of IL+RL (RGB+Segm.) from test starts of one room, with the instruction a person
 # holding the phone would hear at each step.
 
 # %%
+n_shown = 3
 policy = load_policy(best_checkpoint(run_dir, "IL+RL (RGB+Segm.)", seeds[0]))
-w_idx = len(worlds) - 1
-w = worlds[w_idx]
-sel = starts["test"][starts["test"][:, 0] == w_idx][::40][:3]
-ep = run_episodes(policy, worlds, sel)
-fig, axes = plt.subplots(1, len(sel), figsize=(5 * len(sel), 5), squeeze=False)
+w_idx = len(test_worlds) - 1
+w = test_worlds[w_idx]
+sel = starts["test"][starts["test"][:, 0] == w_idx][::40][:n_shown]
+ep = run_episodes(policy, test_worlds, sel)
+print(f"{len(sel)} test starts of {w.room_id}:")
+fig, axes = plt.subplots(1, len(sel), figsize=(5 * len(sel), 5.8), squeeze=False)
 for i, ax in enumerate(axes[0]):
     traj = ep.trajectory(i)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score), trajectory=w.viewpoint(traj),
-                  best=w.viewpoint(w.best), label_objects=False)
-    ax.set_title(f"SoL {ep.sol[i]:.3f} / s_max {w.s_max:.3f}")
+    plot_room_map(w.room, ax=ax, values=(w.score / w.s_max).reshape(-1, 8).max(1), vmin=0, vmax=1,
+                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False, legend=i == 0)
+    ax.set_title(f"SoL {ep.sol[i] / w.s_max:.2f} s_max, NoS {ep.nos[i]}")
     steps = [describe_action(int(a)) for a in ep.actions[i][ep.step_mask[i]]]
     print(f"episode {i}: " + "; ".join(steps))
     print(f"   first view: {str(w.scores.captions[traj[0]])!r} -> last view: {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()
 
 # %% [markdown]
-# ## How the kit's table compares with the paper's
+# ## The checks this table must pass, and how it compares with the paper's
 #
-# The orderings of the paper's table, checked on the kit's numbers (SoL on the test starts):
+# On every preset the oracle must be on top, and the learned agents must end clearly above an agent
+# that stops at once and above Random (SoL / s_max, test starts). The paper's orderings are then
+# checked on the same column, with the gaps beside the paper's.
 
 # %%
-broken = check_paper_order(main)
-for name in ["Random lowest", "RL-only below every IL row", "IL (RGB+Segm.) at least the single-input rows",
-             "IL+RL at least IL (RGB+Segm.)", "Oracle on top"]:
+r = {m: results[m]["SoL/s_max"] for m in METHODS}
+margin = 0.05
+for m in ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)"):
+    print(f"{m:18s} SoL/s_max {r[m]:.3f}: {r[m] - r['Random']:+.3f} over Random, {r[m] - r['Stay']:+.3f} over Stay")
+    assert r[m] >= max(r["Random"], r["Stay"]) + margin, f"{m} is not {margin} above Random and Stay"
+assert r["Oracle"] >= max(r.values()), "the oracle must be on top"
+broken = check_paper_order(results)
+for name in ORDERINGS:
     print(("BROKEN " if name in broken else "holds  ") + name)
-assert results["Oracle"]["SoL"] >= results["Random"]["SoL"], "the oracle must beat chance"
-
-# The gaps the paper's claims rest on, in the kit and in the paper (SoL, test starts).
 for better, worse in [("IL (RGB+Segm.)", "IL (Segm.)"), ("IL (RGB+Segm.)", "IL (RGB)"),
                       ("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"), ("RL (RGB+Segm.)", "Random")]:
-    kit_gap = results[better]["SoL"] - results[worse]["SoL"]
-    spread = results[better].get("SoL_std", 0.0) + results[worse].get("SoL_std", 0.0)
-    print(f"{better:18s} - {worse:15s} kit {kit_gap:+.4f} (seed std sum {spread:.4f})  "
-          f"paper {PAPER_ROWS[better]['SoL'] - PAPER_ROWS[worse]['SoL']:+.4f}")
+    gap = results[better]["SoL/s_max"] - results[worse]["SoL/s_max"]
+    spread = results[better].get("SoL/s_max_std", results[better]["SoL/s_max_se"]) + \
+        results[worse].get("SoL/s_max_std", results[worse]["SoL/s_max_se"])
+    paper_gap = PAPER_ROWS[better]["SoL"] / PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"] - \
+        PAPER_ROWS[worse]["SoL"] / PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"]
+    print(f"{better:18s} - {worse:15s} kit {gap:+.4f} (spread {spread:.4f}); "
+          f"paper {paper_gap:+.4f} in units of its best row's SoL")
+seg_cost = results["IL (RGB+oracle Segm.)"]["SoL/s_max"] - results["IL (RGB+Segm.)"]["SoL/s_max"]
+print(f"exact instead of learned segmentation: {seg_cost:+.4f} SoL/s_max")
 
 # %% [markdown]
-# Why the numbers differ from the paper's, honestly:
+# ## Takeaway
 #
-# - **Different rooms and pictures.** The kit's rooms are procedural boxes rendered at 64 px by its own
-#   ray caster, not AI2-THOR's 120 iTHOR scenes; scores depend on room layout and on what a small
-#   captioner can name.
-# - **A different score scale.** The paper does not give its normalisation, $\lambda$ or $N$; the kit's
-#   choices (normalise by $\max(n, m)$, $\lambda = 5$, $N$ = the detector's object words) put scores on
-#   another scale (s_max is above 1), so compare SoL/s_max across rows, not SoL with the paper's SoL.
-# - **Captions from a small captioner.** The ground-truth annotation is the kit captioner's own
-#   captions of the best views, so caption metrics measure "did the agent end where the best
-#   captions are", as in the paper, but with a narrow vocabulary; CIDEr in particular depends on the
-#   corpus.
-# - **Smaller training.** The policy sees 32 px images and trains for minutes on a CPU, and the quick
-#   preset uses 8 train rooms: the quick table shows the pipeline, not the paper's numbers. The
-#   `paper` preset (README) is the comparison.
-# - **Exact segmentation.** The kit's Segm. input is the renderer's exact class segmentation (the
-#   paper's comes from PSPNet) and the kit's detector is derived from the same segmentation, so the
-#   Segm. input carries the score's object term almost directly; on the paper preset IL (Segm.)
-#   beats IL (RGB+Segm.), the one ordering of the paper the kit does not reproduce (README).
-# - **RL.** The paper's recipe (SGD 1e-3, moving-average baseline) moves an IL policy little (the
-#   paper saw -0.001 SoL, +0.004 SoL\*); from scratch, 60 updates on a CPU teach the kit's policy far
-#   less than the paper's RL row shows (the gaps above). The extra row with an entropy bonus and
-#   Adam shows what the options do.
+# A table is honest when it stands beside what doing nothing (Stay) and chance (Random) reach, with
+# its errors, and when nothing in it was tuned on its own starts. The assertions above fail the
+# series when the learned agents stop beating those baselines.
+#
+# ## Exercises
+#
+# 1. Evaluate with `overrides = ["meteor=false"]` (no Java needed): which columns change?
+# 2. Pick a test episode that ends below 0.8 s_max above and explain, from its instructions and its
+#    last caption, what went wrong.
+# 3. Compare the oracle-segmentation row with IL (RGB+Segm.): what do the segmenter's errors cost?

@@ -57,11 +57,13 @@ import numpy as np
 import torch
 from IPython.display import display
 
+from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.widgets import AgentStepper
 from esd_lib.config import load_config
-from esd_lib.pipeline import load_worlds, make_describer, run_folder
+from esd_lib.pipeline import best_checkpoint, load_worlds, make_describer, run_folder
+from esd_lib.train.il import train_il
 
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
@@ -78,24 +80,24 @@ print(f"{len(worlds)} val/test rooms of preset {config.name} ({time.perf_counter
 # %% [markdown]
 # ## The policy
 #
-# The best IL+RL checkpoint of notebook 05 when this run has one (the newest first), else any
-# other `best.pt` under `run_dir/checkpoints/`. Without any, a tiny imitation-learning policy is
+# The paper-recipe IL+RL checkpoint of notebook 05 (the run's first seed) when this run has one,
+# else its IL (RGB+Segm.) checkpoint. Without any, a tiny imitation-learning policy is
 # trained here in a minute (2 epochs on the preset's demonstrations): it will not be good, but the
 # buttons work the same.
 
 # %%
 def find_checkpoint(run_dir: Path):
-    # IL+RL first (notebook 05 writes checkpoints/il+rl_<variant>/seed<k>/best.pt), then any best.pt
-    found = sorted((run_dir / "checkpoints").glob("**/best.pt"), key=lambda p: p.stat().st_mtime, reverse=True)
-    rl = [p for p in found if any(part.lower().startswith("il+rl") for part in p.relative_to(run_dir).parts)]
-    return (rl or found or [None])[0]
+    """The paper-recipe IL+RL policy of the run's first seed, else its IL (RGB+Segm.), else None."""
+    for method in ("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"):
+        try:
+            return best_checkpoint(run_dir, method, config.seeds[0])
+        except FileNotFoundError:
+            continue
+    return None
 
 
 checkpoint = find_checkpoint(run_dir)
 if checkpoint is None:
-    from esd_lib.agent.demonstrations import load_demonstrations
-    from esd_lib.train.il import train_il
-
     tiny_dir = run_dir / "manual_agent" / "tiny_il"  # outside checkpoints/: not mistaken for a method
     train_worlds = load_worlds(config, "train", describer)
     demos = load_demonstrations(train_worlds, config.demos)

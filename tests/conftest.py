@@ -15,7 +15,8 @@ def world_root(tmp_path_factory):
 @pytest.fixture(scope="session")
 def small_worlds(world_root):
     """Two bathrooms (one train, one val/test) as RoomWorlds at 16 px."""
-    return [load_world(r, MeanColourDescriber(), SPEC16, root=world_root) for r in ("FloorPlan401", "FloorPlan426")]
+    return [load_world(r, MeanColourDescriber(), SPEC16, segmentation="oracle", root=world_root)
+            for r in ("FloorPlan401", "FloorPlan426")]
 
 
 @pytest.fixture(autouse=True, scope="session")

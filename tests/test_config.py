@@ -22,9 +22,9 @@ def test_presets_are_run_configurations():
 
 
 def test_overrides_reach_nested_settings():
-    config = load_config("quick", ["score.lam=1", "il.epochs=4", "render.camera.fov_deg=60", "seeds=0,1",
+    config = load_config("quick", ["score.lam=2", "il.epochs=4", "render.camera.fov_deg=60", "seeds=0,1",
                                    "score.num_objects=none", "detector.noise=false"])
-    assert config.score.lam == 1.0 and config.il.epochs == 4 and config.render.camera.fov_deg == 60.0
+    assert config.score.lam == 2.0 and config.il.epochs == 4 and config.render.camera.fov_deg == 60.0
     assert config.seeds == (0, 1) and config.score.num_objects is None and config.detector.noise is False
     assert config.demos == PRESETS["quick"].demos  # untouched groups stay as the preset has them
     assert load_config("quick") == PRESETS["quick"]
@@ -70,6 +70,6 @@ def test_settings_validate_themselves():
 def test_score_cache_key_follows_the_score_and_detector_settings():
     base = load_config("quick")
     keys = {scores_key("FloorPlan201", c.render, MeanColourDescriber(), c.detector, c.score)
-            for c in (base, load_config("quick", ["score.lam=1"]), load_config("quick", ["detector.seed=3"]),
+            for c in (base, load_config("quick", ["score.lam=2"]), load_config("quick", ["detector.seed=3"]),
                       load_config("quick", ["render.size=32"]))}
     assert len(keys) == 4

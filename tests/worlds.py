@@ -37,7 +37,8 @@ def stand_in_world(room_id: str, size: int = 16) -> RoomWorld:
     zeros = np.zeros(len(score), dtype=np.float32)
     scores = RoomScores(room_id=room_id, captions=captions, object_terms=captions, noun_terms=captions,
                         sim=zeros, richness=score, score=score, detections=[[] for _ in score])
-    return RoomWorld(room=room, rgb=views["rgb"], class_ids=views["class_ids"].astype(np.uint8),
+    exact = views["class_ids"].astype(np.uint8)
+    return RoomWorld(room=room, rgb=views["rgb"], class_ids=exact, segmentation=exact,
                      bow=np.stack([vocab.encode(c) for c in captions]), score=score,
                      transitions=transition_table(room), scores=scores)
 

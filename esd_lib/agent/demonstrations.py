@@ -2,8 +2,10 @@
 
 worlds -> **demonstrations** -> imitation learning. For each training room and each
 demonstration: a target is drawn uniformly among the viewpoints scoring in
-[gamma * s_max, s_max] (gamma = 0.95), a start uniformly among all viewpoints, and the expert
-path is the Floyd-Warshall shortest path (:meth:`NavGraph.shortest_actions`) ending with STOP.
+[gamma * s_max, s_max] (gamma = 0.95), a start uniformly among the room's training starts (all
+viewpoints but the held-out "select" positions, see :mod:`esd_lib.agent.splits`), and the expert
+path is a shortest path of the Floyd-Warshall table ending with STOP; ``DemoConfig.expert``
+picks among the tied ones (:meth:`~esd_lib.agent.navigation.NavGraph.shortest_actions`).
 Each step is a pair (viewpoint v_t, expert action a_t); the last pair is (target, STOP).
 
 Stored flat (no pickle): per step ``viewpoints`` / ``actions``, per trajectory ``world_index``
@@ -21,11 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.splits import start_viewpoints
 from esd_lib.agent.world import RoomWorld
 from esd_lib.config import DemoConfig
 from esd_lib.core.cache import arrays_sha256, cache_root, content_key, get_or_build, key_hash
 
-DEMOS_FORMAT = 1
+DEMOS_FORMAT = 2  # 2: the expert setting
 
 
 @dataclass
@@ -93,13 +96,13 @@ def room_demonstrations(world: RoomWorld, config: DemoConfig) -> list[tuple[int,
     rng = _room_rng(config.seed, world.room_id)
     graph = nav_graph(world.room)
     targets = world.targets(config.gamma)
-    all_v = np.arange(world.num_viewpoints)
+    starts = start_viewpoints(world.room, "train")  # the held-out "select" starts are never demonstrated
     out = []
     for _ in range(config.per_room):
         target = int(rng.choice(targets))
-        near = all_v[graph.viewpoint_distance(all_v, target) + 1 <= config.max_len]  # +1: the STOP
+        near = starts[graph.viewpoint_distance(starts, target) + 1 <= config.max_len]  # +1: the STOP
         start = int(rng.choice(near))
-        actions = graph.shortest_actions(start, target)
+        actions = graph.shortest_actions(start, target, config.expert)
         views = [start]
         for a in actions[:-1]:  # the viewpoint at which each action is taken
             views.append(int(world.transitions[views[-1], a]))

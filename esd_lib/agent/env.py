@@ -1,8 +1,13 @@
 """``ESDEnv``: the embodied scene description task as a gymnasium environment.
 
-Registered as ``"ESD-v0"`` when :mod:`esd_lib` is imported: ``gymnasium.make("ESD-v0", worlds=[...])``.
+Registered as ``"ESD-v0"`` when :mod:`esd_lib` is imported. ``gymnasium.make("ESD-v0", preset="quick",
+split="train")`` builds a preset's worlds itself (:func:`esd_lib.pipeline.make_env`);
+``gymnasium.make("ESD-v0", worlds=[...])`` takes ready :class:`RoomWorld` s.
 """
 from __future__ import annotations
+
+import math
+import numbers
 
 import gymnasium as gym
 import numpy as np
@@ -26,7 +31,9 @@ class ESDEnv(gym.Env):
     are available (A_t of the paper): a move into furniture, a wall, or across a blocked corner is
     not. An unavailable action is a documented no-op: the agent stays where it is, the step and its
     time penalty count, and ``info["invalid_action"]`` is True (``invalid_action="raise"`` raises
-    a ValueError instead).
+    a ValueError instead). :meth:`action_masks` gives the same mask as a bool array, the method
+    sb3-contrib's ``MaskablePPO`` reads. An action is an integer (a Python ``int`` or a numpy
+    integer; a float, a bool or a numpy float is a TypeError) in 0..71 (else a ValueError).
 
     **Observation** ``Dict``: ``rgb`` uint8 (S, S, 3), the render of the current viewpoint;
     ``segmentation`` uint8 (S, S, 3), its class segmentation colourised with the kit's fixed
@@ -36,20 +43,30 @@ class ESDEnv(gym.Env):
     **Reward** the change of the paper's progress ``p_t = score(I_t) - rho * t``:
     ``r_t = p_t - p_{t-1}``, so an episode's return is ``score(I_T) - score(I_0) - rho * T``.
 
-    **Termination** on STOP; **truncation** after ``max_steps`` (T = 40) steps.
+    **Termination** on STOP; **truncation** after ``max_steps`` (T = 40) steps. ``step`` before the
+    first ``reset`` or after the episode ended (terminated or truncated) is a RuntimeError: call
+    ``reset``.
 
     **Info** ``room_id``, ``viewpoint`` (index), ``pose`` (x, z, heading), ``caption``, ``score``,
-    ``s_max`` and ``steps``.
+    ``s_max``, ``steps`` and ``invalid_action``.
+
+    **Rendering** ``render_mode="rgb_array"``: ``render()`` returns the first-person RGB uint8
+    (S, S, 3) of the current viewpoint; ``render_mode=None`` (default): ``render()`` returns None.
+
+    **Reset options** ``room``: a room id or an integer index into ``worlds``; ``viewpoint``: an
+    integer viewpoint index of that room (else one of its ``starts``, at random). Anything else,
+    out of range or not an integer, is a ValueError.
 
     Args:
         worlds: the rooms (:class:`esd_lib.world.RoomWorld`) to draw episodes from.
         starts: which start viewpoints ``reset`` draws from: "any" (every viewpoint), or
             "train" / "val" / "test" (the paper's split of start points, see ``esd_lib.splits``).
-        max_steps, rho: T and rho of the paper.
+        max_steps, rho: T (an integer >= 1) and rho (a finite number) of the paper.
         invalid_action: "noop" (default) or "raise".
+        render_mode: None or "rgb_array" (``metadata["render_modes"]``).
     """
 
-    metadata = {"render_modes": ["rgb_array"]}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, worlds: list[RoomWorld], starts: str = "any", max_steps: int = MAX_STEPS,
                  rho: float = RHO, invalid_action: str = "noop", render_mode: str | None = None):
@@ -57,6 +74,13 @@ class ESDEnv(gym.Env):
             raise ValueError("ESDEnv needs at least one RoomWorld")
         if invalid_action not in ("noop", "raise"):
             raise ValueError(f"invalid_action must be 'noop' or 'raise', got {invalid_action!r}")
+        if not is_integer(max_steps) or max_steps <= 0:
+            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        if not (isinstance(rho, numbers.Real) and not isinstance(rho, (bool, np.bool_)) and math.isfinite(rho)):
+            raise ValueError(f"rho must be a finite number, got {rho!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        max_steps, rho = int(max_steps), float(rho)
         self.worlds, self.max_steps, self.rho = list(worlds), max_steps, rho
         self.invalid_action, self.render_mode = invalid_action, render_mode
         self.starts = [np.arange(w.num_viewpoints) if starts == "any" else start_viewpoints(w.room, starts)
@@ -71,6 +95,7 @@ class ESDEnv(gym.Env):
         })
         self.action_space = spaces.Discrete(NUM_ACTIONS)
         self.world, self.v, self.t = self.worlds[0], 0, 0
+        self.needs_reset = True  # before the first reset and after an episode ended
 
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -85,16 +110,26 @@ class ESDEnv(gym.Env):
             if w not in ids:
                 raise ValueError(f"room {w!r} is not one of this environment's rooms {ids}")
             w = ids.index(w)
-        self.world = self.worlds[w]
+        elif not is_integer(w) or not 0 <= w < len(self.worlds):
+            raise ValueError(f"room must be a room id or an integer index in 0..{len(self.worlds) - 1}, got {w!r}")
+        world = self.worlds[int(w)]
         v = options.get("viewpoint")
         if v is None:
-            v = int(self.np_random.choice(self.starts[w]))
-        elif not 0 <= int(v) < self.world.num_viewpoints:
-            raise ValueError(f"viewpoint {v} is outside 0..{self.world.num_viewpoints - 1} of {self.world.room_id}")
-        self.v, self.t = int(v), 0
+            v = int(self.np_random.choice(self.starts[int(w)]))
+        elif not is_integer(v):
+            raise ValueError(f"viewpoint must be an integer index, got {v!r} of type {type(v).__name__}")
+        elif not 0 <= v < world.num_viewpoints:
+            raise ValueError(f"viewpoint {v} is outside 0..{world.num_viewpoints - 1} of {world.room_id}")
+        self.world, self.v, self.t, self.needs_reset = world, int(v), 0, False
         return self._observation(), self._info(invalid=False)
 
     def step(self, action):
+        if self.needs_reset:
+            raise RuntimeError("the episode has ended (terminated or truncated) or not started: call reset() "
+                               "before step()")
+        if not is_integer(action):
+            raise TypeError(f"action must be an integer in 0..71 (int or numpy integer), got {action!r} "
+                            f"of type {type(action).__name__}")
         action = int(action)
         if not 0 <= action < NUM_ACTIONS:
             raise ValueError(f"action {action} is outside the 72 actions 0..71")
@@ -110,10 +145,18 @@ class ESDEnv(gym.Env):
         reward = self._progress() - before
         terminated = action == STOP and not invalid
         truncated = not terminated and self.t >= self.max_steps
+        self.needs_reset = terminated or truncated
         return self._observation(), float(reward), terminated, truncated, self._info(invalid)
 
-    def render(self):
-        return self.world.rgb[self.v]
+    def render(self) -> np.ndarray | None:
+        """The first-person RGB uint8 (S, S, 3) with ``render_mode="rgb_array"``; None without a render mode."""
+        if self.render_mode == "rgb_array":
+            return self.world.rgb[self.v].copy()
+        return None
+
+    def action_masks(self) -> np.ndarray:
+        """bool (72,): the actions available at the current viewpoint (A_t; ``observation["action_mask"]``)."""
+        return self.world.transitions[self.v] >= 0
 
     # ----------------------------------------------------------------------------- helpers
     def _progress(self) -> float:
@@ -123,9 +166,9 @@ class ESDEnv(gym.Env):
         w, v = self.world, self.v
         return {  # copies: callers may keep and modify what they get
             "rgb": w.rgb[v].copy(),
-            "segmentation": self.palette[w.class_ids[v]],
+            "segmentation": self.palette[w.segmentation[v]],
             "bow": w.bow[v].copy(),
-            "action_mask": (w.transitions[v] >= 0).astype(np.int8),
+            "action_mask": self.action_masks().astype(np.int8),
         }
 
     def _info(self, invalid: bool) -> dict:
@@ -134,3 +177,11 @@ class ESDEnv(gym.Env):
                 "caption": str(w.scores.captions[v]), "score": float(w.score[v]), "s_max": w.s_max,
                 "steps": self.t, "invalid_action": invalid}
 
+
+def is_integer(x) -> bool:
+    """True for a Python int or a numpy integer (0-d integer arrays too); False for bools and floats."""
+    if isinstance(x, (bool, np.bool_)):
+        return False
+    if isinstance(x, np.ndarray):
+        return x.ndim == 0 and np.issubdtype(x.dtype, np.integer)
+    return isinstance(x, (int, np.integer))

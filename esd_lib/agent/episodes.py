@@ -5,9 +5,10 @@ REINFORCE). An episode starts at a viewpoint, and at each step t = 0..T-1 the po
 action from the available set A_t; STOP ends the episode at the current viewpoint. NoS is the
 number of steps taken before STOP (T when it never stops), SoL the score of the last viewpoint.
 
-Three policies share one interface (:class:`Agent`): the learned :class:`~esd_lib.policy.NavPolicy`
-(wrapped by :func:`as_agent`), :class:`RandomPolicy` (the paper's "Random" baseline) and
-:class:`OraclePolicy` (the shortest path to the room's best viewpoint). All episodes of a batch
+Four policies share one interface (:class:`Agent`): the learned :class:`~esd_lib.agent.policy.NavPolicy`
+(wrapped by :func:`as_agent`), :class:`RandomPolicy` (the paper's "Random" baseline),
+:class:`StayPolicy` (stops at once) and :class:`OraclePolicy` (the shortest path to the room's
+best viewpoint). All episodes of a batch
 step together; finished ones are left out of later steps.
 """
 from __future__ import annotations
@@ -54,6 +55,22 @@ class RandomPolicy:
 
     def act(self, rows, world_index, viewpoint, mask, prev_action) -> torch.Tensor:
         return torch.zeros(len(rows), NUM_ACTIONS)
+
+
+class StayPolicy:
+    """Stops at once: the viewpoint it starts at is where it ends (the "Stay" baseline).
+
+    Not in the paper's table; it shows what an agent gets without moving at all, so a learned
+    policy that mostly stops early cannot pass for one that has learned to search.
+    """
+
+    def reset(self, worlds, world_index, start) -> None:
+        pass
+
+    def act(self, rows, world_index, viewpoint, mask, prev_action) -> torch.Tensor:
+        logits = torch.zeros(len(rows), NUM_ACTIONS)
+        logits[:, STOP] = 1.0
+        return logits
 
 
 class OraclePolicy:

@@ -29,6 +29,7 @@ from esd_lib.agent.actions import (
     relative_move,
     split_action,
 )
+from esd_lib.config import EXPERTS  # how demonstrations break ties among shortest paths
 from esd_lib.paper import GRID_STEP, NUM_HEADINGS
 from esd_lib.sim import Room
 
@@ -177,26 +178,50 @@ class NavGraph:
         out = np.where(d == 0, turn.astype(np.float64), d)
         return float(out) if out.ndim == 0 else out
 
-    def shortest_actions(self, v_from: int, v_to: int) -> list[int]:
-        """Action indices leading from ``v_from`` to ``v_to``, ending with :data:`STOP`.
+    def shortest_actions(self, v_from: int, v_to: int, expert: str = "face-motion") -> list[int]:
+        """Action indices of a shortest path from ``v_from`` to ``v_to``, ending with :data:`STOP`.
 
-        Length is ``viewpoint_distance(v_from, v_to) + 1``. The heading stays fixed along the
-        path and the last move also rotates to the target heading (moves are relative to the
-        heading, so each grid step is translated with the heading at that step).
+        Length is ``viewpoint_distance(v_from, v_to) + 1``; shortest paths tie, and ``expert``
+        picks one:
+
+        * ``"face-motion"`` (default): each move's rotation turns the agent toward its next move,
+          so from the second step on it walks forward, seeing where it goes; among the shortest
+          position paths it takes the one whose steps turn least (the first step as close to the
+          start heading as possible), and the last move turns to the target's heading.
+        * ``"keep-heading"``: the heading stays fixed along a Floyd-Warshall path (sideways or
+          backwards if need be) and the last move rotates to the target heading.
         """
+        if expert not in EXPERTS:
+            raise ValueError(f"expert must be one of {EXPERTS}, got {expert!r}")
         p_from, h = divmod(int(v_from), NUM_HEADINGS)
         p_to, h_to = divmod(int(v_to), NUM_HEADINGS)
-        path = self.path(p_from, p_to)
-        if len(path) == 1:
+        if p_from == p_to:
             return [STOP] if h == h_to else [action_index(Move.NONE, (h_to - h) % NUM_ROTATIONS), STOP]
-        actions = []
-        for i, (a, b) in enumerate(zip(path[:-1], path[1:])):
-            direction = int(np.flatnonzero(self.neighbours[a] == b)[0])
-            last = i == len(path) - 2
-            rotation = (h_to - h) % NUM_HEADINGS if last else 0
-            actions.append(action_index(relative_move(h, direction), rotation))
-            h = (h + rotation) % NUM_HEADINGS
+        if expert == "keep-heading":
+            path = self.path(p_from, p_to)
+            directions = [int(np.flatnonzero(self.neighbours[a] == b)[0]) for a, b in zip(path[:-1], path[1:])]
+            headings = [h] * len(directions) + [h_to]  # the heading each move is taken at, then the target's
+        else:
+            directions = self.smooth_directions(p_from, p_to, h)
+            headings = [h] + directions[1:] + [h_to]
+        actions = [action_index(relative_move(headings[i], d), (headings[i + 1] - headings[i]) % NUM_ROTATIONS)
+                   for i, d in enumerate(directions)]
         return actions + [STOP]
+
+    def smooth_directions(self, p_from: int, p_to: int, heading: int) -> list[int]:
+        """World directions of a shortest position path from ``p_from`` to ``p_to`` that turns as
+        little as possible: each step goes to a neighbour one step closer to ``p_to`` whose
+        direction is nearest the previous step's (the first step's nearest ``heading``)."""
+        if not np.isfinite(self.distances[p_from, p_to]):
+            raise ValueError(f"position {p_to} cannot be reached from position {p_from}")
+        out, p, facing = [], p_from, heading
+        while p != p_to:
+            closer = [d for d in range(NUM_HEADINGS) if (q := self.neighbours[p, d]) >= 0
+                      and self.distances[q, p_to] == self.distances[p, p_to] - 1]
+            facing = min(closer, key=lambda d: (min((d - facing) % 8, (facing - d) % 8), d))
+            out.append(facing)
+            p = int(self.neighbours[p, facing])
+        return out
 
 
 def nav_graph(room: Room) -> NavGraph:
@@ -209,9 +234,9 @@ def viewpoint_distance(room: Room, v_from, v_to):
     return nav_graph(room).viewpoint_distance(v_from, v_to)
 
 
-def shortest_actions(room: Room, v_from: int, v_to: int) -> list[int]:
+def shortest_actions(room: Room, v_from: int, v_to: int, expert: str = "face-motion") -> list[int]:
     """:meth:`NavGraph.shortest_actions` on the room's cached graph (ends with STOP)."""
-    return nav_graph(room).shortest_actions(v_from, v_to)
+    return nav_graph(room).shortest_actions(v_from, v_to, expert)
 
 
 def rollout(room: Room, v_start: int, actions) -> list[int]:

@@ -67,6 +67,10 @@ class PolicyConfig:
     """Width of the previous-action embedding (73 rows: 72 actions + the start token)."""
     hidden: int = 256
     """LSTM hidden size."""
+    norm: str = "group"
+    """Normalisation in the CNN: "group" (GroupNorm; an image is normalised alone, so imitation,
+    rollouts and REINFORCE compute the same function and no running statistics go stale when
+    fine-tuning moves the policy to new states) or "batch" (ResNet's BatchNorm)."""
 
     def __post_init__(self):
         if self.variant not in VARIANT_CHANNELS:
@@ -81,7 +85,7 @@ class PolicyConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PolicyConfig":
+    def from_dict(cls, d: dict) -> PolicyConfig:
         return cls(**{**d, "widths": tuple(d["widths"])})
 
 
@@ -108,7 +112,7 @@ def world_images(world: RoomWorld, variant: str, size: int | None = None, viewpo
     if variant in ("rgb", "rgb+segm"):
         parts.append(world.rgb[idx])
     if variant in ("segm", "rgb+segm"):
-        parts.append(segmentation_palette()[world.class_ids[idx]])
+        parts.append(segmentation_palette()[world.segmentation[idx]])
     img = np.concatenate(parts, axis=-1).transpose(0, 3, 1, 2)  # (V, C, S, S)
     if size is not None and size != img.shape[-1]:
         img = resize_uint8(torch.from_numpy(np.ascontiguousarray(img)), size).numpy()
@@ -158,7 +162,13 @@ class ObservationBank:
         self.device = torch.device("cpu") if device is None else torch.device(device)
         sizes = [w.num_viewpoints for w in worlds]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        self.images = torch.cat([torch.from_numpy(world_images(w, variant, size)) for w in worlds]).to(self.device)
+        parts = []
+        for w in worlds:  # one room's renders at a time: read, resized, dropped again
+            was_loaded = w.images_loaded
+            parts.append(torch.from_numpy(world_images(w, variant, size)))
+            if not was_loaded:
+                w.release_images()
+        self.images = torch.cat(parts).to(self.device)
         self.bow = torch.cat([torch.from_numpy(w.bow) for w in worlds]).to(self.device)
 
     def keys(self, world_index, viewpoints) -> np.ndarray:
@@ -177,18 +187,26 @@ class ObservationBank:
 # --------------------------------------------------------------------------- the network
 
 
+def norm_layer(kind: str, channels: int) -> nn.Module:
+    """GroupNorm (groups of at least 8 channels, at most 8 groups; the same computation in training
+    and in rollouts, and defined on a 1 x 1 map) or BatchNorm."""
+    if kind == "group":
+        return nn.GroupNorm(min(8, max(1, channels // 8)), channels)
+    return nn.BatchNorm2d(channels)
+
+
 class BasicBlock(nn.Module):
     """ResNet's two 3x3 convolutions with an identity (or 1x1 projection) shortcut."""
 
-    def __init__(self, c_in: int, c_out: int, stride: int):
+    def __init__(self, c_in: int, c_out: int, stride: int, norm: str = "group"):
         super().__init__()
         self.conv1 = nn.Conv2d(c_in, c_out, 3, stride, 1, bias=False)
-        self.bn1 = nn.BatchNorm2d(c_out)
+        self.bn1 = norm_layer(norm, c_out)
         self.conv2 = nn.Conv2d(c_out, c_out, 3, 1, 1, bias=False)
-        self.bn2 = nn.BatchNorm2d(c_out)
+        self.bn2 = norm_layer(norm, c_out)
         self.shortcut = nn.Identity()
         if stride != 1 or c_in != c_out:
-            self.shortcut = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out))
+            self.shortcut = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), norm_layer(norm, c_out))
 
     def forward(self, x):
         y = F.relu(self.bn1(self.conv1(x)))
@@ -198,15 +216,15 @@ class BasicBlock(nn.Module):
 class ResNet10(nn.Module):
     """ResNet-18 with one BasicBlock per stage and halved widths: (N, C, S, S) -> (N, widths[-1])."""
 
-    def __init__(self, in_channels: int, widths=(32, 64, 128, 256)):
+    def __init__(self, in_channels: int, widths=(32, 64, 128, 256), norm: str = "group"):
         super().__init__()
         self.stem = nn.Sequential(
-            nn.Conv2d(in_channels, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True),
+            nn.Conv2d(in_channels, widths[0], 7, 2, 3, bias=False), norm_layer(norm, widths[0]), nn.ReLU(inplace=True),
             nn.MaxPool2d(3, 2, 1),
         )
         stages, c = [], widths[0]
         for i, w in enumerate(widths):
-            stages.append(BasicBlock(c, w, 1 if i == 0 else 2))
+            stages.append(BasicBlock(c, w, 1 if i == 0 else 2, norm))
             c = w
         self.stages = nn.Sequential(*stages)
         self.out_features = c
@@ -227,7 +245,7 @@ class NavPolicy(nn.Module):
     def __init__(self, config: PolicyConfig = PolicyConfig()):
         super().__init__()
         self.config = config
-        self.cnn = ResNet10(config.in_channels, config.widths)
+        self.cnn = ResNet10(config.in_channels, config.widths, config.norm)
         self.bow = nn.EmbeddingBag(config.vocab_size, config.bow_embed, mode="mean", padding_idx=0)
         feat = self.cnn.out_features + config.bow_embed
         if config.use_prev_action:

@@ -1,4 +1,4 @@
-"""Start points of the paper's validation and test episodes.
+"""Start points: the paper's validation and test episodes, and the train rooms' own split.
 
 Rooms are split by :func:`esd_lib.sim.room_split` (per category the first 25 rooms train, the
 last 5 are shared by validation and test). Start points in a val/test room: the floor grid is cut
@@ -31,20 +31,22 @@ def start_split(room: Room) -> tuple[np.ndarray, np.ndarray]:
 def start_viewpoints(room: Room, which: str) -> np.ndarray:
     """int64 viewpoint indices ``p * 8 + h`` that episodes of a split may start from.
 
-    Every start position comes with all 8 headings. ``which="train"`` gives every viewpoint of
-    a training room; ``"val"`` / ``"test"`` give the validation / test start points of a
-    val/test room. Asking for a split the room is not in raises ValueError, so training data
-    never comes from evaluation rooms and vice versa.
+    Every start position comes with all 8 headings. In a training room the block geometry of
+    the val/test rooms holds out one position in 16 for checkpoint selection: ``"train"`` gives
+    the others (demonstration and REINFORCE starts), ``"select"`` the held-out ones. ``"val"`` /
+    ``"test"`` give the validation / test start points of a val/test room. Asking for a split
+    the room is not in raises ValueError, so training data never comes from evaluation rooms and
+    vice versa.
     """
     split = room_split(room.room_id)
-    if which == "train":
+    if which in ("train", "select"):
         if split != "train":
-            raise ValueError(f"{room.room_id} is a val/test room; it has no training starts")
-        positions = np.arange(len(room.reachable_positions()))
+            raise ValueError(f"{room.room_id} is a val/test room; it has no {which} starts")
+        positions = start_split(room)[1 if which == "train" else 0]
     elif which in ("val", "test"):
         if split != "valtest":
             raise ValueError(f"{room.room_id} is a training room; it has no {which} starts")
         positions = start_split(room)[0 if which == "val" else 1]
     else:
-        raise ValueError(f"which must be 'train', 'val' or 'test'; got {which!r}")
+        raise ValueError(f"which must be 'train', 'select', 'val' or 'test'; got {which!r}")
     return (positions[:, None] * NUM_HEADINGS + np.arange(NUM_HEADINGS)[None, :]).reshape(-1)

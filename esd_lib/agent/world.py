@@ -16,8 +16,10 @@ import numpy as np
 from esd_lib.agent.navigation import nav_graph, transition_table
 from esd_lib.captions.references import COCO_NAMES, SCENE_WORDS
 from esd_lib.captions.words import bag_of_words, singularize
-from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
-from esd_lib.renders.views import load_spec_room, load_views
+from esd_lib.config import SEGMENTATIONS, DetectorConfig, RenderSpec, ScoreConfig
+from esd_lib.core.cache import LazyArray, load_npz_member
+from esd_lib.renders.segmentation import load_predicted_classes, segmenter_sha256
+from esd_lib.renders.views import build_views, load_spec_room, views_key
 from esd_lib.scoring.scored_views import RoomScores, ScoreBand, load_scores
 from esd_lib.sim import Room
 
@@ -62,8 +64,11 @@ class RoomWorld(ScoreBand):
 
     Attributes:
         room: the room.
-        rgb: uint8 (V, S, S, 3) renders.
-        class_ids: uint8 (V, S, S) class segmentation.
+        rgb: uint8 (V, S, S, 3) renders (with ``class_ids`` and ``segmentation`` an array, or a
+            :class:`~esd_lib.core.cache.LazyArray` read from the cache when first used).
+        class_ids: uint8 (V, S, S) the renderer's exact class segmentation (ground truth).
+        segmentation: uint8 (V, S, S) the class segmentation the agent sees (the policy's Segm.
+            input): the learned segmenter's prediction, or ``class_ids`` itself ("oracle").
         bow: int64 (V, MAX_BOW) bag-of-words ids of each viewpoint's caption.
         score: float32 (V,) score(I) of each viewpoint.
         transitions: int64 (V, 72) next viewpoint of each action, -1 where unavailable.
@@ -73,10 +78,13 @@ class RoomWorld(ScoreBand):
     room: Room
     rgb: np.ndarray
     class_ids: np.ndarray
+    segmentation: np.ndarray
     bow: np.ndarray
     score: np.ndarray
     transitions: np.ndarray
     scores: RoomScores
+    segmentation_source: str = "oracle"
+    """Where ``segmentation`` comes from: "oracle", or "segmenter:<sha256 prefix>" of its weights."""
 
     @property
     def room_id(self) -> str:
@@ -98,18 +106,46 @@ class RoomWorld(ScoreBand):
         d = graph.viewpoint_distance(v[:, None], targets[None, :])
         return np.asarray(d).min(axis=1)
 
+    @property
+    def images_loaded(self) -> bool:
+        """Whether the renders are in memory (always, unless they are read lazily from the cache)."""
+        return all(getattr(a, "loaded", True) for a in (self.rgb, self.class_ids, self.segmentation))
+
+    def release_images(self) -> None:
+        """Drop lazily read renders from memory (they are read again when next used)."""
+        for a in (self.rgb, self.class_ids, self.segmentation):
+            if isinstance(a, LazyArray):
+                a.release()
+
 
 def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detector: DetectorConfig = DetectorConfig(),
-               score: ScoreConfig = ScoreConfig(), vocab: BowVocabulary | None = None, root=None) -> RoomWorld:
+               score: ScoreConfig = ScoreConfig(), segmentation: str = "learned", vocab: BowVocabulary | None = None,
+               root=None) -> RoomWorld:
     """Assemble a room's world from the caches under ``root`` (building missing parts).
 
     The room comes from ``spec.backend`` (procedural by default, or e.g. AI2-THOR); its scores
-    from :func:`esd_lib.scoring.scored_views.load_scores` with ``detector`` and ``score``.
+    from :func:`esd_lib.scoring.scored_views.load_scores` with ``detector`` and ``score``; the
+    agent's segmentation from the learned segmenter ("learned", :mod:`esd_lib.renders.segmentation`)
+    or the renderer's exact class map ("oracle").
     """
+    if segmentation not in SEGMENTATIONS:
+        raise ValueError(f"segmentation must be one of {SEGMENTATIONS}, got {segmentation!r}")
     vocab = default_bow_vocabulary() if vocab is None else vocab
     room = load_spec_room(room_id, spec)
-    views = load_views(room_id, spec, root=root)
+    path = build_views([room_id], spec, root=root, progress=False)[room_id]  # renders it when missing
     scores = load_scores(room_id, describer, spec, detector, score, root=root)
     bow = np.stack([vocab.encode(c) for c in scores.captions])
-    return RoomWorld(room=room, rgb=views.rgb, class_ids=views.class_ids, bow=bow,
-                     score=scores.score.astype(np.float32), transitions=transition_table(room), scores=scores)
+    v, s = len(scores.captions), spec.size
+    key = views_key(room_id, spec)
+    # the images are read when first used and can be dropped again (RoomWorld.release_images):
+    # a list of rooms costs their small tables, not their renders
+    rgb = LazyArray(lambda: load_npz_member(path, key, "rgb"), (v, s, s, 3), np.uint8)
+    class_ids = LazyArray(lambda: load_npz_member(path, key, "class_ids"), (v, s, s), np.uint8)
+    if segmentation == "oracle":
+        seen, source = class_ids, "oracle"
+    else:
+        seen = LazyArray(lambda: load_predicted_classes(room_id, spec, root=root), (v, s, s), np.uint8)
+        source = "segmenter:" + segmenter_sha256()[:16]
+    return RoomWorld(room=room, rgb=rgb, class_ids=class_ids, segmentation=seen, bow=bow,
+                     score=scores.score.astype(np.float32), transitions=transition_table(room), scores=scores,
+                     segmentation_source=source)

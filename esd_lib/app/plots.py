@@ -1,65 +1,101 @@
-"""Pictures for the notebooks: top-down room maps, first-person views, trajectories.
+"""Pictures for the notebooks: one figure style, room maps, first-person views, trajectories.
 
 Maps are drawn in world metres with x to the right and z up, as a floor plan seen from above.
+One style for the series (:func:`use_style`): ticks and legends at 8 pt or more, one colour per
+method (:data:`METHOD_COLOURS`), captions wrapped (:func:`wrap`), never cut.
 """
 from __future__ import annotations
 
+import textwrap
+
+import matplotlib as mpl
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.patches import Rectangle
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Rectangle
 
 from esd_lib.paper import ROTATION_STEP
 from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL, Room, segmentation_palette
 
 _SHELL = {CLASS_ID["Floor"], CLASS_ID["Ceiling"], CLASS_ID["Wall"]}
 
+#: One colour per method, the same in every notebook.
+METHOD_COLOURS = {
+    "Stay": "#8c8c8c", "Random": "#4d4d4d", "Oracle": "#d4a017",
+    "IL (RGB)": "#6baed6", "IL (Segm.)": "#74c476", "IL (RGB+Segm.)": "#2171b5",
+    "IL (RGB+oracle Segm.)": "#9e9ac8", "RL (RGB+Segm.)": "#fd8d3c", "IL+RL (RGB+Segm.)": "#cb181d",
+}
+#: Colours of the parts of a trajectory.
+PATH_COLOUR, HEADING_COLOUR, TARGET_COLOUR = "#d62728", "#1f1f1f", "#ff7f0e"
 
-def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", trajectory=None, targets=None,
-                  best=None, label_objects=True, title=None, colorbar_label=None):
+
+def use_style() -> None:
+    """The series' figure style: readable fonts (ticks and legends 8 pt or more), light grids."""
+    mpl.rcParams.update({"font.size": 10, "axes.titlesize": 10, "axes.labelsize": 9, "xtick.labelsize": 8,
+                         "ytick.labelsize": 8, "legend.fontsize": 8, "figure.dpi": 100, "axes.grid": False,
+                         "savefig.bbox": "tight"})
+
+
+def wrap(text: str, width: int = 28) -> str:
+    """``text`` wrapped onto lines of at most ``width`` characters (titles are never cut)."""
+    return "\n".join(textwrap.wrap(str(text), width)) or " "
+
+
+def method_colour(method: str) -> str:
+    """The method's colour (a variant of a method, "X, entropy + Adam", takes X's)."""
+    for name, colour in METHOD_COLOURS.items():
+        if method == name or method.startswith(name + ","):
+            return colour
+    return "#7f7f7f"
+
+
+# --------------------------------------------------------------------------- room maps
+def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", vmin=None, vmax=None, trajectory=None,
+                  targets=None, best=None, target=None, label_objects=True, title=None, colorbar_label=None,
+                  legend=True):
     """Floor plan of ``room``: furniture footprints, reachable grid points, optional overlays.
 
     Args:
-        values: optional (P,) number per reachable position (e.g. the best score over headings),
-            drawn as coloured grid cells instead of plain dots.
-        trajectory: optional (T, 3) viewpoints (x, z, heading), drawn as a red path with arrows.
-        targets: optional (M, 2) positions to ring (e.g. target candidates within 0.95 s_max).
+        values: optional (P,) number per reachable position, drawn as coloured grid cells on the
+            colour scale [vmin, vmax] (give both to compare panels).
+        trajectory: optional (T, 3) viewpoints (x, z, heading): see :func:`draw_trajectory`.
+        targets: optional (M, 2) positions to ring (e.g. the target band).
         best: optional viewpoint (x, z, heading) drawn as a star with its heading.
+        target: optional viewpoint a demonstration walks to, drawn as a ringed cross.
+        label_objects: name each piece of furniture, skipping names that would overlap.
     """
     ax = ax or plt.subplots(figsize=(5, 5 * room.depth / room.width))[1]
     ax.add_patch(Rectangle((0, 0), room.width, room.depth, fc="#f4f1ea", ec="#444", lw=2))
-    order = np.argsort(room.boxes[:, 1, 1])  # low parts first, so table tops cover their legs
-    for k in order:
-        cls = int(room.box_class[k])
-        if cls in _SHELL:
+    for k in np.argsort(room.boxes[:, 1, 1]):  # low parts first, so table tops cover their legs
+        if int(room.box_class[k]) in _SHELL:
             continue
         (x0, _, z0), (x1, _, z1) = room.boxes[k]
         ax.add_patch(Rectangle((x0, z0), x1 - x0, z1 - z0, fc=room.box_color[k], ec="none", alpha=0.9))
     pos = room.reachable_positions()
     if values is None:
-        ax.scatter(pos[:, 0], pos[:, 1], s=4, c="#3a6ea5", zorder=3, label="reachable")
+        ax.scatter(pos[:, 0], pos[:, 1], s=4, c="#3a6ea5", zorder=3)
     else:
-        sc = ax.scatter(pos[:, 0], pos[:, 1], s=28, c=values, cmap=cmap, marker="s", zorder=3)
+        sc = ax.scatter(pos[:, 0], pos[:, 1], s=28, c=values, cmap=cmap, vmin=vmin, vmax=vmax, marker="s", zorder=3)
         plt.colorbar(sc, ax=ax, fraction=0.046, pad=0.02, label=colorbar_label)
     if label_objects:
-        for inst, cls in enumerate(room.instance_class):
-            if int(cls) in STRUCTURAL:
-                continue
-            b = room.boxes[room.box_instance == inst]
-            if not len(b):  # e.g. an AI2-THOR instance without a bounding box
-                continue
-            lo, hi = b[:, 0].min(0), b[:, 1].max(0)
-            ax.text((lo[0] + hi[0]) / 2, (lo[2] + hi[2]) / 2, CLASS_NAMES[cls], fontsize=6,
-                    ha="center", va="center", zorder=4, color="#222")
+        _label_furniture(ax, room)
+    handles = []
     if targets is not None and len(targets):
         t = np.asarray(targets)
-        ax.scatter(t[:, 0], t[:, 1], s=60, facecolors="none", edgecolors="orange", lw=1.5, zorder=5,
-                   label="targets")
+        ax.scatter(t[:, 0], t[:, 1], s=60, facecolors="none", edgecolors=TARGET_COLOUR, lw=1.5, zorder=5)
+        handles.append(Line2D([], [], marker="o", ls="", mfc="none", mec=TARGET_COLOUR, label="target band"))
     if trajectory is not None and len(trajectory):
-        draw_trajectory(ax, np.asarray(trajectory))
+        handles += draw_trajectory(ax, np.asarray(trajectory))
+    if target is not None:
+        ax.scatter([target[0]], [target[1]], marker="X", s=120, c=TARGET_COLOUR, edgecolors="k", zorder=9)
+        _arrow(ax, target[0], target[1], target[2], TARGET_COLOUR, 0.3)
+        handles.append(Line2D([], [], marker="X", ls="", color=TARGET_COLOUR, mec="k", label="its target"))
     if best is not None:
-        bx, bz, bh = best
-        ax.scatter([bx], [bz], marker="*", s=220, c="gold", edgecolors="k", zorder=7, label="best")
-        _arrow(ax, bx, bz, bh, "k")
+        ax.scatter([best[0]], [best[1]], marker="*", s=220, c="gold", edgecolors="k", zorder=7)
+        _arrow(ax, best[0], best[1], best[2], "k")
+        handles.append(Line2D([], [], marker="*", ls="", color="gold", mec="k", ms=12, label="best viewpoint"))
+    if legend and handles:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0, -0.12), ncol=3, frameon=False)
     ax.set_xlim(-0.2, room.width + 0.2)
     ax.set_ylim(-0.2, room.depth + 0.2)
     ax.set_aspect("equal")
@@ -69,40 +105,97 @@ def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", trajectory=N
     return ax
 
 
-def _arrow(ax, x, z, heading, color, length=0.3):
+def _label_furniture(ax, room: Room, fontsize: int = 8) -> None:
+    """Class names at the furniture's centres, biggest first, leaving out any that would overlap."""
+    placed = []  # (x0, z0, x1, z1) of the labels drawn so far, in metres
+    char_w, line_h = 0.075 * fontsize / 8, 0.16 * fontsize / 8  # about 8 pt text on a 5-inch map of a 5 m room
+    items = []
+    for inst, cls in enumerate(room.instance_class):
+        b = room.boxes[room.box_instance == inst]
+        if int(cls) in STRUCTURAL or not len(b):
+            continue
+        lo, hi = b[:, 0].min(0), b[:, 1].max(0)
+        items.append(((hi[0] - lo[0]) * (hi[2] - lo[2]), (lo[0] + hi[0]) / 2, (lo[2] + hi[2]) / 2, CLASS_NAMES[cls]))
+    for _, x, z, name in sorted(items, reverse=True):
+        half = len(name) * char_w / 2
+        box = (x - half, z - line_h / 2, x + half, z + line_h / 2)
+        if any(box[0] < p[2] and p[0] < box[2] and box[1] < p[3] and p[1] < box[3] for p in placed):
+            continue
+        placed.append(box)
+        ax.text(x, z, name, fontsize=fontsize, ha="center", va="center", zorder=4, color="#222",
+                bbox=dict(fc="white", ec="none", alpha=0.6, pad=0.2))
+
+
+def _arrow(ax, x, z, heading, color, length=0.3, width=0.08, zorder=8):
     h = np.radians(heading)
-    ax.arrow(x, z, length * np.sin(h), length * np.cos(h), head_width=0.08, color=color, zorder=8,
+    ax.arrow(x, z, length * np.sin(h), length * np.cos(h), head_width=width, color=color, zorder=zorder,
              length_includes_head=True)
 
 
-def draw_trajectory(ax, trajectory: np.ndarray, color="red"):
-    """A path of viewpoints (T, 3): a line through the positions and a heading arrow per step."""
-    ax.plot(trajectory[:, 0], trajectory[:, 1], "-", color=color, lw=2, zorder=6)
-    ax.scatter(trajectory[:1, 0], trajectory[:1, 1], c=color, s=40, marker="o", zorder=7, label="start")
+def draw_trajectory(ax, trajectory: np.ndarray, color=PATH_COLOUR, label="path") -> list:
+    """A path of viewpoints (T, 3) (x, z, heading): arrows along the motion between positions, a
+    short dark tick for the heading at every viewpoint, a circle at the start and a square at
+    the end. Returns legend handles."""
+    xz = trajectory[:, :2]
+    for (x0, z0), (x1, z1) in zip(xz[:-1], xz[1:]):
+        if (x0, z0) != (x1, z1):
+            ax.annotate("", (x1, z1), (x0, z0), zorder=6,
+                        arrowprops=dict(arrowstyle="-|>", color=color, lw=2, shrinkA=0, shrinkB=0))
     for x, z, h in trajectory:
-        _arrow(ax, x, z, h, color, length=0.18)
+        _arrow(ax, x, z, h, HEADING_COLOUR, length=0.14, width=0.05, zorder=7)
+    ax.scatter(xz[:1, 0], xz[:1, 1], c=color, s=60, marker="o", edgecolors="k", zorder=9)
+    ax.scatter(xz[-1:, 0], xz[-1:, 1], c="white", s=60, marker="s", edgecolors=color, lw=2, zorder=9)
+    return [Line2D([], [], color=color, lw=2, marker=">", label=f"{label} (motion)"),
+            Line2D([], [], color=HEADING_COLOUR, lw=1, label="heading"),
+            Line2D([], [], marker="o", ls="", color=color, mec="k", label="start"),
+            Line2D([], [], marker="s", ls="", mfc="white", mec=color, label="end")]
 
 
+def best_per_position(values: np.ndarray) -> np.ndarray:
+    """(P * 8,) per-viewpoint values -> (P,) the best over the 8 headings of each position."""
+    return np.asarray(values).reshape(-1, 8).max(axis=1)
+
+
+# --------------------------------------------------------------------------- first-person views
 def colorize_segmentation(class_ids: np.ndarray) -> np.ndarray:
     """Class ids (..., H, W) -> uint8 colours (..., H, W, 3) with the policy's fixed palette."""
     return segmentation_palette()[class_ids]
 
 
-def show_views(rgb, class_ids=None, titles=None, ncols=8, size=1.8):
-    """A grid of first-person views; with ``class_ids`` each RGB is followed by its segmentation."""
+def segmentation_legend(class_ids, ax=None, ncol: int = 4, min_pixels: int = 1):
+    """Legend patches for the classes present in ``class_ids`` (any shape), with their palette
+    colours; drawn on ``ax`` (below it) when given. Returns the handles."""
+    ids, counts = np.unique(np.asarray(class_ids), return_counts=True)
+    palette = segmentation_palette() / 255.0
+    handles = [Patch(fc=palette[i], ec="k", lw=0.3, label=CLASS_NAMES[i])
+               for i, n in sorted(zip(ids, counts), key=lambda t: -t[1]) if n >= min_pixels]
+    if ax is not None:
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=ncol, frameon=False)
+    return handles
+
+
+def show_views(rgb, class_ids=None, titles=None, ncols=8, size=1.8, wrap_at=24, legend=False):
+    """A grid of first-person views; with ``class_ids`` each RGB is followed by its segmentation
+    (and, with ``legend``, one class legend for all of them). Titles are wrapped, not cut."""
     n = len(rgb)
+    cols = min(n, ncols)
     rows = int(np.ceil(n / ncols)) * (2 if class_ids is not None else 1)
-    fig, axes = plt.subplots(rows, min(n, ncols), figsize=(size * min(n, ncols), size * rows), squeeze=False)
+    lines = max((wrap(t, wrap_at).count("\n") + 1 for t in titles), default=0) if titles is not None else 0
+    fig, axes = plt.subplots(rows, cols, figsize=(size * cols, (size + 0.16 * lines) * rows), squeeze=False)
     for ax in axes.flat:
         ax.axis("off")
     for i in range(n):
         r, c = divmod(i, ncols)
         r *= 2 if class_ids is not None else 1
-        axes[r, c].imshow(rgb[i])
+        axes[r, c].imshow(rgb[i], interpolation="nearest")
         if titles is not None:
-            axes[r, c].set_title(titles[i], fontsize=7)
+            axes[r, c].set_title(wrap(titles[i], wrap_at), fontsize=8)
         if class_ids is not None:
-            axes[r + 1, c].imshow(colorize_segmentation(class_ids[i]))
+            axes[r + 1, c].imshow(colorize_segmentation(class_ids[i]), interpolation="nearest")
+    if legend and class_ids is not None:
+        handles = segmentation_legend(np.asarray(class_ids))
+        fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), frameon=False,
+                   bbox_to_anchor=(0.5, -0.02 - 0.03 * (len(handles) // 6)))
     fig.tight_layout()
     return fig
 
@@ -112,12 +205,13 @@ def heading_label(heading: float) -> str:
     return f"{int(heading)}° ({names[int(round(heading / ROTATION_STEP)) % 8]})"
 
 
+# --------------------------------------------------------------------------- the matching, curves
 def draw_matching(matching, ax=None, title=None):
-    """The bipartite graph of a :class:`esd_lib.scoring.Matching`: object words on the left,
-    caption nouns on the right, every edge's cosine R in grey, the chosen one-to-one matching
-    in red with its weight."""
-    ax = ax or plt.subplots(figsize=(5, 0.5 + 0.45 * max(len(matching.object_terms), len(matching.noun_terms), 1)))[1]
+    """The bipartite graph of a :class:`esd_lib.scoring.matching.Matching`: object terms on the
+    left, caption nouns on the right, every edge's cosine R in grey, the chosen one-to-one
+    matching in red with its weight."""
     n, m = len(matching.object_terms), len(matching.noun_terms)
+    ax = ax or plt.subplots(figsize=(5, 0.5 + 0.45 * max(n, m, 1)))[1]
     yo = np.linspace(1, 0, n) if n > 1 else np.array([0.5])
     yn = np.linspace(1, 0, m) if m > 1 else np.array([0.5])
     chosen = set(matching.pairs)
@@ -139,13 +233,8 @@ def draw_matching(matching, ax=None, title=None):
     ax.set_xlim(-0.6, 1.6)
     ax.set_ylim(-0.15, 1.15)
     ax.axis("off")
-    ax.set_title(title or f"O(I) (detected) vs W(U(I)) (caption nouns): sim = {matching.similarity:.3f}", fontsize=9)
+    ax.set_title(title or f"O(I) (detected) vs W(U(I)) (caption nouns): sim = {matching.similarity:.3f}")
     return ax
-
-
-def best_per_position(values: np.ndarray) -> np.ndarray:
-    """(P * 8,) per-viewpoint values -> (P,) the best over the 8 headings of each position."""
-    return np.asarray(values).reshape(-1, 8).max(axis=1)
 
 
 def plot_score_curves(history: dict, keys, ax=None, xlabel="epoch", title=None):

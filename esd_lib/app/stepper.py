@@ -108,7 +108,7 @@ class StepperModel:
         return self.world.rgb[self.viewpoint]
 
     def segmentation(self) -> np.ndarray:
-        return colorize_segmentation(self.world.class_ids[self.viewpoint])
+        return colorize_segmentation(self.world.segmentation[self.viewpoint])
 
     def caption(self) -> str:
         return str(self.world.scores.captions[self.viewpoint])

@@ -13,6 +13,7 @@ import os
 import tempfile
 import warnings
 import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -27,11 +28,34 @@ class CacheError(RuntimeError):
 
 
 def cache_root() -> Path:
-    """The cache folder: ``$ESD_CACHE`` if set, else ``cache/`` at the repository root."""
+    """The cache folder: ``$ESD_CACHE`` if set (a relative path is taken from the repository
+    root, so the command line, papermill and JupyterLab agree), else ``cache/`` at the root.
+
+    CacheError when it exists but is not a writable folder.
+    """
     env = os.environ.get(CACHE_ENV)
-    root = Path(env) if env else REPO / "cache"
+    root = Path(env).expanduser() if env else REPO / "cache"
+    root = root if root.is_absolute() else REPO / root
+    if root.exists() and not root.is_dir():
+        raise CacheError(f"{CACHE_ENV}={env!r}: {root} is a file, not a folder")
     root.mkdir(parents=True, exist_ok=True)
+    if not os.access(root, os.W_OK):
+        raise CacheError(f"the cache folder {root} is not writable (set {CACHE_ENV} to a writable folder)")
     return root
+
+
+def remove_stale_temporaries(*folders) -> int:
+    """Delete the ``*.tmp`` files a killed write left under ``folders``; returns how many.
+
+    Call it at the start of a run, never while another run writes to the same folders.
+    """
+    removed = 0
+    for folder in folders:
+        if Path(folder).is_dir():
+            for tmp in Path(folder).rglob("*.tmp"):
+                tmp.unlink(missing_ok=True)
+                removed += 1
+    return removed
 
 
 # ----------------------------------------------------------------------------- keys and hashes
@@ -75,11 +99,18 @@ def arrays_sha256(*arrays) -> str:
 
 
 # ----------------------------------------------------------------------------- writing
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: Path, write) -> Path:
     """Call ``write(file)`` on a temporary file beside ``path``, fsync it, then ``os.replace`` it.
 
-    A run killed mid-write leaves at most a stray ``*.tmp`` file, never a half-written file
-    under the real name. Every cache file and checkpoint of the kit is written through here.
+    A run killed mid-write leaves at most a stray ``*.tmp`` file (:func:`remove_stale_temporaries`),
+    never a half-written file under the real name. The file gets the permissions the umask allows
+    (a temporary file is created private). Every cache file and checkpoint is written through here.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -89,6 +120,7 @@ def atomic_write(path: Path, write) -> Path:
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -111,26 +143,86 @@ def load_npz(path: Path, key: str) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
-        raise CacheError(f"cache file {path} is corrupt ({err}); delete it or rebuild") from err
+    except (zipfile.BadZipFile, zlib.error, OSError, ValueError, EOFError, KeyError) as err:
+        raise CacheError(f"cache file {path} is damaged ({type(err).__name__}: {err})") from err
     stored = str(arrays.pop("_key", ""))
     if stored != key:
         raise CacheError(f"cache file {path} is stale: built from {stored[:200]!r}, expected {key[:200]!r}")
     return arrays
 
 
+def load_npz_member(path: Path, key: str, name: str) -> np.ndarray:
+    """One array of a file written by :func:`atomic_savez` (the others stay on disk); CacheError
+    if the file is missing, damaged, stale or lacks ``name``."""
+    path = Path(path)
+    if not path.exists():
+        raise CacheError(f"cache file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            stored = str(data["_key"])
+            if stored != key:
+                raise CacheError(f"cache file {path} is stale: built from {stored[:200]!r}, expected {key[:200]!r}")
+            return data[name]
+    except (zipfile.BadZipFile, zlib.error, OSError, ValueError, KeyError, EOFError) as err:
+        raise CacheError(f"cache file {path} is damaged or lacks {name} ({type(err).__name__}: {err})") from err
+
+
+class LazyArray:
+    """An array read on first use by ``load()`` and dropped again by :meth:`release`, so a list of
+    rooms can be kept at the cost of their small tables and read one room at a time.
+
+    Indexing, ``len``, ``shape``, ``dtype`` and ``np.asarray`` work as on the array itself.
+    """
+
+    def __init__(self, load: Callable[[], np.ndarray], shape: tuple, dtype):
+        self._load, self.shape, self.dtype, self._array = load, tuple(shape), np.dtype(dtype), None
+
+    @property
+    def loaded(self) -> bool:
+        return self._array is not None
+
+    def get(self) -> np.ndarray:
+        if self._array is None:
+            array = self._load()
+            if tuple(array.shape) != self.shape:
+                raise CacheError(f"expected an array of shape {self.shape}, read {tuple(array.shape)}")
+            self._array = array
+        return self._array
+
+    def release(self) -> None:
+        self._array = None
+
+    def __getitem__(self, index):
+        return self.get()[index]
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __array__(self, dtype=None, copy=None):
+        return np.asarray(self.get(), dtype=dtype)
+
+    @property
+    def nbytes(self) -> int:
+        return int(np.prod(self.shape)) * self.dtype.itemsize
+
+
 def check_npz(path: Path, key: str, required=()) -> None:
-    """Cheap validity check without loading the arrays: the file opens, its key matches and it
-    holds the ``required`` members; CacheError otherwise."""
+    """Validity check without keeping the arrays: every member's CRC (a damaged member or deflate
+    stream fails here, not at a later load), the stored key, and the ``required`` members;
+    CacheError naming the file otherwise."""
     path = Path(path)
     if not path.exists():
         raise CacheError(f"{path} does not exist")
     try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+        if bad is not None:
+            raise zipfile.BadZipFile(f"member {bad} fails its CRC check")
         with np.load(path, allow_pickle=False) as data:
             stored = str(data["_key"])
             names = set(data.files)
-    except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError) as err:
-        raise CacheError(f"{path} is corrupt: {err}") from err
+    except (zipfile.BadZipFile, zlib.error, OSError, ValueError, KeyError, EOFError) as err:
+        raise CacheError(f"cache file {path} is damaged ({type(err).__name__}: {err})") from err
     if stored != key:
         raise CacheError(f"{path} is stale")
     if not set(required) <= names:
@@ -140,7 +232,7 @@ def check_npz(path: Path, key: str, required=()) -> None:
 def get_or_build(path: Path, key: str, build: Callable[[], dict[str, np.ndarray]],
                  what: str = "") -> dict[str, np.ndarray]:
     """The arrays cached at ``path`` under ``key``; built with ``build()`` and written first when
-    the file is missing, corrupt or stale (a damaged file is named in a warning)."""
+    the file is missing, damaged or stale (a damaged or stale file is named in a warning)."""
     try:
         return load_npz(path, key)
     except CacheError as err:

@@ -72,14 +72,27 @@ def resume(run_dir: Path | str, run_key: dict, device=None, files=("last.pt", "b
     try:
         state, meta = load_checkpoint(last, device)
         if meta.get("run_key") == json.loads(json.dumps(run_key)):
+            if (run_dir / "best.pt").exists():
+                load_checkpoint(run_dir / "best.pt")  # a damaged best.pt must not survive a resume
             return state, meta
-        reason = "it was made by another run (settings or inputs differ)"
+        reason = "it was made by another run (settings or inputs differ: " + ", ".join(
+            _differences(meta.get("run_key"), json.loads(json.dumps(run_key)))) + ")"
     except CheckpointError as err:
         reason = str(err)
     warnings.warn(f"starting {run_dir} over: its checkpoint is stale, {reason}", stacklevel=3)
     for name in files:
         (run_dir / name).unlink(missing_ok=True)
     return None
+
+
+def _differences(old, new, prefix: str = "") -> list[str]:
+    """Dotted names of the entries that differ between two run keys (nested dicts)."""
+    if not isinstance(old, dict) or not isinstance(new, dict):
+        return [prefix.rstrip(".") or "run key"] if old != new else []
+    out = []
+    for k in sorted(set(old) | set(new)):
+        out += _differences(old.get(k), new.get(k), f"{prefix}{k}.")
+    return out
 
 
 def resume_training(run_dir: Path | str, run_key: dict, model: torch.nn.Module, optimizer, device=None):

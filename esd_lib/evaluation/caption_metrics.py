@@ -1,36 +1,48 @@
 """Caption metrics (BLEU-1..4, METEOR, ROUGE_L, CIDEr) via pycocoevalcap, hardened.
 
-The one entry point most callers need is :func:`caption_metrics`::
+The entry points most callers need are :func:`caption_metrics` for one corpus and
+:func:`caption_metrics_many` for several (one results-table row each)::
 
     refs = {"img1": ["a living room with a couch and a tv", "a couch in front of a tv"], ...}
     cands = {"img1": "a living room with a sofa", ...}
     caption_metrics(refs, cands)                         # all seven metrics
     caption_metrics(refs, cands, metrics=("BLEU-4", "CIDEr"))
+    caption_metrics_many({"ppo": (refs, cands_ppo), "random": (refs, cands_random)})
 
-It validates the inputs, sanitises every caption (:func:`sanitise_caption`: the Java tools
+They validate the inputs, sanitise every caption (:func:`sanitise_caption`: the Java tools
 read one caption per line, so a line break inside one would shift all later captions onto
-the wrong image), tokenises like the COCO evaluation (Stanford PTBTokenizer, or the
-pure-Python :func:`simple_tokenize` where asked or where Java is missing) and scores the
-corpus.  Pass the *whole* corpus in one call: CIDEr(-D) takes its document frequencies from
-the references passed in, so a corpus of a single image always scores CIDEr 0.
+the wrong image), tokenise like the COCO evaluation (Stanford PTBTokenizer, or the
+pure-Python :func:`simple_tokenize` where asked or where Java is missing) and score each
+corpus on its own.  Pass a *whole* corpus at once: CIDEr(-D) takes its document frequencies
+from the corpus's references, so a corpus of a single image always scores CIDEr 0.
 
 BLEU, ROUGE_L and CIDEr are pycocoevalcap's pure-Python scorers.  METEOR and PTB need Java
-8+ and use the jars shipped with pycocoevalcap, but not its wrappers, which hard-code their
-command (no locale, no timeout) and write temporary files into site-packages.  Here each
-Java run is one ``subprocess.run`` with a timeout: METEOR scores the corpus in one batch
-run on files in a temporary directory (the very numbers of pycocoevalcap's ``-stdio``
-protocol), the PTBTokenizer reads stdin.  No Java process outlives a call.
+8+ and use the jars shipped with pycocoevalcap, but not its wrappers (no locale, no timeout,
+a METEOR process left running).  Here a call starts Java twice however many corpora it
+scores (plus a ``java -version`` probe once per process): one PTBTokenizer run for every
+caption, and one METEOR process that speaks pycocoevalcap's ``-stdio`` protocol (the
+statistics of every caption, then the scores of every corpus), so a results table pays
+METEOR's start-up (~5-10 s, mostly table loading) once, not once per row.  Each run has a
+timeout, and none outlives the call.
+
+Longer than 400 lines because it replaces pycocoevalcap's Java wrappers rather than wrapping
+them: the PTB stand-in, the METEOR dialogue and the guarded Java runs (probe, timeout, pipes)
+live beside the validation, one implementation for one corpus and for many.
 """
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import re
 import shutil
 import subprocess
 import tempfile
+import threading
 import warnings
-from collections.abc import Hashable, Iterable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from pathlib import Path
+from typing import IO
 
 from pycocoevalcap.bleu.bleu import Bleu
 from pycocoevalcap.cider.cider import Cider
@@ -39,15 +51,16 @@ from pycocoevalcap.rouge.rouge import Rouge
 from pycocoevalcap.tokenizer import ptbtokenizer as coco_ptb
 
 __all__ = ["ALL_METRICS", "DEFAULT_TIMEOUT", "JavaNotFoundError", "MetricProcessError", "MetricTimeoutError",
-           "caption_metrics", "meteor_score", "ptb_tokenize", "sanitise_caption", "simple_tokenize"]
+           "caption_metrics", "caption_metrics_many", "meteor_score", "ptb_tokenize", "sanitise_caption",
+           "simple_tokenize"]
 
 #: Metric names, in the order results are returned.
 ALL_METRICS: tuple[str, ...] = ("BLEU-1", "BLEU-2", "BLEU-3", "BLEU-4", "METEOR", "ROUGE_L", "CIDEr")
 BLEU_METRICS = ALL_METRICS[:4]
 TOKENIZERS = ("ptb", "simple", "auto")
 
-#: Seconds one Java run (a whole METEOR corpus, one PTB tokenisation) may take before it is
-#: killed.  METEOR takes ~10 s to start and load its tables, then scores ~700-1200 captions/s.
+#: Seconds one Java run (one PTB tokenisation, one METEOR dialogue) may take before it is
+#: killed.  METEOR takes ~5-10 s to start and load its tables, then scores ~700-1200 captions/s.
 DEFAULT_TIMEOUT = 600.0
 #: Seconds ``java -version`` may take.  Probed once per process and executable, good or bad,
 #: so a broken or hanging java costs this once, not on every call.
@@ -112,43 +125,87 @@ def caption_metrics(
         JavaNotFoundError: METEOR or ``tokenizer="ptb"`` requested without a working Java.
         MetricProcessError: a Java tool failed, or timed out (:class:`MetricTimeoutError`).
     """
+    return _score_corpora({0: (references, candidates)}, metrics, tokenizer, timeout, label=lambda _: "")[0]
+
+
+def caption_metrics_many(
+    corpora: Mapping[Hashable, tuple[Mapping[Hashable, list[str]], Mapping[Hashable, str]]],
+    metrics: Iterable[str] | str | None = None,
+    *,
+    tokenizer: str = "auto",
+    timeout: float = DEFAULT_TIMEOUT,
+) -> dict[Hashable, dict[str, float]]:
+    """``{name: caption_metrics(references, candidates, metrics)}`` for ``corpora``, faster.
+
+    ``corpora`` maps a name (e.g. a results-table row) to a ``(references, candidates)``
+    pair.  Each corpus is scored on its own (CIDEr's document frequencies too), but all share
+    one PTB run and one METEOR process.  Messages about one corpus start with ``corpus <name>:``;
+    the other arguments, the result per corpus and the exceptions are :func:`caption_metrics`'s.
+    """
+    if not isinstance(corpora, Mapping) or not corpora:
+        raise ValueError("corpora must be a non-empty dict: name -> (references, candidates)")
+    for name, pair in corpora.items():
+        if not isinstance(pair, (tuple, list)) or len(pair) != 2:
+            raise ValueError(f"corpus {name!r}: must be a (references, candidates) pair, got {type(pair).__name__}")
+    return _score_corpora(corpora, metrics, tokenizer, timeout, label="corpus {!r}: ".format)
+
+
+def _score_corpora(corpora: Mapping, metrics: Iterable[str] | str | None, tokenizer: str, timeout: float, *,
+                   label: Callable[[Hashable], str]) -> dict[Hashable, dict[str, float]]:
+    """The work of both entry points; ``label(name)`` prefixes messages about one corpus."""
     selected = _select_metrics(metrics)
     if tokenizer not in TOKENIZERS:
         raise ValueError(f"tokenizer must be one of {TOKENIZERS}, got {tokenizer!r}")
-    _validate(references, candidates)
-    if "CIDEr" in selected and len(references) < 2:
-        warnings.warn("CIDEr of a single image is always 0 (document frequencies come from the references "
-                      "passed in): score the whole corpus in one call.", stacklevel=2)
+    for name, (references, candidates) in corpora.items():
+        try:
+            _validate(references, candidates)
+        except ValueError as exc:
+            raise ValueError(label(name) + str(exc)) from None
+        if "CIDEr" in selected and len(references) < 2:
+            warnings.warn(label(name) + "CIDEr of a single image is always 0 (document frequencies come from the "
+                          "references passed in): score the whole corpus in one call.", stacklevel=3)
     if "METEOR" in selected:  # fail before tokenising when METEOR cannot run anyway
         _require_java("METEOR")
     tokenizer = _resolve_tokenizer(tokenizer)
 
-    ids = list(references)
-    if tokenizer == "ptb":
-        # One Java run for both sides; PTB works line by line, so the tokens are those of two runs.
-        both = ptb_tokenize({**{("ref", i): references[i] for i in ids},
-                             **{("cand", i): [candidates[i]] for i in ids}}, timeout=timeout)
-        gts = {i: both[("ref", i)] for i in ids}
-        res = {i: both[("cand", i)] for i in ids}
-    else:
-        gts = {i: [simple_tokenize(c) for c in references[i]] for i in ids}
-        res = {i: [simple_tokenize(candidates[i])] for i in ids}
-    if "CIDEr" in selected and not any(r for i in ids for r in gts[i]):
-        # pycocoevalcap would die on max() of its empty document frequencies.
-        raise ValueError("CIDEr needs at least one non-empty reference, but every reference is "
-                         "empty after sanitising and tokenising")
+    names = list(corpora)
+    pairs = _tokenise([corpora[name] for name in names], tokenizer, timeout)  # [(gts, res)] per corpus
+    for name, (gts, _) in zip(names, pairs, strict=True):
+        if "CIDEr" in selected and not any(r for refs in gts.values() for r in refs):
+            # pycocoevalcap would die on max() of its empty document frequencies.
+            raise ValueError(label(name) + "CIDEr needs at least one non-empty reference, but every reference "
+                             "is empty after sanitising and tokenising")
 
-    scores: dict[str, float] = {}
-    if any(m in selected for m in BLEU_METRICS):
-        bleu, _ = Bleu(4).compute_score(gts, res, verbose=0)  # verbose=0: no prints
-        scores.update(zip(BLEU_METRICS, map(float, bleu), strict=True))
-    if "METEOR" in selected:
-        scores["METEOR"], _ = meteor_score(gts, res, timeout=timeout)
-    if "ROUGE_L" in selected:
-        scores["ROUGE_L"] = float(Rouge().compute_score(gts, res)[0])
-    if "CIDEr" in selected:
-        scores["CIDEr"] = float(Cider().compute_score(gts, res)[0])
-    return {m: scores[m] for m in ALL_METRICS if m in selected}
+    meteor = _meteor_many(pairs, timeout=timeout) if "METEOR" in selected else None
+    results: dict[Hashable, dict[str, float]] = {}
+    for k, (name, (gts, res)) in enumerate(zip(names, pairs, strict=True)):
+        scores: dict[str, float] = {}
+        if any(m in selected for m in BLEU_METRICS):
+            bleu, _ = Bleu(4).compute_score(gts, res, verbose=0)  # verbose=0: no prints
+            scores.update(zip(BLEU_METRICS, map(float, bleu), strict=True))
+        if meteor is not None:
+            scores["METEOR"] = meteor[k][0]
+        if "ROUGE_L" in selected:
+            scores["ROUGE_L"] = float(Rouge().compute_score(gts, res)[0])
+        if "CIDEr" in selected:
+            scores["CIDEr"] = float(Cider().compute_score(gts, res)[0])
+        results[name] = {m: scores[m] for m in ALL_METRICS if m in selected}
+    return results
+
+
+def _tokenise(corpora: list[tuple[Mapping, Mapping]], tokenizer: str,
+              timeout: float) -> list[tuple[dict[Hashable, list[str]], dict[Hashable, list[str]]]]:
+    """``(gts, res)``, pycocoevalcap's format, tokenised, of each ``(references, candidates)``."""
+    captions: dict[Hashable, list[str]] = {}  # keyed by the corpus's position, as ids may repeat
+    for k, (refs, cands) in enumerate(corpora):
+        captions.update({(k, "ref", i): refs[i] for i in refs})
+        captions.update({(k, "cand", i): [cands[i]] for i in refs})
+    if tokenizer == "ptb":  # one Java run: PTB works line by line, so the tokens are those of many runs
+        tokens = ptb_tokenize(captions, timeout=timeout)
+    else:
+        tokens = {key: [simple_tokenize(c) for c in caps] for key, caps in captions.items()}
+    return [({i: tokens[(k, "ref", i)] for i in refs}, {i: tokens[(k, "cand", i)] for i in refs})
+            for k, (refs, _) in enumerate(corpora)]
 
 
 def _select_metrics(metrics: Iterable[str] | str | None) -> tuple[str, ...]:
@@ -221,7 +278,7 @@ def _resolve_tokenizer(tokenizer: str) -> str:
         warnings.warn(
             "Java not found: tokenising with simple_tokenize() instead of the Stanford "
             "PTBTokenizer; scores may differ slightly from published COCO-style numbers.",
-            stacklevel=3,
+            stacklevel=4,  # the caller of caption_metrics(_many)
         )
         return "simple"
     return tokenizer
@@ -274,9 +331,8 @@ def ptb_tokenize(
     flat = [(key, sanitise_caption(c)) for key, caps in captions.items() for c in caps]
     if not flat:
         return {key: [] for key in captions}
-    text = "".join(c + "\n" for _, c in flat)
     out = _run_java(["-cp", str(CORENLP_JAR), "edu.stanford.nlp.process.PTBTokenizer", "-preserveLines",
-                     "-lowerCase"], purpose="PTB tokenisation", stdin=text.encode("utf-8"), timeout=timeout)
+                     "-lowerCase"], purpose="PTB tokenisation", lines=[c for _, c in flat], timeout=timeout)
     lines = out.split("\n")  # -preserveLines: one line out, ending in "\n", per line in
     if len(lines) != len(flat) + 1 or lines[-1] != "":
         raise MetricProcessError(f"PTBTokenizer returned {len(lines) - 1} lines for {len(flat)} captions")
@@ -288,8 +344,8 @@ def ptb_tokenize(
 
 # --- METEOR ---
 
-METEOR_SEGMENT = re.compile(r"^Segment (\d+) score:\s*(\S+)$", re.MULTILINE)
-METEOR_FINAL = re.compile(r"^Final score:\s*(\S+)$", re.MULTILINE)
+METEOR_ARGS = ("-Xmx2G", "-jar", str(METEOR_JAR), "-", "-", "-stdio", "-l", "en", "-norm")  # as pycocoevalcap
+METEOR_STATS = re.compile(r"[0-9.E-]+(?: [0-9.E-]+)*")  # "5.0 2.0 3.0 ..." (23 numbers)
 
 
 def meteor_score(
@@ -299,37 +355,50 @@ def meteor_score(
 
     ``gts``: id -> non-empty list of references; ``res``: id -> one-element list with the
     candidate (pycocoevalcap's format).  Returns ``(corpus score, per-image scores)`` in the
-    order of ``gts``, from one batch run of the jar.  Captions are sanitised again here, so
-    direct callers are safe from line breaks too.
+    order of ``gts``.  Captions are sanitised again here, so direct callers are safe from
+    line breaks too.
     """
-    if set(gts) != set(res):
-        raise ValueError("gts and res must have the same ids")
-    if any(len(res[i]) != 1 for i in gts):
-        raise ValueError("res must map every id to a list of exactly one caption")
-    if any(not gts[i] for i in gts):
-        raise ValueError("gts must map every id to a non-empty list of references")
-    # Batch mode wants the same number of references per segment.  Padding with copies of
-    # the last one leaves every score unchanged: METEOR keeps the best-scoring reference, and
-    # whether it keeps the first or the last of tied ones, appended copies of the last one
-    # cannot make it pick a reference with other statistics.
-    n_refs = max(len(gts[i]) for i in gts)
-    hyps = [sanitise_caption(res[i][0]) for i in gts]
-    refs = [sanitise_caption(r) for i in gts for r in [*gts[i], *[gts[i][-1]] * (n_refs - len(gts[i]))]]
-    with tempfile.TemporaryDirectory(prefix="esd-meteor-") as tmp:
-        Path(tmp, "hyp.txt").write_text("".join(h + "\n" for h in hyps), encoding="utf-8")
-        Path(tmp, "ref.txt").write_text("".join(r + "\n" for r in refs), encoding="utf-8")
-        # cwd=tmp: whatever METEOR writes lands in the temporary directory too.
-        out = _run_java(["-Xmx2G", "-jar", str(METEOR_JAR), "hyp.txt", "ref.txt", "-l", "en", "-norm",
-                         "-r", str(n_refs)], purpose="METEOR", timeout=timeout, cwd=tmp)
-    segments = METEOR_SEGMENT.findall(out)
-    final = METEOR_FINAL.search(out)
-    if [int(k) for k, _ in segments] != list(range(1, len(hyps) + 1)) or final is None:
-        raise MetricProcessError(f"METEOR printed {len(segments)} segment scores for {len(hyps)} captions "
-                                 f"{'and' if final else 'but no'} final score: {out[-500:]!r}")
+    return _meteor_many([(gts, res)], timeout=timeout)[0]
+
+
+def _meteor_many(corpora: list[tuple[Mapping[Hashable, list[str]], Mapping[Hashable, list[str]]]], *,
+                 timeout: float) -> list[tuple[float, list[float]]]:
+    """:func:`meteor_score` of each ``(gts, res)``, all in one METEOR process.
+
+    pycocoevalcap's ``-stdio`` dialogue with the lines it writes, so its very doubles, but
+    with all lines of a turn at once: first ``SCORE ||| ref 1 ||| ... ||| hyp`` for every
+    caption of every corpus, each answered with a line of statistics; then one
+    ``EVAL ||| stats 1 ||| ... ||| stats K`` per corpus, answered with the K per-caption
+    scores and then the corpus score; then EOF.
+    """
+    for gts, res in corpora:
+        if not gts or set(gts) != set(res) or any(len(res[i]) != 1 or not gts[i] for i in gts):
+            raise ValueError("gts and res must have the same ids, gts non-empty lists of references and res "
+                             "lists of exactly one caption")
+    # Sanitised, a caption holds no "|||" and no double space (all pycocoevalcap's _stat
+    # removes from it), and the line ends in " ||| " + candidate: an empty one is kept too.
+    score_lines = [" ||| ".join(["SCORE", *map(sanitise_caption, gts[i]), sanitise_caption(res[i][0])])
+                   for gts, res in corpora for i in gts]
+    bounds = list(itertools.accumulate((len(gts) for gts, _ in corpora), initial=0))  # corpus k: bounds[k:k + 2]
+
+    def eval_lines(stats: list[str]) -> list[str]:
+        bad = [line for line in stats if not METEOR_STATS.fullmatch(line)]
+        if bad:
+            raise MetricProcessError(f"METEOR answered a SCORE line with {bad[0][:300]!r}, not statistics")
+        return [" ||| ".join(["EVAL", *stats[a:b]]) for a, b in itertools.pairwise(bounds)]
+
+    out = _run_java(list(METEOR_ARGS), purpose="METEOR", lines=score_lines, reply=eval_lines, timeout=timeout)
+    answers = out.splitlines()
+    if len(answers) != 2 * len(score_lines) + len(corpora):
+        raise MetricProcessError(f"METEOR answered {len(answers)} lines to {len(score_lines)} SCORE and "
+                                 f"{len(corpora)} EVAL lines, not {2 * len(score_lines) + len(corpora)}: "
+                                 f"{out[-500:]!r}")
     try:
-        return float(final.group(1)), [float(s) for _, s in segments]
+        values = [float(v) for v in answers[len(score_lines):]]
     except ValueError as exc:
         raise MetricProcessError(f"METEOR printed a score that is not a number: {exc}") from None
+    # Corpus k's answers follow the bounds[k] caption scores and k corpus scores before them.
+    return [(values[b + k], values[a + k:b + k]) for k, (a, b) in enumerate(itertools.pairwise(bounds))]
 
 
 # --- Running Java ---
@@ -364,17 +433,65 @@ def _probe_java(java: str) -> str | None:
     return None
 
 
-def _run_java(args: list[str], *, purpose: str, timeout: float, stdin: bytes | None = None,
-              cwd: str | None = None) -> str:
-    """stdout of ``java JAVA_FLAGS args``; killed after ``timeout`` s (MetricTimeoutError)."""
+def _run_java(args: list[str], *, purpose: str, timeout: float, lines: list[str],
+              reply: Callable[[list[str]], list[str]] | None = None) -> str:
+    """stdout of ``java JAVA_FLAGS args`` fed ``lines``, then EOF; killed after ``timeout`` s.
+
+    With ``reply``, a dialogue: once java has answered each of ``lines`` with a line, it is
+    fed ``reply(those answers)`` too.  Threads write while this one reads, and stderr goes to
+    a file, so that no full pipe can block either side.
+    """
     java = _require_java(purpose)
-    try:
-        run = subprocess.run([java, *JAVA_FLAGS, *args], input=stdin, capture_output=True, timeout=timeout, cwd=cwd)
-    except subprocess.TimeoutExpired as exc:  # subprocess.run has already killed it
-        raise MetricTimeoutError(f"{purpose} did not finish within {timeout} s; killed") from exc
-    except OSError as exc:
-        raise JavaNotFoundError(f"{java} does not start ({exc}). " + INSTALL_HINT.format(purpose=purpose)) from exc
-    if run.returncode != 0:
-        err = run.stderr.decode("utf-8", "replace").strip()[-1000:]
-        raise MetricProcessError(f"{purpose} failed (exit {run.returncode}): {err}")
-    return run.stdout.decode("utf-8", "replace")
+    with tempfile.TemporaryFile() as stderr:
+        try:
+            proc = subprocess.Popen([java, *JAVA_FLAGS, *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                    stderr=stderr)
+        except OSError as exc:
+            raise JavaNotFoundError(f"{java} does not start ({exc}). " + INSTALL_HINT.format(purpose=purpose)) from exc
+        timed_out = threading.Event()
+        killer = threading.Timer(timeout, lambda: (timed_out.set(), proc.kill()))
+        killer.start()
+        feeders: list[threading.Thread] = []
+        try:
+            answers: list[str] = []
+            if reply is not None:
+                feeders.append(_feed(proc.stdin, lines, close=False))
+                answers = [proc.stdout.readline().decode("utf-8", "replace") for _ in lines]
+                # All answered: the next turn.  Else java has stopped, and its output says why.
+                lines = reply([a[:-1] for a in answers]) if all(a.endswith("\n") for a in answers) else []
+                feeders[0].join()  # it has read all of the first turn (or stopped)
+            feeders.append(_feed(proc.stdin, lines, close=True))
+            out = "".join(answers) + proc.stdout.read().decode("utf-8", "replace")
+            proc.wait()
+        finally:
+            killer.cancel()
+            proc.kill()  # a no-op once it has exited
+            proc.wait()
+            for thread in feeders:
+                thread.join()
+            for stream in (proc.stdin, proc.stdout):
+                with contextlib.suppress(OSError):
+                    stream.close()
+        if timed_out.is_set():
+            raise MetricTimeoutError(f"{purpose} did not finish within {timeout} s; killed")
+        if proc.returncode != 0:
+            stderr.seek(0)
+            err = stderr.read().decode("utf-8", "replace").strip()[-1000:]
+            raise MetricProcessError(f"{purpose} failed (exit {proc.returncode}): {err}")
+    return out
+
+
+def _feed(stream: IO[bytes], lines: list[str], *, close: bool) -> threading.Thread:
+    """A started thread writing ``lines`` to ``stream`` (closing it if ``close``)."""
+    def write() -> None:
+        try:
+            stream.write("".join(line + "\n" for line in lines).encode("utf-8"))
+            stream.flush()
+            if close:
+                stream.close()
+        except OSError:  # BrokenPipeError: java has stopped reading; its exit status says why
+            pass
+
+    thread = threading.Thread(target=write, daemon=True)
+    thread.start()
+    return thread

@@ -19,7 +19,9 @@ Each figure is a mean over the rooms (each room weighs the same).
 from __future__ import annotations
 
 import dataclasses
+import json
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -28,9 +30,18 @@ from esd_lib.agent.world import RoomWorld
 from esd_lib.captions.references import CATEGORY_NAMES, COCO_NAMES
 from esd_lib.captions.words import STRUCTURAL_NOUNS, caption_nouns
 from esd_lib.config import ScoreConfig
+from esd_lib.core.cache import atomic_write
 from esd_lib.evaluation.table import evaluation_starts
+from esd_lib.renders.segmentation import (
+    DEFAULT_SEGMENTER,
+    confusion_matrix,
+    load_predicted_classes,
+    load_segmenter,
+    metrics_from_confusion,
+    segmenter_sha256,
+)
 from esd_lib.renders.stats import view_stats
-from esd_lib.renders.views import RoomViews
+from esd_lib.renders.views import RoomViews, load_views
 from esd_lib.scoring.matching import label_term, object_classes
 from esd_lib.scoring.scored_views import rescore
 from esd_lib.sim import CLASS_ID, NUM_CLASSES
@@ -135,3 +146,31 @@ def candidate_readings(default: ScoreConfig) -> dict[str, ScoreConfig]:
 def truths_of(worlds: list[RoomWorld], views_of) -> list[RoomTruth]:
     """:class:`RoomTruth` of every world; ``views_of(room_id)`` gives its :class:`RoomViews`."""
     return [RoomTruth.of(views_of(w.room_id), w.room.instance_class) for w in worlds]
+
+
+# ----------------------------------------------------------------------------- perception.json
+PERCEPTION_FILE = "perception.json"
+
+
+def write_perception(run_dir, section: str, figures: dict) -> Path:
+    """Set ``section`` ("segmentation" or "score") of ``run_dir/perception.json`` (written atomically)."""
+    path = Path(run_dir) / PERCEPTION_FILE
+    current = json.loads(path.read_text()) if path.exists() else {}
+    current[section] = figures
+    text = json.dumps(current, indent=1, default=float) + "\n"
+    return atomic_write(path, lambda f: f.write(text.encode()))
+
+
+def segmentation_figures(room_ids, spec, segmenter_path=DEFAULT_SEGMENTER, root=None) -> dict:
+    """mIoU, pixel accuracy and per-class IoU of the learned segmenter on every viewpoint of the
+    rooms (against the renderer's class maps), with the model's name and file."""
+    confusion = None
+    for room_id in room_ids:
+        views = load_views(room_id, spec, root=root)
+        pred = load_predicted_classes(room_id, spec, segmenter_path, root=root)
+        c = confusion_matrix(pred, views.class_ids)
+        confusion = c if confusion is None else confusion + c
+    _, meta = load_segmenter(segmenter_path)
+    return {"model": meta.get("name", "segmenter"), "file": Path(segmenter_path).name,
+            "sha256": segmenter_sha256(segmenter_path)[:16], "rooms": len(room_ids),
+            **metrics_from_confusion(confusion)}

@@ -120,6 +120,15 @@ def is_cached(room_id: str, spec: RenderSpec, root: Path | None = None) -> bool:
         return False
 
 
+def check_written(room_id: str, spec: RenderSpec, root: Path) -> None:
+    """RuntimeError unless the cache file a worker of an outside executor wrote is visible here."""
+    path = views_path(room_id, spec, root)
+    if not path.exists():
+        raise RuntimeError(f"a worker rendered {room_id} but {path} is not visible here: the executor's workers "
+                           "must see the cache folder under the same path (ESD_CACHE on a shared filesystem) "
+                           "and run the same version of the kit")
+
+
 def build_views(
     room_ids, spec: RenderSpec = RenderSpec(), executor: Executor | None = None,
     root: Path | None = None, progress: bool = True,
@@ -128,9 +137,12 @@ def build_views(
 
     Rooms already cached (readable, same key) are skipped, so a killed build resumes. A corrupt
     or stale file is reported and rebuilt. ``executor`` may be any ``concurrent.futures``
-    Executor (e.g. a dask.distributed Client's executor); by default a process pool with one
-    worker per CPU core, each torch-single-threaded. Backends that hold a simulator process
-    (``parallel = False``, e.g. AI2-THOR) always render in this process, one room after another.
+    Executor (e.g. a dask.distributed Client's executor, :mod:`esd_lib.renders.distributed`);
+    by default a process pool with one worker per CPU core, each torch-single-threaded. Workers
+    of an outside executor write the files themselves, under ``root`` as this process sees it, so
+    they must share that folder (a file they wrote that is not visible here is a RuntimeError).
+    Backends that hold a simulator process (``parallel = False``, e.g. AI2-THOR) always render in
+    this process, one room after another.
     """
     room_ids = list(dict.fromkeys(room_ids))
     backend = get_backend(spec.backend)
@@ -163,8 +175,10 @@ def build_views(
                     bar.update()
             else:
                 futures = [executor.submit(_build_one, rid, spec, str(root), 1 if own else None) for rid in todo]
-                for fut in futures:
+                for rid, fut in zip(todo, futures):
                     fut.result()
+                    if not own:
+                        check_written(rid, spec, root)
                     bar.update()
             bar.close()
         finally:

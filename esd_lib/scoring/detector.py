@@ -203,18 +203,37 @@ def pack_detections(per_view: list[list[Detection]], prefix: str = "det_") -> di
     return out
 
 
+class PackedDetections:
+    """The detections of every view of a room, kept as the flat arrays of :func:`pack_detections`
+    (a room's hundreds of thousands of detections as a few arrays, not as Python objects).
+
+    ``packed[v]`` is the list of :class:`Detection` of view v; ``class_ids(v)`` its class ids.
+    """
+
+    def __init__(self, arrays, prefix: str = "det_"):
+        self.offsets = np.asarray(arrays[prefix + "offsets"])
+        self.columns = {name: np.asarray(arrays[prefix + name]) for name in _COLUMNS}
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    def class_ids(self, v: int) -> np.ndarray:
+        return self.columns["class_id"][self.offsets[v]:self.offsets[v + 1]]
+
+    def __getitem__(self, v: int) -> list[Detection]:
+        if not -len(self) <= v < len(self):
+            raise IndexError(f"view {v} of {len(self)}")
+        v %= len(self)
+        cols = self.columns
+        return [Detection(label=CLASS_NAMES[int(cols["class_id"][j])], class_id=int(cols["class_id"][j]),
+                          instance_id=int(cols["instance_id"][j]), box=tuple(float(b) for b in cols["box"][j]),
+                          confidence=float(cols["confidence"][j]), pixels=int(cols["pixels"][j]))
+                for j in range(self.offsets[v], self.offsets[v + 1])]
+
+    def __iter__(self):
+        return (self[v] for v in range(len(self)))
+
+
 def unpack_detections(arrays, prefix: str = "det_") -> list[list[Detection]]:
     """Inverse of :func:`pack_detections` (confidence and box come back as float32 values)."""
-    offsets = np.asarray(arrays[prefix + "offsets"])
-    cols = {name: np.asarray(arrays[prefix + name]) for name in _COLUMNS}
-    out = []
-    for v in range(len(offsets) - 1):
-        out.append([
-            Detection(label=CLASS_NAMES[int(cols["class_id"][j])],
-                      class_id=int(cols["class_id"][j]),
-                      instance_id=int(cols["instance_id"][j]),
-                      box=tuple(float(b) for b in cols["box"][j]),
-                      confidence=float(cols["confidence"][j]),
-                      pixels=int(cols["pixels"][j]))
-            for j in range(offsets[v], offsets[v + 1])])
-    return out
+    return list(PackedDetections(arrays, prefix))

@@ -24,7 +24,7 @@ from esd_lib.core.cache import CacheError, cache_root, check_npz, content_key, g
 from esd_lib.paper import GAMMA
 from esd_lib.renders.views import RoomViews, load_views, views_key
 from esd_lib.scoring import vectors as vec
-from esd_lib.scoring.detector import Detection, detect_views, pack_detections, unpack_detections
+from esd_lib.scoring.detector import Detection, PackedDetections, detect_views, pack_detections
 from esd_lib.scoring.matching import (
     dense_weights,
     noun_terms,
@@ -67,7 +67,8 @@ class RoomScores(ScoreBand):
         object_terms: (V,) str, the counted terms of O(I) joined by :data:`TERM_SEP`.
         noun_terms: (V,) str, W(U(I)) joined by :data:`TERM_SEP`.
         sim, richness, score: float32 (V,); score = sim + richness.
-        detections: per view, the detector's list of :class:`Detection`.
+        detections: per view, the detector's list of :class:`Detection` (``detections[v]``;
+            stored packed, see :class:`~esd_lib.scoring.detector.PackedDetections`).
     """
 
     room_id: str
@@ -77,7 +78,7 @@ class RoomScores(ScoreBand):
     sim: np.ndarray
     richness: np.ndarray
     score: np.ndarray
-    detections: list[list[Detection]]
+    detections: PackedDetections | list[list[Detection]]
 
     def terms_of(self, v: int) -> tuple[list[str], list[str]]:
         """(object terms, noun terms) of viewpoint ``v``."""
@@ -150,10 +151,12 @@ def rescore(scores: RoomScores, config: ScoreConfig, vectors=None) -> dict[str, 
     vectors = vec.load_default() if vectors is None else vectors
     memo: dict = {}
     out = np.zeros((3, len(scores.captions)), dtype=np.float32)
-    for v, (dets, caption) in enumerate(zip(scores.detections, scores.captions)):
-        key = (tuple(sorted({d.label for d in dets})), str(caption))
-        if key not in memo:
-            terms, _, _ = score_description(dets, Description(str(caption)), config, vectors)
+    packed = isinstance(scores.detections, PackedDetections)
+    for v, caption in enumerate(scores.captions):
+        ids = scores.detections.class_ids(v) if packed else [d.class_id for d in scores.detections[v]]
+        key = (tuple(sorted(set(int(c) for c in ids))), str(caption))
+        if key not in memo:  # captions and detected classes repeat a lot within a room
+            terms, _, _ = score_description(scores.detections[v], Description(str(caption)), config, vectors)
             memo[key] = (terms.sim, terms.richness)
         out[0, v], out[1, v] = memo[key]
     out[2] = out[0] + out[1]
@@ -208,6 +211,6 @@ def load_scores(room_id: str, describer, spec: RenderSpec = RenderSpec(), detect
     else:
         key = scores_key(room_id, spec, describer, detector, config)
         arrays = load_npz(scores_path(room_id, key, root), key)
-    dets = unpack_detections(arrays)
+    dets = PackedDetections(arrays)
     keep = SCORE_ARRAYS
     return RoomScores(room_id=room_id, detections=dets, **{k: arrays[k] for k in keep})

@@ -36,11 +36,23 @@ def default_paths(directory: Path | str | None = None) -> tuple[Path, Path]:
     return d / f"{DEFAULT_STEM}.npy", d / f"{DEFAULT_STEM}.words.txt"
 
 
+def check_matrix(matrix: np.ndarray, words, source: str = "the vectors") -> None:
+    """ValueError naming the first words whose vectors hold NaN/inf or are all zero (such a
+    vector has no direction, so every cosine with it would be undefined)."""
+    bad = ~np.isfinite(matrix).all(axis=1) | ~np.any(matrix != 0, axis=1)
+    if bad.any():
+        names = [words[i] for i in np.flatnonzero(bad)[:5]]
+        raise ValueError(f"{source}: {int(bad.sum())} word vectors are NaN, infinite or all zero "
+                         f"(first: {names}); remove those words or fix the file")
+
+
 def from_arrays(words: list[str], matrix: np.ndarray) -> KeyedVectors:
-    """KeyedVectors from V ``words`` and a (V, d) matrix (stored as float32)."""
+    """KeyedVectors from V ``words`` and a (V, d) matrix (stored as float32); ValueError for
+    NaN, infinite or all-zero rows."""
     matrix = np.asarray(matrix, dtype=np.float32)
     if matrix.ndim != 2 or matrix.shape[0] != len(words):
         raise ValueError(f"matrix shape {matrix.shape} does not fit {len(words)} words")
+    check_matrix(matrix, list(words))
     kv = KeyedVectors(vector_size=matrix.shape[1])
     kv.add_vectors(list(words), matrix)
     return kv
@@ -92,12 +104,14 @@ def load(path: str | Path, binary: bool | None = None) -> KeyedVectors:
                              "word2vec binary, .txt/.vec for text, or pass binary=True/False")
     try:
         if binary:
-            return KeyedVectors.load_word2vec_format(str(p), binary=True)
-        return KeyedVectors.load_word2vec_format(str(p), binary=False,
-                                                 no_header=not _has_w2v_header(p))
+            kv = KeyedVectors.load_word2vec_format(str(p), binary=True)
+        else:
+            kv = KeyedVectors.load_word2vec_format(str(p), binary=False, no_header=not _has_w2v_header(p))
     except (ValueError, TypeError, IndexError, KeyError, EOFError, OSError) as err:
         kind = "word2vec binary" if binary else "word2vec/GloVe text"
         raise ValueError(f"could not read {p} as {kind}: {err}") from err
+    check_matrix(kv.vectors, kv.index_to_key, str(p))
+    return kv
 
 
 def _has_w2v_header(path: Path) -> bool:

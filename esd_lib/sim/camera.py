@@ -30,6 +30,15 @@ class Camera:
     #: Near clipping distance in metres along the forward axis; closer surfaces are not drawn.
     near: float = 0.05
 
+    def __post_init__(self):
+        checks = (("fov_deg", 0.0, 180.0, "in (0, 180) degrees"), ("eye_height", 0.0, math.inf, "> 0 metres"),
+                  ("horizon_deg", -90.0, 90.0, "in (-90, 90) degrees"), ("near", 0.0, math.inf, "> 0 metres"))
+        for name, low, high, allowed in checks:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or not low < value < high:
+                raise ValueError(f"Camera.{name} must be a finite number {allowed}, got {value!r}")
+
 
 def camera_axes(camera: Camera, viewpoints) -> tuple[torch.Tensor, ...]:
     """Eye points and camera axes of each viewpoint.

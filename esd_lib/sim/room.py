@@ -31,28 +31,48 @@ CATEGORY_RANGES: dict[str, range] = {
 ROOM_IDS: tuple[str, ...] = tuple(f"FloorPlan{n}" for r in CATEGORY_RANGES.values() for n in r)
 
 
+#: Prefix of the extra procedural training rooms, an extension beyond the paper's 100 train rooms:
+#: ``Extra-<category>-<k>`` (k = 1, 2, ...). They are never val/test rooms.
+EXTRA_PREFIX = "Extra-"
+
+
+def extra_room_id(category: str, k: int) -> str:
+    """Id of the k-th extra procedural training room of a category ("Extra-kitchen-3")."""
+    if category not in CATEGORY_RANGES or int(k) < 1:
+        raise ValueError(f"need a category of {tuple(CATEGORY_RANGES)} and k >= 1, got {category!r}, {k!r}")
+    return f"{EXTRA_PREFIX}{category}-{int(k)}"
+
+
 def room_category(room_id: str) -> str:
-    """Category of an AI2-THOR iTHOR id; ValueError (listing the valid ids) for anything else."""
+    """Category of an AI2-THOR iTHOR id (or of an extra room id); ValueError listing the valid ids."""
     if isinstance(room_id, str) and room_id.startswith("FloorPlan") and room_id[9:].isdigit():
         number = int(room_id[9:])
         for category, numbers in CATEGORY_RANGES.items():
             if number in numbers and str(number) == room_id[9:]:
                 return category
+    if isinstance(room_id, str) and room_id.startswith(EXTRA_PREFIX):
+        category, _, k = room_id[len(EXTRA_PREFIX):].rpartition("-")
+        if category in CATEGORY_RANGES and k.isdigit() and int(k) >= 1 and str(int(k)) == k:
+            return category
     raise ValueError(
         f"unknown room id {room_id!r}: valid ids are FloorPlan1..FloorPlan30 (kitchens), "
         "FloorPlan201..FloorPlan230 (living rooms), FloorPlan301..FloorPlan330 (bedrooms) and "
-        "FloorPlan401..FloorPlan430 (bathrooms)"
+        "FloorPlan401..FloorPlan430 (bathrooms), and the extra training rooms Extra-<category>-<k>"
     )
 
 
-
 def room_split(room_id: str) -> str:
-    """``"train"`` for the first 25 rooms of a category, ``"valtest"`` for the last 5 (the paper's split)."""
-    first = CATEGORY_RANGES[room_category(room_id)].start  # ValueError for unknown ids
+    """``"train"`` for the first 25 rooms of a category (and every extra room), ``"valtest"`` for
+    the last 5 (the paper's split)."""
+    category = room_category(room_id)  # ValueError for unknown ids
+    if room_id.startswith(EXTRA_PREFIX):
+        return "train"
+    first = CATEGORY_RANGES[category].start
     return "train" if int(room_id[len("FloorPlan"):]) - first < NUM_TRAIN_PER_CATEGORY else "valtest"
 
 
-def rooms_of(split: str, categories=None, per_category: int | None = None) -> tuple[str, ...]:
+def rooms_of(split: str, categories=None, per_category: int | None = None, extra_per_category: int = 0
+             ) -> tuple[str, ...]:
     """Room ids of a split, category by category in id order.
 
     Args:
@@ -60,6 +80,7 @@ def rooms_of(split: str, categories=None, per_category: int | None = None) -> tu
             the same rooms and differ only in their start points).
         categories: iterable of category names (default all four).
         per_category: keep only the first n rooms of each category (small presets).
+        extra_per_category: add this many extra procedural rooms per category (train only).
     """
     if split in ("val", "test"):
         split = "valtest"
@@ -72,6 +93,8 @@ def rooms_of(split: str, categories=None, per_category: int | None = None) -> tu
             raise ValueError(f"unknown category {category!r}; expected one of {tuple(CATEGORY_RANGES)}")
         ids = [r for r in (f"FloorPlan{n}" for n in CATEGORY_RANGES[category]) if room_split(r) == split]
         out.extend(ids if per_category is None else ids[:per_category])
+        if split == "train":
+            out.extend(extra_room_id(category, k) for k in range(1, extra_per_category + 1))
     return tuple(out)
 
 @dataclass(frozen=True, eq=False)

@@ -12,7 +12,9 @@ through the CNN once (trajectories to the same targets share many views).
 
 Runs are resumable: after every epoch ``run_dir/last.pt`` is replaced atomically; re-running
 with the same config continues after the last finished epoch (a finished run just loads), and
-``run_dir/best.pt`` keeps the policy with the best validation SoL. Checkpoints hold only
+``run_dir/best.pt`` keeps the policy with the best validation SoL / s_max (greedy episodes from
+the validation starts passed in: the notebooks pass the train rooms' held-out "select" starts, so
+selection never sees the starts a table reports). Checkpoints hold only
 tensors (metadata is JSON stored as a uint8 tensor) and load with ``torch.load(weights_only=True)``.
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +30,7 @@ import torch
 import torch.nn.functional as F
 from tqdm.auto import tqdm
 
+from esd_lib.agent.actions import STOP
 from esd_lib.agent.demonstrations import Demonstrations
 from esd_lib.agent.episodes import random_baseline, run_episodes
 from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig
@@ -42,7 +46,7 @@ IGNORE = -100  # target of padded steps (F.cross_entropy's ignore_index)
 
 def policy_config(config: ILConfig) -> PolicyConfig:
     """The network an IL run trains."""
-    return PolicyConfig(variant=config.variant, image_size=config.image_size, hidden=config.hidden)
+    return PolicyConfig(variant=config.variant, image_size=config.image_size, hidden=config.hidden, norm=config.norm)
 
 
 # --------------------------------------------------------------------------- batches and loss
@@ -80,11 +84,14 @@ def batch_logits(net: NavPolicy, bank: ObservationBank, batch: dict) -> torch.Te
     return logits
 
 
-def batch_loss(net: NavPolicy, bank: ObservationBank, batch: dict) -> torch.Tensor:
-    """Mean over the batch's real steps of -log pi(a^_t | history)."""
+def batch_loss(net: NavPolicy, bank: ObservationBank, batch: dict, stop_weight: float = 1.0) -> torch.Tensor:
+    """Weighted mean over the batch's real steps of -log pi(a^_t | history); STOP steps weigh
+    ``stop_weight`` (the paper's loss: 1)."""
     logits = batch_logits(net, bank, batch)
-    targets = torch.as_tensor(batch["targets"], device=net.device)
-    return F.cross_entropy(logits.reshape(-1, logits.shape[-1]), targets.reshape(-1), ignore_index=IGNORE)
+    targets = torch.as_tensor(batch["targets"], device=net.device).reshape(-1)
+    nll = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), targets, ignore_index=IGNORE, reduction="none")
+    weight = torch.where(targets == STOP, stop_weight, 1.0) * (targets != IGNORE)
+    return (nll * weight).sum() / weight.sum()
 
 
 @torch.no_grad()
@@ -143,7 +150,8 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     device = default_device(config.device)
     if list(map(str, demos.room_ids)) != [w.room_id for w in train_worlds]:
         raise ValueError("demos were made for other worlds than train_worlds")
-    run_key = {"config": config.run_key(), "demos": demos_fingerprint(demos)}
+    run_key = {"config": config.run_key(), "demos": demos_fingerprint(demos),
+               "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]})}
     seed_everything(config.seed)
     net = NavPolicy(policy_config(config)).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -152,6 +160,9 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     if meta is not None:
         history, start_epoch, best = meta["history"], meta["epoch"], meta["best"]
     if start_epoch >= config.epochs:
+        if start_epoch > config.epochs:
+            warnings.warn(f"{run_dir} holds a run of {start_epoch} epochs, more than the {config.epochs} asked: "
+                          f"returning its {start_epoch}-epoch policy (delete the folder to retrain)", stacklevel=3)
         return net.eval(), history
 
     train, held = demos.split(config.val_fraction, seed=config.seed)
@@ -162,15 +173,17 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     meta_base = {"format": CHECKPOINT_FORMAT, "run_key": run_key, "il_config": dataclasses.asdict(config),
                  "policy_config": net.config.to_dict()}
 
+    per_epoch = -(-len(train) // config.batch_trajectories)
+    bar = tqdm(total=(config.epochs - start_epoch) * per_epoch, desc=f"IL {config.variant}",
+               disable=not config.progress)  # one bar for the whole run
     for epoch in range(start_epoch, config.epochs):
         t0, images, losses = time.perf_counter(), 0, []
         net.train()
         order = np.random.default_rng([config.seed, epoch]).permutation(len(train))  # resumable shuffle
         batches = [order[i:i + config.batch_trajectories] for i in range(0, len(order), config.batch_trajectories)]
-        bar = tqdm(batches, desc=f"IL {config.variant} epoch {epoch + 1}/{config.epochs}", disable=not config.progress)
-        for idx in bar:
+        for idx in batches:
             batch = make_batch(train, idx, bank, table)
-            loss = batch_loss(net, bank, batch)
+            loss = batch_loss(net, bank, batch, config.stop_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip:
@@ -178,7 +191,8 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
             opt.step()
             losses.append(loss.item())
             images += int(batch["valid"].sum())
-            bar.set_postfix(loss=f"{losses[-1]:.3f}")
+            bar.update()
+            bar.set_postfix(epoch=epoch + 1, loss=f"{losses[-1]:.3f}")
         seconds = time.perf_counter() - t0
         history["epoch"].append(epoch + 1)
         history["train_loss"].append(float(np.mean(losses)))
@@ -190,7 +204,7 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
             val = _validate(net, config, held, bank, table, val_worlds, val_starts, val_bank)
         for k in ("val_loss", "val_SoL", "val_NoS", "val_SoL/s_max"):
             history[k].append(val.get(k))
-        score = val.get("val_SoL") if val.get("val_SoL") is not None else (
+        score = val.get("val_SoL/s_max") if val.get("val_SoL/s_max") is not None else (
             -val["val_loss"] if val.get("val_loss") is not None else None)
         meta = {**meta_base, "epoch": epoch + 1, "history": history}
         if score is not None and score > best:
@@ -198,6 +212,7 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
             save_training(run_dir / "best.pt", net, {**meta, "best": best})
         save_training(run_dir / "last.pt", net, {**meta, "best": best}, opt)
         (run_dir / "history.json").write_text(json.dumps(history, indent=1))  # for people; last.pt is the truth
+    bar.close()
     return net.eval(), history
 
 

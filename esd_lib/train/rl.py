@@ -15,7 +15,7 @@ suggests when that recipe barely moves a policy (an entropy bonus, Adam, more ep
 
 Runs are resumable like IL runs (a stale checkpoint is replaced): ``run_dir/last.pt`` after every
 validation, ``run_dir/best.pt``
-with the best validation SoL; update u samples its episodes with seed (seed, u), so a resumed run
+with the best validation SoL / s_max; update u samples its episodes with seed (seed, u), so a resumed run
 draws exactly what an uninterrupted one would.
 """
 from __future__ import annotations
@@ -23,12 +23,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from esd_lib.agent.demonstrations import world_fingerprint
 from esd_lib.agent.episodes import Episodes, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank, PolicyConfig
 from esd_lib.config import RLConfig
@@ -75,7 +77,7 @@ def train_rl(train_worlds, train_starts, val_worlds, val_starts, config: RLConfi
 
     ``train_starts`` / ``val_starts`` are (N, 2) (world index, viewpoint). Returns the last policy
     and the history: per update ``mean_return``, ``mean_SoL``, ``mean_NoS``, ``baseline`` (mean b_t)
-    and, every ``val_every`` updates, ``val_SoL`` / ``val_NoS``.
+    and, every ``val_every`` updates, ``val_SoL``, ``val_SoL/s_max`` and ``val_NoS``.
     """
     with torch_threads(config.threads):
         return _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, Path(run_dir), init)
@@ -94,15 +96,20 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
     opt = (torch.optim.SGD(net.parameters(), lr=config.lr) if config.optimizer == "sgd"
            else torch.optim.Adam(net.parameters(), lr=config.lr))
     run_key = {"config": config.run_key(), "init": file_sha256(init)[:16] if init else None,
+               "worlds": [world_fingerprint(w) for w in train_worlds],
+               "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]}),
                "rooms": [w.room_id for w in train_worlds]}
     history = {k: [] for k in ("update", "mean_return", "mean_SoL", "mean_NoS", "baseline", "val_update",
-                               "val_SoL", "val_NoS", "seconds")}
+                               "val_SoL", "val_SoL/s_max", "val_NoS", "seconds")}
     baseline, start, best = torch.zeros(HORIZON), 0, -float("inf")
     meta = resume_training(run_dir, run_key, net, opt, device)
     if meta is not None:
         history, start, best = meta["history"], meta["update"], meta["best"]
         baseline = torch.tensor(meta["baseline"], dtype=torch.float32)
     if start >= config.updates:
+        if start > config.updates:
+            warnings.warn(f"{run_dir} holds a run of {start} updates, more than the {config.updates} asked: "
+                          f"returning its {start}-update policy (delete the folder to retrain)", stacklevel=3)
         return net.eval(), history
 
     train_starts = np.asarray(train_starts, dtype=np.int64).reshape(-1, 2)
@@ -142,9 +149,10 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
                 s = run_episodes(net, val_worlds, val_starts, greedy=True, observations=val_bank).summary()
                 history["val_update"].append(u + 1)
                 history["val_SoL"].append(s["SoL"])
+                history["val_SoL/s_max"].append(s["SoL/s_max"])
                 history["val_NoS"].append(s["NoS"])
-                if s["SoL"] > best:
-                    best = s["SoL"]
+                if s["SoL/s_max"] > best:
+                    best = s["SoL/s_max"]
                     save_training(run_dir / "best.pt", net, {**meta_base, "update": u + 1, "history": history,
                                                              "best": best, "baseline": baseline.tolist()})
             meta = {**meta_base, "update": u + 1, "history": history, "best": best, "baseline": baseline.tolist()}

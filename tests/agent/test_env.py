@@ -6,6 +6,8 @@ from gymnasium.utils.env_checker import check_env
 
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.env import ESDEnv
+from esd_lib.agent.splits import start_viewpoints
+from esd_lib.config import load_config
 
 
 def test_check_env_passes(small_worlds):
@@ -77,3 +79,127 @@ def test_start_splits(small_worlds):
     env = ESDEnv(small_worlds[1:], starts="test")
     seen = {env.reset(seed=s)[1]["viewpoint"] for s in range(20)}
     assert seen <= set(env.starts[0].tolist())
+
+
+# ----------------------------------------------------------------------------- ESD-v0 as the ecosystem expects
+QUICK = ("segmentation=oracle",)  # data/segmenter/segmenter.pt may not be trained yet; the oracle map needs none
+
+
+@pytest.fixture(scope="module")
+def quick_test_env():
+    """ESD-v0 built from its id alone: the quick preset's test rooms and test starts (the kit's caches)."""
+    return gym.make("ESD-v0", preset="quick", split="test", overrides=QUICK, render_mode="rgb_array")
+
+
+def test_make_from_the_id_builds_the_presets_worlds(quick_test_env):
+    env = quick_test_env.unwrapped
+    config = load_config("quick", QUICK)
+    assert isinstance(env, ESDEnv) and [w.room_id for w in env.worlds] == list(config.rooms("valtest"))
+    obs, info = quick_test_env.reset(seed=0)
+    assert quick_test_env.observation_space.contains(obs)
+    w = env.worlds[[x.room_id for x in env.worlds].index(info["room_id"])]
+    assert info["viewpoint"] in set(start_viewpoints(w.room, "test").tolist())
+    np.testing.assert_array_equal(quick_test_env.render(), obs["rgb"])
+    train = gym.make("ESD-v0", preset="quick", split="train", overrides=QUICK)
+    assert [w.room_id for w in train.unwrapped.worlds] == list(config.rooms("train"))
+    info = train.reset(seed=1)[1]
+    w = train.unwrapped.worlds[[x.room_id for x in train.unwrapped.worlds].index(info["room_id"])]
+    assert info["viewpoint"] in set(start_viewpoints(w.room, "train").tolist())
+
+
+def test_make_rejects_a_bad_preset_or_split(small_worlds):
+    with pytest.raises(ValueError, match="unknown preset"):
+        gym.make("ESD-v0", preset="fast")
+    with pytest.raises(ValueError, match="split must be one of"):
+        gym.make("ESD-v0", preset="quick", split="valtest")
+    with pytest.raises(ValueError, match="needs preset"):
+        gym.make("ESD-v0")
+    with pytest.raises(ValueError, match="not both"):
+        gym.make("ESD-v0", preset="quick", worlds=small_worlds)
+
+
+def test_action_masks_equal_the_observed_mask(small_worlds):
+    env = ESDEnv(small_worlds)
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        mask = env.action_masks()
+        assert mask.dtype == bool and mask.shape == (72,)
+        np.testing.assert_array_equal(mask, obs["action_mask"].astype(bool))
+        obs, *_ = env.step(int(rng.choice(np.flatnonzero(mask & (np.arange(72) != STOP)))))
+    assert gym.make("ESD-v0", worlds=small_worlds).get_wrapper_attr("action_masks") is not None
+
+
+def test_render_modes(small_worlds):
+    env = ESDEnv(small_worlds, render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape == obs["rgb"].shape
+    np.testing.assert_array_equal(frame, obs["rgb"])
+    assert ESDEnv(small_worlds).render() is None
+    assert ESDEnv.metadata["render_modes"] == ["rgb_array"] and ESDEnv.metadata["render_fps"] > 0
+    with pytest.raises(ValueError, match="render_mode"):
+        ESDEnv(small_worlds, render_mode="human")
+    check_env(gym.make("ESD-v0", worlds=small_worlds, render_mode="rgb_array").unwrapped)  # the render check too
+
+
+@pytest.mark.parametrize("action", [1.7, 1.0, True, np.float32(2.0), np.bool_(True), "1", None])
+def test_actions_must_be_integers(small_worlds, action):
+    env = ESDEnv(small_worlds)
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match="action"):
+        env.step(action)
+
+
+def test_numpy_integer_actions_are_fine_and_range_is_checked(small_worlds):
+    env = ESDEnv(small_worlds)
+    env.reset(seed=0)
+    for action in (np.int64(1), np.int32(1), np.uint8(1), np.array(1)):
+        env.reset(seed=0)
+        env.step(action)
+    for action in (-1, 72, np.int64(100)):
+        with pytest.raises(ValueError, match="outside the 72 actions"):
+            env.step(action)
+
+
+@pytest.mark.parametrize("kwargs", [{"max_steps": 0}, {"max_steps": -3}, {"max_steps": 2.5}, {"max_steps": True},
+                                    {"rho": float("nan")}, {"rho": float("inf")}, {"rho": -float("inf")}])
+def test_bad_settings_are_value_errors(small_worlds, kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        ESDEnv(small_worlds, **kwargs)
+
+
+@pytest.mark.parametrize("room", [-1, 2, 10, 0.0, 1.5, True, "0"])
+def test_bad_room_option_is_a_value_error(small_worlds, room):
+    with pytest.raises(ValueError, match="room"):
+        ESDEnv(small_worlds).reset(options={"room": room})
+
+
+@pytest.mark.parametrize("viewpoint", [-1, 10**6, 2.0, "5", True])
+def test_bad_viewpoint_option_is_a_value_error(small_worlds, viewpoint):
+    with pytest.raises(ValueError, match="viewpoint"):
+        ESDEnv(small_worlds).reset(options={"room": 0, "viewpoint": viewpoint})
+
+
+def test_numpy_integer_options_are_fine(small_worlds):
+    info = ESDEnv(small_worlds).reset(options={"room": np.int64(1), "viewpoint": np.int32(3)})[1]
+    assert info["room_id"] == small_worlds[1].room_id and info["viewpoint"] == 3
+
+
+def test_step_after_the_episode_ended_raises(small_worlds):
+    env = ESDEnv(small_worlds)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(STOP)  # before the first reset
+    env.reset(seed=0)
+    assert env.step(STOP)[2]  # terminated
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(STOP)
+    short = ESDEnv(small_worlds, max_steps=2)
+    obs, _ = short.reset(seed=0)
+    move = int(np.flatnonzero(obs["action_mask"] & (np.arange(72) != STOP))[0])
+    assert not short.step(move)[3]
+    assert short.step(move)[3]  # truncated
+    with pytest.raises(RuntimeError, match="reset"):
+        short.step(move)
+    short.reset(seed=0)
+    short.step(move)  # a new episode runs again

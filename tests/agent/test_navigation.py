@@ -12,6 +12,7 @@ from esd_lib.agent.actions import NUM_ACTIONS, STOP, Move, action_index, split_a
 from esd_lib.agent.navigation import NavGraph, available_actions, step_viewpoint, transition_table
 from esd_lib.app.instructions import describe_action
 from esd_lib.paper import GRID_STEP
+from esd_lib.sim import load_room
 
 from worlds import slab_room
 
@@ -209,3 +210,27 @@ def test_turn_right_is_clockwise():
     ahead = step_viewpoint(room, turned, action_index(1, 0))  # then step forward
     assert "right 90" in describe_action(action_index(0, 2))
     assert right // 8 == ahead // 8
+
+
+def test_face_motion_expert_walks_forward_after_its_first_step():
+    room = load_room("FloorPlan305")
+    graph = nav.nav_graph(room)
+    rng = np.random.default_rng(0)
+    views = len(room.all_viewpoints())
+    turned_early = 0
+    for _ in range(200):
+        a, b = (int(x) for x in rng.integers(views, size=2))
+        face, keep = graph.shortest_actions(a, b), graph.shortest_actions(a, b, "keep-heading")
+        assert len(face) == len(keep) == graph.viewpoint_distance(a, b) + 1  # both shortest
+        assert nav.rollout(room, a, face)[-1] == b and nav.rollout(room, a, keep)[-1] == b
+        moves = [split_action(x).move for x in face[:-1]]
+        assert all(m in (Move.FORWARD, Move.NONE) for m in moves[1:]), moves  # it sees where it goes
+        turned_early += any(split_action(x).rotation for x in face[:-2])
+        assert not any(split_action(x).rotation for x in keep[:-2])  # the old expert turns only at the end
+    assert turned_early > 100
+
+
+def test_unknown_expert_is_refused():
+    room = load_room("FloorPlan305")
+    with pytest.raises(ValueError, match="expert must be one of"):
+        nav.shortest_actions(room, 0, 20, expert="greedy")

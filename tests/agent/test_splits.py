@@ -69,9 +69,12 @@ def test_start_viewpoints():
     with pytest.raises(ValueError):
         start_viewpoints(room, "train")
     train_room = make_room("FloorPlan301")
-    assert np.array_equal(
-        start_viewpoints(train_room, "train"), np.arange(len(train_room.all_viewpoints()))
-    )
+    train, select = start_viewpoints(train_room, "train"), start_viewpoints(train_room, "select")
+    held_out, rest = start_split(train_room)  # the val/test block geometry holds out selection starts
+    assert set(select // 8) == set(held_out) and set(train // 8) == set(rest) and len(select) == 8 * len(held_out)
+    assert np.array_equal(np.sort(np.concatenate([train, select])), np.arange(len(train_room.all_viewpoints())))
+    with pytest.raises(ValueError):
+        start_viewpoints(room, "select")
     with pytest.raises(ValueError):
         start_viewpoints(train_room, "val")
     with pytest.raises(ValueError):

@@ -1,9 +1,10 @@
 """Tests for esd_lib.evaluation.caption_metrics.
 
 Every METEOR run starts a JVM and loads its tables (seconds), so the Java-backed checks
-share module-scoped fixtures: the file runs our METEOR twice (caption_metrics,
-meteor_score) and pycocoevalcap's once.  Java failures (missing, broken, hanging, too
-slow, printing nonsense) are played by fake ``java`` scripts: milliseconds, no Java needed.
+share module-scoped fixtures: the file runs our METEOR three times (caption_metrics,
+caption_metrics_many, meteor_score) and pycocoevalcap's once.
+Java failures (missing, broken, hanging, too slow, printing nonsense) are played by fake
+``java`` scripts: milliseconds, no Java needed.
 """
 
 from __future__ import annotations
@@ -79,16 +80,28 @@ def ours():
     return M.caption_metrics(dirty_refs, dirty_cands, tokenizer="ptb")
 
 
-@pytest.fixture(scope="module")
-def upstream():
-    """pycocoevalcap's tokens and its scorers' results, called directly as COCO does."""
+def coco_tokens(refs: dict, cands: dict) -> tuple[dict, dict]:
+    """``(gts, res)`` tokenised by pycocoevalcap's own PTBTokenizer."""
     tok = PTBTokenizer()
-    gts = tok.tokenize({k: [{"caption": c} for c in v] for k, v in REFERENCES.items()})
-    res = tok.tokenize({k: [{"caption": c}] for k, c in CANDIDATES.items()})
+    return (tok.tokenize({k: [{"caption": c} for c in v] for k, v in refs.items()}),
+            tok.tokenize({k: [{"caption": c}] for k, c in cands.items()}))
+
+
+@pytest.fixture(scope="module")
+def coco_meteor():
+    """pycocoevalcap's METEOR: one persistent -stdio process for the whole file."""
+    meteor = Meteor()
+    yield meteor
+    meteor.meteor_p.kill()  # as its __del__ would, whenever that runs, but closing every pipe
+    meteor.meteor_p.communicate()
+
+
+@pytest.fixture(scope="module")
+def upstream(coco_meteor):
+    """pycocoevalcap's tokens and its scorers' results, called directly as COCO does."""
+    gts, res = coco_tokens(REFERENCES, CANDIDATES)
     bleu, _ = Bleu(4).compute_score(gts, res, verbose=0)
-    meteor = Meteor()  # its persistent -stdio process; __del__ kills it
-    meteor_value, meteor_per_image = meteor.compute_score(gts, res)
-    del meteor
+    meteor_value, meteor_per_image = coco_meteor.compute_score(gts, res)
     scores = {"BLEU-1": bleu[0], "BLEU-2": bleu[1], "BLEU-3": bleu[2], "BLEU-4": bleu[3],
               "METEOR": meteor_value, "ROUGE_L": Rouge().compute_score(gts, res)[0],
               "CIDEr": Cider().compute_score(gts, res)[0]}
@@ -97,14 +110,13 @@ def upstream():
 
 @java
 def test_matches_pycocoevalcap_scorers(ours, upstream):
-    # ours was given dirty captions, so this also shows sanitising changes no token.  The
-    # rooms have 3 to 5 references, so METEOR's padding to 5 per segment is exercised.
+    # ours was given dirty captions, so this also shows sanitising changes no token.
     _, _, expected, _ = upstream
     assert list(ours) == list(M.ALL_METRICS)
     assert all(type(v) is float for v in ours.values())
     for name, value in expected.items():
         assert ours[name] == pytest.approx(value, abs=1e-9), name
-    # METEOR's batch mode prints the very doubles its -stdio protocol answers.
+    # The same -stdio protocol, fed all at once: the very doubles.
     assert ours["METEOR"] == expected["METEOR"]
     assert 0.1 < ours["METEOR"] < 1 and ours["CIDEr"] > 0.1  # a real corpus, not all zeros
 
@@ -139,6 +151,80 @@ def test_perfect_candidate_scores_bleu_1_near_one():
     assert scores["BLEU-1"] == pytest.approx(1.0, abs=1e-6)
     assert scores["BLEU-4"] == pytest.approx(1.0, abs=1e-6)
     assert scores["ROUGE_L"] > 0.9
+
+
+# ---------------------------------------------------------------------------------------
+# Many corpora in one call
+# ---------------------------------------------------------------------------------------
+
+IDS = list(REFERENCES)
+# Five corpora, as the rows of a results table: each its own CIDEr document frequencies, the
+# same image ids in several, 1 to 5 references, an empty candidate.
+CORPORA = {
+    "dirty": ({k: [dirty(r) for r in v] for k, v in REFERENCES.items()}, {k: dirty(c) for k, c in CANDIDATES.items()}),
+    "shifted": (REFERENCES, {k: CANDIDATES[IDS[(n + 1) % len(IDS)]] for n, k in enumerate(IDS)}),
+    "half": ({k: REFERENCES[k] for k in IDS[:5]}, {k: CANDIDATES[k] for k in IDS[:5]}),
+    "held_out_reference": ({k: v[:1] + v[2:] for k, v in REFERENCES.items()}, {k: v[1] for k, v in REFERENCES.items()}),
+    ("tuple", 7): ({k: REFERENCES[k][-1:] for k in IDS[3:]},
+                   {k: "" if k == IDS[4] else CANDIDATES[k] for k in IDS[3:]}),
+}
+
+
+@pytest.fixture(scope="module")
+def many(tmp_path_factory):
+    """caption_metrics_many of CORPORA, through a ``java`` that logs every start."""
+    real_java, log = shutil.which("java"), tmp_path_factory.mktemp("java") / "starts.log"
+    with pytest.MonkeyPatch.context() as mp:
+        fake_java(mp, tmp_path_factory.mktemp("java"), f'echo "$*" >> {log}\nexec {real_java} "$@"')
+        scores = M.caption_metrics_many(CORPORA, tokenizer="ptb")
+    return scores, log.read_text().splitlines()
+
+
+@java
+def test_many_corpora_start_java_once_for_ptb_and_once_for_meteor(many):
+    _, starts = many
+    assert starts[0] == "-version"
+    runs = starts[1:]
+    assert [("PTBTokenizer" in r, "meteor-1.5.jar -" in r) for r in runs] == [(True, False), (False, True)]
+    assert all(r.startswith(" ".join(M.JAVA_FLAGS)) for r in runs)  # the locale flags are kept
+
+
+@java
+def test_many_corpora_score_like_one_call_each(many, ours, coco_meteor):
+    scores, _ = many
+    assert list(scores) == list(CORPORA) and all(list(s) == list(M.ALL_METRICS) for s in scores.values())
+    assert scores["dirty"] == ours  # one caption_metrics call, all seven metrics
+    for name, (refs, cands) in CORPORA.items():
+        # One call per corpus for the pure-Python metrics (one PTB run each) ...
+        assert {m: scores[name][m] for m in PYTHON_ONLY} == M.caption_metrics(refs, cands, PYTHON_ONLY, tokenizer="ptb")
+        # ... and for METEOR pycocoevalcap's own process, which one caption_metrics call matches
+        # (given sanitised captions: it would split "dirty" ones on their line breaks).
+        clean_refs = {k: [M.sanitise_caption(r) for r in v] for k, v in refs.items()}
+        clean_cands = {k: M.sanitise_caption(c) for k, c in cands.items()}
+        assert scores[name]["METEOR"] == coco_meteor.compute_score(*coco_tokens(clean_refs, clean_cands))[0], name
+    assert len({s["CIDEr"] for s in scores.values()}) == len(CORPORA)
+
+
+def test_many_corpora_without_java_score_like_one_call_each():
+    scores = M.caption_metrics_many(CORPORA, PYTHON_ONLY, tokenizer="simple")
+    assert scores == {name: M.caption_metrics(*pair, PYTHON_ONLY, tokenizer="simple") for name, pair in CORPORA.items()}
+
+
+def test_many_corpora_errors_name_the_corpus():
+    good = (REFERENCES, CANDIDATES)
+    with pytest.raises(ValueError, match=r"^corpus 'ppo': references\['a'\] is empty"):
+        M.caption_metrics_many({"ok": good, "ppo": ({"a": []}, {"a": "x"})})
+    with pytest.raises(ValueError, match=r"^corpus \('random', 2\): references and candidates must have the same ids"):
+        M.caption_metrics_many({"ok": good, ("random", 2): (REFERENCES, {"room_00": "a room"})})
+    with pytest.raises(ValueError, match=r"^corpus 3: must be a \(references, candidates\) pair, got dict"):
+        M.caption_metrics_many({3: REFERENCES})
+    with pytest.raises(ValueError, match="corpora must be a non-empty dict"):
+        M.caption_metrics_many({})
+    with pytest.raises(ValueError, match="^corpus 'blank': CIDEr needs at least one non-empty reference"):
+        M.caption_metrics_many({"ok": good, "blank": ({"a": [""], "b": ["..."]}, {"a": "x", "b": "y"})},
+                               metrics="CIDEr", tokenizer="simple")
+    with pytest.warns(UserWarning, match="^corpus 'one': CIDEr of a single image"):
+        M.caption_metrics_many({"ok": good, "one": ({"a": ["a room"]}, {"a": "a room"})}, "CIDEr", tokenizer="simple")
 
 
 # ---------------------------------------------------------------------------------------
@@ -218,13 +304,37 @@ def test_java_runs_are_killed_after_the_timeout(monkeypatch, tmp_path):
 
 def test_java_that_fails_or_prints_nonsense(monkeypatch, tmp_path):
     fake_java(monkeypatch, tmp_path, '[ "$1" = -version ] && exit 0\necho "Segment 1 score: 0.5"')
-    with pytest.raises(M.MetricProcessError, match="1 segment scores for 10 captions but no final score"):
+    with pytest.raises(M.MetricProcessError, match="METEOR answered 1 lines to 10 SCORE and 1 EVAL lines, not 21"):
         M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR", tokenizer="simple")
     with pytest.raises(M.MetricProcessError, match="returned 1 lines for 47 captions"):
         M.caption_metrics(REFERENCES, CANDIDATES, metrics="BLEU-4", tokenizer="ptb")
     (tmp_path / "bin" / "java").write_text('#!/bin/sh\n[ "$1" = -version ] && exit 0\necho oops >&2; exit 1\n')
     with pytest.raises(M.MetricProcessError, match=r"METEOR failed \(exit 1\): oops"):
         M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR", tokenizer="simple")
+
+
+@pytest.mark.parametrize("score, evaluate, message", [
+    ("echo 'Error: specify hypothesis and at least one reference'", ":", "answered a SCORE line with 'Error: spec"),
+    ("echo 1.0 2.0", "echo 0.5", "METEOR answered 12 lines to 10 SCORE and 2 EVAL lines, not 22"),
+    ("echo 1.0 2.0", "for k in 1 2 3 4 5 6; do echo oops; done", "METEOR printed a score that is not a number"),
+])
+def test_meteor_answering_nonsense_to_the_stdio_protocol(monkeypatch, tmp_path, score, evaluate, message):
+    # A METEOR that runs `score` for each SCORE line and `evaluate` for each EVAL line; two
+    # corpora of 5 captions: 10 SCORE lines, then 2 EVAL lines that want 5 + 1 answers each.
+    # It answers as it reads, so these also exercise the dialogue of _run_java.
+    fake_java(monkeypatch, tmp_path, '[ "$1" = -version ] && exit 0\n'
+              f'while read -r l; do case "$l" in SCORE*) {score};; EVAL*) {evaluate};; esac; done')
+    with pytest.raises(M.MetricProcessError, match=message):
+        M.caption_metrics_many({"a": CORPORA["half"], "b": CORPORA["half"]}, metrics="METEOR", tokenizer="simple")
+
+
+def test_meteor_hanging_after_the_statistics_is_killed(monkeypatch, tmp_path):
+    fake_java(monkeypatch, tmp_path, '[ "$1" = -version ] && exit 0\n'
+              'while read -r l; do case "$l" in SCORE*) echo 1.0 2.0;; EVAL*) exec sleep 30;; esac; done')
+    started = time.monotonic()
+    with pytest.raises(M.MetricTimeoutError, match="METEOR did not finish within 0.5 s; killed"):
+        M.caption_metrics_many({"a": CORPORA["half"]}, metrics="METEOR", tokenizer="simple", timeout=0.5)
+    assert time.monotonic() - started < 5
 
 
 # ---------------------------------------------------------------------------------------

@@ -12,10 +12,11 @@ from esd_lib.evaluation.caption_metrics import caption_metrics
 from esd_lib.evaluation.table import (
     METHODS,
     PAPER_TABLE,
+    Run,
     aggregate,
-    baseline_rows,
+    baseline_runs,
     check_paper_order,
-    evaluate_policy,
+    evaluate_runs,
     evaluation_starts,
     ground_truth,
     write_results,
@@ -49,18 +50,35 @@ def test_evaluation_starts_are_one_per_start_position_and_fixed(worlds):
             assert sorted(pos.tolist()) == sorted(expected.tolist())
     with pytest.raises(ValueError):
         evaluation_starts(worlds, "train")
+    with pytest.raises(ValueError, match="val/test room"):
+        evaluation_starts(worlds, "select")  # selection starts belong to train rooms
 
 
-def test_oracle_beats_random_and_reaches_s_max(worlds):
-    rows = baseline_rows(worlds, seeds=(0, 1), metrics=PY_METRICS)
-    assert rows["Oracle"]["SoL/s_max"] == pytest.approx(1.0)
-    assert rows["Oracle"]["SoL"] > rows["Random"]["SoL"]
-    assert rows["Oracle"]["CIDEr"] > rows["Random"]["CIDEr"]
-    assert rows["Random"]["seeds"] == 2 and "SoL_std" in rows["Random"]
+def test_baselines_stay_random_oracle(worlds):
+    rows = evaluate_runs(baseline_runs(worlds, seeds=(0, 1)), metrics=PY_METRICS)
+    assert rows["Oracle"]["SoL/s_max"] == pytest.approx(1.0) and rows["Oracle"]["stop_rate"] == 1.0
+    assert rows["Oracle"]["SoL"] > rows["Random"]["SoL"] and rows["Oracle"]["CIDEr"] > rows["Random"]["CIDEr"]
+    assert rows["Random"]["seeds"] == 2 and "SoL_std" in rows["Random"] and rows["Random"]["SoL_se"] > 0
+    stay = rows["Stay"]
+    starts = evaluation_starts(worlds, "test")
+    expected = np.mean([worlds[w].score[v] for w, v in starts])
+    assert stay["NoS"] == 0 and stay["stop_rate"] == 1.0 and stay["SoL"] == pytest.approx(expected, rel=1e-6)
+    per_start = np.array([worlds[w].score[v] / worlds[w].s_max for w, v in starts])
+    assert stay["SoL/s_max_se"] == pytest.approx(per_start.std(ddof=1) / np.sqrt(len(per_start)), rel=1e-6)
+    assert stay["SoL/s_max stopped"] == pytest.approx(stay["SoL/s_max"])
+
+
+def test_a_policy_that_never_stops_has_stop_rate_zero(worlds):
+    torch.manual_seed(0)
+    net = NavPolicy(PolicyConfig(image_size=16))
+    with torch.no_grad():
+        net.head.bias[0] = -1e4  # never STOP
+    row = evaluate_runs([Run("never stops", net, worlds)], T=5, metrics=())["never stops"]
+    assert row["stop_rate"] == 0.0 and row["NoS"] == 5 and np.isnan(row["SoL/s_max stopped"])
 
 
 def test_caption_columns_equal_a_direct_metric_call(worlds):
-    row = evaluate_policy(OraclePolicy(), worlds, metrics=PY_METRICS)
+    row = evaluate_runs([Run("Oracle", OraclePolicy(), worlds)], metrics=PY_METRICS)["Oracle"]
     starts = evaluation_starts(worlds, "test")
     ep = run_episodes(OraclePolicy(), worlds, starts)
     refs, cands = {}, {}
@@ -81,16 +99,17 @@ def test_aggregate_means_and_stds():
 def test_write_results_files(worlds, tmp_path):
     torch.manual_seed(0)
     net = NavPolicy(PolicyConfig(image_size=16))
-    base = baseline_rows(worlds, metrics=PY_METRICS)
-    learned = evaluate_policy(net, worlds, metrics=PY_METRICS)
+    base = evaluate_runs(baseline_runs(worlds), metrics=PY_METRICS)
+    learned = evaluate_runs([Run("IL", net, worlds)], metrics=PY_METRICS)["IL"]
     results = {m: learned for m in METHODS if m not in base} | base
     paths = write_results(results, tmp_path, extra={"preset": "test"})
     data = json.loads(paths["json"].read_text())
     assert list(data) == list(METHODS)
-    assert {"NoS", "SoL*", "SoL", "SoL/s_max"} <= set(data["Oracle"])
+    assert {"NoS", "SoL*", "SoL", "SoL/s_max", "stop_rate", "SoL/s_max stopped", "SoL_se", "SoL/s_max_se"} <= set(
+        data["Oracle"])
     md = paths["md"].read_text()
     assert "IL+RL (RGB+Segm.)" in md and "The paper" in md and f"{PAPER_TABLE['Random'][0]:.2f}" in md
-    assert paths["csv"].read_text().splitlines()[0].startswith("method,NoS,NoS*,SoL*,SoL")
+    assert paths["csv"].read_text().splitlines()[0].startswith("method,NoS,NoS*,SoL*,SoL,SoL/s_max,stop_rate")
     broken = check_paper_order(results)
     assert "Oracle on top" not in broken
     with pytest.raises(ValueError, match="lack the rows"):

@@ -44,7 +44,7 @@ def test_corrupt_file_is_detected_and_rebuilt(tmp_path):
     good = load_views(ROOM, SPEC, root=tmp_path, build=False).rgb
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # a truncated file
     assert not is_cached(ROOM, SPEC, root=tmp_path)
-    with pytest.raises(CacheError, match="corrupt"):
+    with pytest.raises(CacheError, match="damaged"):
         load_views(ROOM, SPEC, root=tmp_path, build=False)
     with pytest.warns(UserWarning, match="rebuilding"):
         build_views([ROOM], SPEC, root=tmp_path, progress=False)
@@ -80,3 +80,44 @@ def test_bad_room_id_fails_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="unknown room id"):
         build_views([ROOM, "FloorPlan999"], SPEC, root=tmp_path, progress=False)
     assert not list(tmp_path.rglob("*.npz"))
+
+
+def _damage_member(path, member: str) -> None:
+    """Flip bytes in the middle of one member's compressed data in an .npz (its CRC no longer fits)."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        info = z.getinfo(member + ".npy")
+    data = bytearray(path.read_bytes())
+    name_len, extra_len = int.from_bytes(data[info.header_offset + 26:info.header_offset + 28], "little"), \
+        int.from_bytes(data[info.header_offset + 28:info.header_offset + 30], "little")
+    start = info.header_offset + 30 + name_len + extra_len
+    middle = start + info.compress_size // 2
+    for i in range(middle, middle + min(4, info.compress_size // 2)):
+        data[i] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("member", ["rgb", "_key", "class_ids"])
+def test_damage_inside_a_member_is_named_and_rebuilt(tmp_path, member):
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    good = load_views(ROOM, SPEC, root=tmp_path, build=False).rgb
+    _damage_member(path, member)
+    assert not is_cached(ROOM, SPEC, root=tmp_path)  # the CRC check finds it without a full load
+    with pytest.raises(CacheError, match=f"{path.name}.*damaged"):
+        load_views(ROOM, SPEC, root=tmp_path, build=False)
+    with pytest.warns(UserWarning, match=f"rebuilding {ROOM}.*damaged"):
+        build_views([ROOM], SPEC, root=tmp_path, progress=False)
+    np.testing.assert_array_equal(load_views(ROOM, SPEC, root=tmp_path, build=False).rgb, good)
+
+
+def test_cache_files_follow_the_umask(tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644  # group and others may read, as the umask allows

@@ -12,12 +12,17 @@ import sys
 import numpy as np
 import pytest
 
+from esd_lib.agent.demonstrations import check_demonstrations, make_demonstrations
+from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, all_starts, run_episodes
 from esd_lib.agent.navigation import transition_table
+from esd_lib.agent.world import load_world
 from esd_lib.config import DemoConfig, ILConfig, RenderSpec
+from esd_lib.evaluation.table import Run, evaluate_runs, evaluation_starts
 from esd_lib.renders.views import build_views, load_views, views_path
 from esd_lib.sim import BACKENDS, CLASS_ID, CLASS_NAMES, Camera, get_backend, load_room, register_backend, render
 from esd_lib.sim.ai2thor_backend import AI2ThorBackend
 from esd_lib.sim.ai2thor_room import ThorRoom, name_class_id, snap_positions, thor_class_id
+from esd_lib.train.il import train_il
 
 from fake_ai2thor import AGENT_Y, OFFSET, UNMAPPED, FakeController
 from worlds import MeanColourDescriber
@@ -204,12 +209,6 @@ def test_room_map_plots(tmp_path):
 
 def test_pipeline_end_to_end_on_the_fake(tmp_path):
     """cache -> scores -> worlds -> demonstrations -> IL -> evaluation, on fake AI2-THOR rooms."""
-    from esd_lib.agent.demonstrations import check_demonstrations, make_demonstrations
-    from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, all_starts, run_episodes
-    from esd_lib.agent.world import load_world
-    from esd_lib.evaluation.table import evaluate_policy, evaluation_starts
-    from esd_lib.train.il import train_il
-
     backend = register_backend("ai2thor-fake", make_backend(tmp_path))
     try:
         spec = RenderSpec(size=16, backend="ai2thor-fake")
@@ -219,7 +218,7 @@ def test_pipeline_end_to_end_on_the_fake(tmp_path):
         assert views_path(ROOM, spec) != views_path(ROOM, RenderSpec(size=16)), "caches never mix backends"
         assert load_views(ROOM, spec, root=tmp_path, build=False).backend == "ai2thor-fake"
         describer = MeanColourDescriber()
-        train, valtest = (load_world(r, describer, spec, root=tmp_path) for r in rooms)
+        train, valtest = (load_world(r, describer, spec, segmentation="oracle", root=tmp_path) for r in rooms)
         assert isinstance(train.room, ThorRoom) and train.room is backend.load_room(rooms[0])
         assert train.rgb.shape == (len(train.room.all_viewpoints()), 16, 16, 3)
         assert train.score.max() > train.score.min()
@@ -233,8 +232,9 @@ def test_pipeline_end_to_end_on_the_fake(tmp_path):
 
         summary = run_episodes(net, [train], all_starts([train], "train")[::16], T=10).summary()
         assert 0 <= summary["NoS"] <= 10 and np.isfinite(summary["SoL"])
-        rows = {name: evaluate_policy(policy, [valtest], greedy=name != "Random", T=20, metrics=("BLEU-1",))
-                for name, policy in (("Random", RandomPolicy()), ("Oracle", OraclePolicy()), ("IL", net))}
+        runs = [Run(name, policy, [valtest], greedy=name != "Random")
+                for name, policy in (("Random", RandomPolicy()), ("Oracle", OraclePolicy()), ("IL", net))]
+        rows = evaluate_runs(runs, T=20, metrics=("BLEU-1",))
         for row in rows.values():
             assert {"NoS", "SoL", "SoL*", "BLEU-1"} <= set(row) and np.isfinite(row["SoL"])
         assert rows["Oracle"]["SoL/s_max"] == pytest.approx(1.0)

@@ -1,0 +1,38 @@
+"""The view cache built on a dask.distributed LocalCluster equals a local build, array for array."""
+import sys
+
+import numpy as np
+import pytest
+
+from esd_lib.config import RenderSpec
+from esd_lib.core.cache import load_npz
+from esd_lib.renders.distributed import DaskMissing, dask_executor, require_distributed
+from esd_lib.renders.views import build_views, views_key
+
+ROOMS = ("FloorPlan401", "FloorPlan426")  # two small bathrooms
+SPEC = RenderSpec(size=16)
+
+
+def test_dask_build_equals_local_build(tmp_path):
+    remote_root, local_root = tmp_path / "dask", tmp_path / "local"
+    with dask_executor(n_workers=2, threads_per_worker=1) as executor:
+        remote = build_views(ROOMS, SPEC, executor=executor, root=remote_root, progress=False)
+        assert type(executor).__module__.startswith("distributed")
+    local = build_views(ROOMS, SPEC, root=local_root, progress=False)
+    for rid in ROOMS:
+        assert remote[rid].parent == remote_root / "views" and remote[rid].name == local[rid].name
+        a, b = load_npz(remote[rid], views_key(rid, SPEC)), load_npz(local[rid], views_key(rid, SPEC))
+        assert set(a) == set(b) == {"viewpoints", "rgb", "class_ids", "instance_ids", "depth"}
+        for name in a:
+            assert a[name].dtype == b[name].dtype and a[name].shape == b[name].shape, (rid, name)
+            assert a[name].tobytes() == b[name].tobytes(), (rid, name)
+            np.testing.assert_array_equal(a[name], b[name])
+
+
+def test_missing_dask_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # "import distributed" fails
+    with pytest.raises(DaskMissing, match=r"pip install -e \.\[dask\]"):
+        require_distributed()
+    with pytest.raises(RuntimeError, match="not installed"):  # the CLI prints RuntimeErrors in one line
+        with dask_executor():
+            pass
