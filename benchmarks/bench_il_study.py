@@ -51,7 +51,8 @@ def resolve(base, overrides):
         key, _, value = item.partition("=")
         group, _, field = key.partition(".")
         current = getattr(getattr(base, group), field) if field else getattr(base, group)
-        value = {"HALF": str(max(1, current // 2)), "TWICE": str(current * 2), "PLUS4": str(current + 4)}.get(value, value)
+        relative = {"HALF": str(max(1, current // 2)), "TWICE": str(current * 2), "PLUS4": str(current + 4)}
+        value = relative.get(value, value)
         out.append(f"{key}={value}")
     return out
 
