@@ -37,6 +37,7 @@ VARIANTS = {  # name -> overrides of the preset
     "half the epochs": ["il.epochs=HALF"],
     "twice the epochs": ["il.epochs=TWICE"],
     "expert keeps its heading": ["demos.expert=keep-heading"],
+    "nearest band target": ["demos.target=nearest"],
     "STOP weight 0.3": ["il.stop_weight=0.3"],
     "STOP weight 3": ["il.stop_weight=3"],
     "batch normalisation": ["il.norm=batch"],

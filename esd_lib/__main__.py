@@ -4,19 +4,26 @@
     python -m esd_lib build-views --preset paper [--set render.size=32] [--dask | --scheduler tcp://HOST:8786]
 
 ``--set`` changes any setting of the run configuration (:mod:`esd_lib.config`) for the whole
-series, e.g. ``--set score.lam=1 --set il.epochs=4``. Every error is one line naming the
-problem (``--debug`` shows the traceback).
+series, e.g. ``--set score.lam=1 --set il.epochs=4``. Before any work the command checks the
+settings, the seeds, ``--only``, that the cache and the run folder are writable folders and that
+Java runs (or ``--no-meteor``). Every error is one line naming the problem (``--debug`` shows the
+traceback). SIGTERM stops a run as Ctrl-C does: worker processes end with it.
 """
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 import time
+from pathlib import Path
 
 from esd_lib.config import PRESETS, ConfigError, load_config
+from esd_lib.core.cache import cache_root, remove_stale_temporaries
+from esd_lib.evaluation.caption_metrics import require_java
 from esd_lib.renders.distributed import dask_executor
 from esd_lib.renders.views import build_views
-from esd_lib.reproduce import NotebookFailed, reproduce
+from esd_lib.reproduce import NotebookFailed, reproduce, run_dir_of, select_notebooks
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -33,6 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
     rep.add_argument("--only", nargs="*", default=None, help="run only notebooks whose names start so, e.g. 00 01")
     rep.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: the preset's)")
+    rep.add_argument("--no-meteor", action="store_true",
+                     help="leave METEOR out of the results table (it needs Java); same as --set meteor=false")
     engine = build.add_mutually_exclusive_group()
     engine.add_argument("--dask", action="store_true",
                         help="render on a local dask.distributed cluster (2 worker processes, 1 thread each)")
@@ -41,31 +50,65 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)  # a plain `kill` shuts down like Ctrl-C
     try:
         return _run(args)
-    except (ConfigError, ValueError, FileNotFoundError, PermissionError, RuntimeError) as err:
+    except KeyboardInterrupt:
+        print(f"[{args.command}] interrupted; finished work is kept and the next run resumes", file=sys.stderr)
+        return 130
+    except (ConfigError, ValueError, OSError, RuntimeError) as err:
         if args.debug:
             raise
         print(f"[{args.command}] error: {err}", file=sys.stderr)
         return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def writable_folder(path: Path, what: str) -> Path:
+    """``path`` created if missing; ValueError when it is a file or cannot be written."""
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {path} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"{what} {path} cannot be created ({err.strerror})") from None
+    if not os.access(path, os.W_OK):
+        raise ValueError(f"{what} {path} is not writable")
+    return path
 
 
 def _run(args) -> int:
     overrides = list(args.overrides)
     if getattr(args, "seeds", None) is not None:
         overrides.append("seeds=" + ",".join(str(s) for s in args.seeds))
+    if getattr(args, "no_meteor", False):
+        overrides.append("meteor=false")
     config = load_config(args.preset, overrides)  # a bad key or value fails here, before any work
+    cache = cache_root()  # CacheError when $ESD_CACHE is a file or not writable
     if args.command == "reproduce":
+        select_notebooks(args.only)  # ValueError naming what matched nothing
+        out_dir = writable_folder(run_dir_of(config, args.out), "the run folder (--out)")
+        if config.meteor:
+            require_java("METEOR in the results table (or run with --no-meteor)")
+        removed = remove_stale_temporaries(cache, out_dir)
+        if removed:
+            print(f"[reproduce] removed {removed} temporary files a killed run left behind")
         try:
-            out = reproduce(args.preset, args.out, args.only, overrides)
+            out = reproduce(args.preset, out_dir, args.only, overrides)
         except NotebookFailed as err:
             print(f"[reproduce] FAILED: {err}", file=sys.stderr)
             return 1
         print(f"[reproduce] all notebooks ran; outputs in {out}")
         return 0
     if args.command == "build-views":
+        remove_stale_temporaries(cache / "views")
         start = time.perf_counter()
         if args.dask or args.scheduler:
             with dask_executor(args.scheduler) as executor:

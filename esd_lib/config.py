@@ -194,10 +194,14 @@ class DemoConfig:
     expert: str = "face-motion"
     """Which of the tied shortest paths the expert walks: "face-motion" (turns toward its next
     move, so it sees where it goes) or "keep-heading" (keeps its heading until the last move)."""
+    target: str = "random"
+    """How a demonstration's target is drawn: "random" (the paper: uniformly from the band, then a
+    start within reach) or "nearest" (a random start, then the band viewpoint nearest to it)."""
 
     def __post_init__(self):
         _count("demos.per_room", self.per_room)
         _choice("demos.expert", self.expert, EXPERTS)
+        _choice("demos.target", self.target, ("random", "nearest"))
         _finite("demos.gamma", self.gamma, 0, 1, low_open=True)
         _count("demos.max_len", self.max_len)
 

@@ -85,8 +85,10 @@ def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Pa
 
 
 def run_dir_of(config: RunConfig, out_dir: str | Path | None) -> Path:
-    """The run folder: ``out_dir`` (relative to the current folder), else ``runs/<preset>``."""
-    return (Path(out_dir).expanduser() if out_dir else REPO / "runs" / config.name).resolve()
+    """The run folder: ``out_dir``, else ``runs/<preset>``; a relative path is taken from the
+    repository root, as the notebooks take their ``run_dir`` and the cache its ``$ESD_CACHE``."""
+    path = Path(out_dir).expanduser() if out_dir else Path("runs") / config.name
+    return (path if path.is_absolute() else REPO / path).resolve()
 
 
 def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: list[str] | None = None,

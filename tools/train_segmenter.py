@@ -7,7 +7,8 @@ Trains on every ``--stride``-th viewpoint of the preset's **train** rooms (an od
 all 8 headings; viewpoint v = position * 8 + heading), never on val/test rooms. Measures the model on
 every ``--eval-stride``-th viewpoint of the preset's val/test rooms (all of them by default) and, as a
 subset, on the quick preset's val/test rooms. Writes ``data/segmenter/segmenter.pt`` (float16 weights +
-settings + class table + report, loadable with ``torch.load(weights_only=True)``) and
+settings + class table + report, loadable with ``torch.load(weights_only=True)``; the reported scores
+are those of the float16 weights as stored) and
 ``data/segmenter/REPORT.md``; prints one JSON line with the val/test mIoU and pixel accuracy.
 """
 from __future__ import annotations
@@ -29,6 +30,7 @@ from esd_lib.renders.segmentation import (
     DEFAULT_SEGMENTER,
     SegmenterConfig,
     confusion_matrix,
+    load_segmenter,
     metrics_from_confusion,
     predict_classes,
     save_segmenter,
@@ -87,18 +89,22 @@ def main() -> None:
     model, history = train_segmenter(images, labels, config, val=val)
     train_s = time.perf_counter() - t_train
     del images, labels
+    # Measure the weights as shipped (float16 in the file), not the float32 model in memory.
+    save_segmenter(args.out, model, {"status": "training finished, evaluation pending"})
+    model, _ = load_segmenter(args.out)
 
     t_eval = time.perf_counter()
-    per_room, eval_views = {}, 0
+    per_room, views_of = {}, {}
     for rid in tqdm(eval_rooms, desc="evaluating"):
         v = load_views(rid, spec)
         rgb, true = v.rgb[::args.eval_stride], v.class_ids[::args.eval_stride]
         per_room[rid] = confusion_matrix(predict_classes(model, rgb), true)
-        eval_views += len(rgb)
-    scores = metrics_from_confusion(sum(per_room.values()))
+        views_of[rid] = len(rgb)
+    scores, eval_views = metrics_from_confusion(sum(per_room.values())), sum(views_of.values())
     quick_rooms = [r for r in load_config("quick").rooms("valtest") if r in per_room]
     quick = metrics_from_confusion(sum(per_room[r] for r in quick_rooms)) if quick_rooms else None
-    rooms = {r: {k: metrics_from_confusion(c)[k] for k in ("mIoU", "pixel_accuracy")} for r, c in per_room.items()}
+    rooms = {r: {"views": views_of[r], **{k: metrics_from_confusion(c)[k] for k in ("mIoU", "pixel_accuracy")}}
+             for r, c in per_room.items()}
     report = {
         "preset": preset.name, "seed": args.seed, "config": config.to_json(),
         "train_rooms": len(train_rooms), "train_views": history["num_images"], "train_stride": config.view_stride,
@@ -117,9 +123,9 @@ def main() -> None:
 
 
 def nth(n: int) -> str:
-    """1 -> "1st", 11 -> "11th", 22 -> "22nd"."""
+    """1 -> "", 11 -> "11th ", 22 -> "22nd " (as in "every 11th viewpoint", "every viewpoint")."""
     suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
-    return f"{n}{suffix}"
+    return f"{n}{suffix} " if n != 1 else ""
 
 
 def write_report(path: Path, report: dict, weights: Path) -> None:
@@ -142,14 +148,14 @@ def write_report(path: Path, report: dict, weights: Path) -> None:
         f"({report['train_seconds'] / 60:.1f} min training, {report['eval_seconds'] / 60:.1f} min evaluating) "
         f"on a shared 2-core CPU (torch threads: {report['threads']}).",
         f"- Data: the {report['preset']} preset's 64 px renders (`python -m esd_lib build-views --preset "
-        f"{report['preset']}`). Trained on every {nth(report['train_stride'])} viewpoint of the "
+        f"{report['preset']}`). Trained on every {nth(report['train_stride'])}viewpoint of the "
         f"{report['train_rooms']} **train** rooms ({report['train_views']} views); no val/test room is seen "
         "in training.",
         f"- Training: {c['epochs']} epochs, batch {c['batch_size']}, Adam, one-cycle lr peak {c['lr']}, "
         f"cross-entropy with class weights frequency^-{c['class_weight_power']} (clipped at "
         f"{c['max_class_weight']}), random left-right flips"
         f"{', bfloat16 autocast while training (weights float32, stored float16)' if c['bf16'] else ''}.",
-        f"- Measured on every {nth(report['eval_stride'])} viewpoint of the {report['eval_rooms']} val/test rooms "
+        f"- Measured on every {nth(report['eval_stride'])}viewpoint of the {report['eval_rooms']} val/test rooms "
         f"({report['eval_views']} views). mIoU is the mean IoU over the classes present in those views' "
         "ground truth (Void excluded), from one confusion matrix over all their pixels.",
         "",
@@ -160,7 +166,8 @@ def write_report(path: Path, report: dict, weights: Path) -> None:
         f"{m['mIoU']:.4f} | {m['pixel_accuracy']:.4f} |",
     ]
     if q:
-        lines.append(f"| quick val/test ({', '.join(report['quick_rooms'])}) | | {q['mIoU']:.4f} | "
+        views = sum(report["per_room"][r].get("views", 0) for r in report["quick_rooms"]) or ""
+        lines.append(f"| quick val/test ({', '.join(report['quick_rooms'])}) | {views} | {q['mIoU']:.4f} | "
                      f"{q['pixel_accuracy']:.4f} |")
     lines += [
         "",
@@ -177,8 +184,9 @@ def write_report(path: Path, report: dict, weights: Path) -> None:
         "",
         "## Per room (val/test)",
         "",
-        "| room | mIoU | pixel accuracy |", "|---|---|---|",
-        *[f"| {r} | {s['mIoU']:.4f} | {s['pixel_accuracy']:.4f} |" for r, s in report["per_room"].items()],
+        "| room | views | mIoU | pixel accuracy |", "|---|---|---|---|",
+        *[f"| {r} | {s.get('views', '')} | {s['mIoU']:.4f} | {s['pixel_accuracy']:.4f} |"
+          for r, s in report["per_room"].items()],
         "",
         f"Weights: `{weights.name}` ({weights.stat().st_size / 2**20:.2f} MiB, sha256 "
         f"`{file_sha256(weights)[:16]}…`).",

@@ -99,9 +99,14 @@ def room_demonstrations(world: RoomWorld, config: DemoConfig) -> list[tuple[int,
     starts = start_viewpoints(world.room, "train")  # the held-out "select" starts are never demonstrated
     out = []
     for _ in range(config.per_room):
-        target = int(rng.choice(targets))
-        near = starts[graph.viewpoint_distance(starts, target) + 1 <= config.max_len]  # +1: the STOP
-        start = int(rng.choice(near))
+        if config.target == "nearest":  # a random start, then the band viewpoint closest to it
+            start = int(rng.choice(starts))
+            d = graph.viewpoint_distance(np.full(len(targets), start), targets)
+            target = int(rng.choice(targets[d == d.min()]))
+        else:  # the paper: a random band viewpoint, then a random start within reach of it
+            target = int(rng.choice(targets))
+            near = starts[graph.viewpoint_distance(starts, target) + 1 <= config.max_len]  # +1: the STOP
+            start = int(rng.choice(near))
         actions = graph.shortest_actions(start, target, config.expert)
         views = [start]
         for a in actions[:-1]:  # the viewpoint at which each action is taken

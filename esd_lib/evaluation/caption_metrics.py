@@ -165,7 +165,7 @@ def _score_corpora(corpora: Mapping, metrics: Iterable[str] | str | None, tokeni
             warnings.warn(label(name) + "CIDEr of a single image is always 0 (document frequencies come from the "
                           "references passed in): score the whole corpus in one call.", stacklevel=3)
     if "METEOR" in selected:  # fail before tokenising when METEOR cannot run anyway
-        _require_java("METEOR")
+        require_java("METEOR")
     tokenizer = _resolve_tokenizer(tokenizer)
 
     names = list(corpora)
@@ -268,10 +268,10 @@ def sanitise_caption(caption: str) -> str:
 def _resolve_tokenizer(tokenizer: str) -> str:
     """Turn ``"auto"`` into ``"ptb"`` or ``"simple"``; check ``"ptb"`` can run."""
     if tokenizer == "ptb":
-        _require_java("PTB tokenisation (tokenizer='ptb')")
+        require_java("PTB tokenisation (tokenizer='ptb')")
     elif tokenizer == "auto":
         try:
-            _require_java("PTB tokenisation")
+            require_java("PTB tokenisation")
             return "ptb"
         except JavaNotFoundError:
             pass
@@ -407,7 +407,7 @@ def _meteor_many(corpora: list[tuple[Mapping[Hashable, list[str]], Mapping[Hasha
 JAVA_PROBES: dict[str, str | None] = {}
 
 
-def _require_java(purpose: str) -> str:
+def require_java(purpose: str) -> str:
     """Path of a working ``java`` executable, or raise JavaNotFoundError."""
     java = shutil.which("java")
     if java is None:
@@ -441,7 +441,7 @@ def _run_java(args: list[str], *, purpose: str, timeout: float, lines: list[str]
     fed ``reply(those answers)`` too.  Threads write while this one reads, and stderr goes to
     a file, so that no full pipe can block either side.
     """
-    java = _require_java(purpose)
+    java = require_java(purpose)
     with tempfile.TemporaryFile() as stderr:
         try:
             proc = subprocess.Popen([java, *JAVA_FLAGS, *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,

@@ -10,9 +10,11 @@ unfinished ones do not exist.
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import os
 import re
+import signal
 import warnings
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -102,6 +104,16 @@ def render_room(room_id: str, spec: RenderSpec, batch: int = 512) -> dict[str, n
     }
 
 
+def _end_with_parent() -> None:
+    """Pool-worker initialiser: on Linux, ask the kernel to send SIGKILL to this worker when its
+    parent dies (even by SIGKILL), so no worker outlives a killed build."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG: atomic writes make a hard stop safe
+    except OSError:  # not Linux: the parent's SIGTERM handler still shuts the pool down
+        pass
+
+
 def _build_one(room_id: str, spec: RenderSpec, root: str, threads: int | None) -> str:
     """Worker: render one room and write its cache file (runs in a pool process)."""
     if threads:
@@ -166,7 +178,7 @@ def build_views(
         own = executor is None
         workers = min(len(todo), os.cpu_count() or 1)
         if own and workers > 1 and backend.parallel:
-            executor = ProcessPoolExecutor(max_workers=workers)
+            executor = ProcessPoolExecutor(max_workers=workers, initializer=_end_with_parent)
         try:
             bar = tqdm(total=len(todo), desc=f"rendering {len(todo)} rooms", disable=not progress)
             if executor is None:  # one room or one core: no pool needed

@@ -1,0 +1,101 @@
+"""The command line: one-line errors before any work, and killed runs that leave nothing behind."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import psutil
+import pytest
+
+from esd_lib.__main__ import main
+from esd_lib.core.cache import remove_stale_temporaries
+from esd_lib.evaluation import caption_metrics
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_out_must_be_a_writable_folder(tmp_path, capsys):
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    assert main(["reproduce", "--out", str(a_file)]) == 1
+    assert "is a file, not a folder" in one_line_error(capsys)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if os.access(locked, os.W_OK):
+            pytest.skip("running as a user who can write anywhere (root)")
+        assert main(["reproduce", "--out", str(locked / "run")]) == 1
+        assert "cannot be created" in one_line_error(capsys)
+    finally:
+        locked.chmod(0o700)
+
+
+def test_cache_must_be_a_folder(tmp_path, capsys, monkeypatch):
+    a_file = tmp_path / "cache"
+    a_file.write_text("x")
+    monkeypatch.setenv("ESD_CACHE", str(a_file))
+    assert main(["build-views", "--preset", "quick"]) == 1
+    assert "is a file, not a folder" in one_line_error(capsys)
+
+
+def test_relative_cache_is_taken_from_the_repository_root(monkeypatch, tmp_path):
+    from esd_lib.core.cache import REPO, cache_root
+
+    monkeypatch.setenv("ESD_CACHE", "cache")
+    monkeypatch.chdir(tmp_path)
+    assert cache_root() == REPO / "cache"
+
+
+def test_missing_java_fails_before_any_notebook_unless_no_meteor(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    monkeypatch.setattr(caption_metrics, "JAVA_PROBES", {})
+    assert main(["reproduce", "--out", str(tmp_path / "run"), "--only", "06"]) == 1
+    err = one_line_error(capsys)
+    assert "Java was not found" in err and "--no-meteor" in err
+    assert not (tmp_path / "run" / "notebooks").exists()
+
+
+def test_only_and_seeds_are_checked(capsys):
+    assert main(["reproduce", "--only", "99"]) == 1
+    assert "--only 99 matches no notebook" in one_line_error(capsys)
+    assert main(["reproduce", "--seeds", "0", "0"]) == 1
+    assert "seeds must be distinct" in one_line_error(capsys)
+    assert main(["reproduce", "--seeds", "-1"]) == 1
+    assert "non-negative" in one_line_error(capsys)
+
+
+def test_stale_temporaries_are_removed(tmp_path):
+    (tmp_path / "views").mkdir()
+    stale = tmp_path / "views" / "FloorPlan1-64px-abc.npzq1w2e3.tmp"
+    stale.write_bytes(b"half a file")
+    keep = tmp_path / "views" / "FloorPlan1-64px-abc.npz"
+    keep.write_bytes(b"x")
+    assert remove_stale_temporaries(tmp_path) == 1
+    assert not stale.exists() and keep.exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_build_leaves_no_workers(tmp_path, sig):
+    env = {**os.environ, "ESD_CACHE": str(tmp_path / "cache"), "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "esd_lib", "build-views", "--preset", "paper",
+                             "--set", "render.size=16"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 120
+    workers = []
+    while time.monotonic() < deadline and len(workers) < 2:
+        workers = [c for c in parent.children(recursive=True) if "python" in c.name().lower()]
+        time.sleep(0.2)
+    assert workers, "the build started no worker processes"
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    _, alive = psutil.wait_procs(workers, timeout=30)
+    assert not alive, f"workers still running after {sig.name}: {[p.pid for p in alive]}"
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 130 and b"interrupted" in proc.stderr.read()
