@@ -31,13 +31,16 @@ from esd_lib.train.il import train_il
 
 VARIANTS = {  # name -> overrides of the preset
     "preset": [],
+    "paper's band target (random)": ["demos.target=random"],
+    "nearest band target": ["demos.target=nearest"],
+    "100 trajectories per step (paper's K)": ["il.batch_trajectories=100"],
+    "16 trajectories per step": ["il.batch_trajectories=16"],
     "image 64 px": ["il.image_size=64"],
     "half the demonstrations": ["demos.per_room=HALF"],
     "twice the demonstrations": ["demos.per_room=TWICE"],
     "half the epochs": ["il.epochs=HALF"],
     "twice the epochs": ["il.epochs=TWICE"],
     "expert keeps its heading": ["demos.expert=keep-heading"],
-    "nearest band target": ["demos.target=nearest"],
     "STOP weight 0.3": ["il.stop_weight=0.3"],
     "STOP weight 3": ["il.stop_weight=3"],
     "batch normalisation": ["il.norm=batch"],
@@ -51,9 +54,9 @@ def resolve(base, overrides):
     for item in overrides:
         key, _, value = item.partition("=")
         group, _, field = key.partition(".")
-        current = getattr(getattr(base, group), field) if field else getattr(base, group)
-        relative = {"HALF": str(max(1, current // 2)), "TWICE": str(current * 2), "PLUS4": str(current + 4)}
-        value = relative.get(value, value)
+        if value in ("HALF", "TWICE", "PLUS4"):
+            current = getattr(getattr(base, group), field) if field else getattr(base, group)
+            value = str({"HALF": max(1, current // 2), "TWICE": current * 2, "PLUS4": current + 4}[value])
         out.append(f"{key}={value}")
     return out
 
@@ -82,6 +85,9 @@ def main() -> None:
         if args.only and name not in args.only:
             continue
         config = load_config(args.preset, args.overrides + resolve(base, overrides))
+        if overrides and config == base:  # e.g. the quick preset already uses this setting
+            print(json.dumps({"variant": name, "same_as_preset": True}), flush=True)
+            continue
         t0 = time.perf_counter()
         train_worlds = load_worlds(config, "train")
         demos = load_demonstrations(train_worlds, config.demos)
@@ -91,10 +97,12 @@ def main() -> None:
             _, history = train_il(train_worlds, demos, train_worlds, select, il, run_dir=Path(tmp))
             policy = load_policy(Path(tmp) / "best.pt")
         seconds = time.perf_counter() - t0
+        selection = [x if x is not None else np.nan for x in history["val_SoL/s_max"]]  # train rooms' held-out starts
         worlds = val_worlds if config.render == base.render else load_worlds(config, "valtest")
         row = {**relative(run_episodes(policy, worlds, test)), "settings": resolve(base, overrides),
+               "batch_trajectories": config.il.batch_trajectories, "epochs": config.il.epochs,
                "train_rooms": len(train_worlds), "demonstrations": len(demos), "train_seconds": round(seconds, 1),
-               "best_epoch": int(np.nanargmax([x if x is not None else np.nan for x in history["val_SoL"]]) + 1)}
+               "best_epoch": int(np.nanargmax(selection) + 1), "select_SoL/s_max": float(np.nanmax(selection))}
         rows[name] = row
         print(json.dumps({"variant": name, **row}), flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)

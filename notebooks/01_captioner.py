@@ -115,6 +115,43 @@ for name, row in table.items():
 assert table["shipped weights"]["CIDEr"] > table["small run (this notebook)"]["CIDEr"] * 0.9
 
 # %% [markdown]
+# ## The equation in code
+#
+# Greedy decoding is the equation above read left to right: the image embedding $\mathrm{CNN}(\bm I)$ is
+# the LSTM's first input, then each step feeds the previous word $E\,w_t$ and takes the most likely
+# next word of $\mathrm{softmax}(W_o h_{t+1})$ until `<eos>`. Written out with the model's own layers
+# (`cnn` + `image_proj`, `embed` = $E$, `lstm`, `out` = $W_o$), it must give the library's captions.
+
+# %%
+import torch
+import torch.nn.functional as F
+
+from esd_lib.captions.model import BOS_ID, EOS_ID, PAD_ID
+
+
+@torch.no_grad()
+def greedy_caption(model, image, max_len=16):
+    """Caption of one uint8 (H, W, 3) image, one LSTM step per word."""
+    _, state = model.lstm(model.encode_images(torch.as_tensor(image)[None]).unsqueeze(1))  # h_0 = LSTM(CNN(I))
+    word, words = BOS_ID, []
+    for _ in range(max_len):
+        h, state = model.lstm(model.embed(torch.tensor([[word]])), state)  # h_{t+1} = LSTM(E w_t, h_t)
+        logits = model.out(h[0, 0])                                          # W_o h_{t+1}
+        logits[[PAD_ID, BOS_ID]] = -float("inf")                             # not words
+        word = int(F.softmax(logits, dim=-1).argmax())
+        if word == EOS_ID:
+            break
+        words.append(model.vocab.words[word])
+    return " ".join(words)
+
+
+probe = val.images[:8]
+mine = [greedy_caption(shipped.eval(), im) for im in probe]
+assert mine == caption_images(shipped, probe), (mine, caption_images(shipped, probe))
+for c in mine[:4]:
+    print(c)
+
+# %% [markdown]
 # ## Captions on good and bad views
 #
 # Rich views (many objects) get captions that name real objects of the view most of the time; bare
@@ -130,7 +167,7 @@ counts = np.array([len(view_contents(views.class_ids[v], views.instance_ids[v], 
                    for v in range(len(views))])
 rich, bare = np.argsort(-counts, kind="stable")[:6], np.argsort(counts, kind="stable")[:6]
 captions = caption_images(shipped, views.rgb[np.concatenate([rich, bare])])
-show_views(views.rgb[np.concatenate([rich, bare])], titles=[c[:28] for c in captions], ncols=6, size=2.4);
+show_views(views.rgb[np.concatenate([rich, bare])], titles=list(captions), ncols=6, size=2.4);
 for v, c in zip(np.concatenate([rich, bare]), captions):
     print(f"{'rich' if v in rich else 'bare'} v{v:<5d} {counts[v]} objects: {c}")
 
@@ -143,3 +180,19 @@ for v, c in zip(np.concatenate([rich, bare]), captions):
 # %%
 for m in mistakes(val, cand_shipped, limit=5):
     print(f"{m['view']:18s} caption: {m['caption']!r:50s} reference: {m['reference']!r}", "wrong:" if m.get("wrong") else "", *m.get("wrong", []))
+
+# %% [markdown]
+# ## Takeaway
+#
+# $\mathcal{U}$ is a learned captioner trained only on train rooms; on unseen rooms it names the
+# objects of rich views often and describes bare walls vaguely, and it makes the hallucinations
+# and omissions listed above. Those imperfections are what the score of notebook 02 measures.
+#
+# ## Exercises
+#
+# 1. Set `epochs = 10` in the parameters cell: how far does the small run's CIDEr get toward the
+#    shipped weights'?
+# 2. Caption the rich views with `caption_images(shipped, images, method="beam")`: does beam search
+#    name more of the view's objects than greedy decoding?
+# 3. In `greedy_caption`, sample the next word from the softmax instead of taking the argmax
+#    (`torch.multinomial`): how often does a bare wall get a caption naming furniture?

@@ -169,24 +169,62 @@ fig.tight_layout()
 # ## What limits imitation learning: a measured study
 #
 # `benchmarks/bench_il_study.py` trains IL (RGB+Segm.) once per setting, changing one at a time
-# from the quick preset, and measures SoL / s_max on the val/test rooms' test starts. Its committed
-# result (`benchmarks/results/il_study.json`) is below; the presets' defaults were chosen from it.
+# from the quick preset, and measures SoL / s_max on the val/test rooms' test starts (beside it,
+# the selection score on the train rooms' held-out starts: the gap between the two is what the
+# policy fails to carry over to unseen rooms). Its committed result
+# (`benchmarks/results/il_study.json`) is below, with one standard error; the quick preset's
+# defaults were chosen from it (see the README's "What limits imitation learning").
 
 # %%
 study = json.loads((REPO / "benchmarks" / "results" / "il_study.json").read_text())
+rows = {name: row for name, row in study["rows"].items() if "SoL/s_max" in row}
 print(f"preset {study['preset']} {' '.join(study['overrides'])}, {study['test_starts']} test starts")
-print(f"{'variant':30s} {'SoL/s_max':>10s} {'± se':>6s} {'NoS':>6s} {'stopped':>8s} {'train s':>8s}")
-for name, row in study["rows"].items():
-    print(f"{name:30s} {row['SoL/s_max']:10.3f} {row['SoL/s_max_se']:6.3f} {row['NoS']:6.1f} "
-          f"{row['stop_rate']:8.0%} {row.get('train_seconds', float('nan')):8.1f}")
+print(f"{'variant':40s} {'SoL/s_max':>9s} {'± se':>6s} {'select':>7s} {'NoS':>5s} {'train s':>8s}")
+for name, row in rows.items():
+    print(f"{name:40s} {row['SoL/s_max']:9.3f} {row['SoL/s_max_se']:6.3f} {row.get('select_SoL/s_max', np.nan):7.3f} "
+          f"{row['NoS']:5.1f} {row.get('train_seconds', np.nan):8.1f}")
+names = list(rows)
+fig, ax = plt.subplots(figsize=(8, 0.32 * len(names) + 1))
+y = np.arange(len(names))[::-1]
+ax.barh(y, [rows[n]["SoL/s_max"] for n in names], xerr=[rows[n]["SoL/s_max_se"] for n in names],
+        color=[method_colour(n) if n in ("Stay", "Random") else method_colour("IL (RGB+Segm.)") for n in names])
+ax.set_yticks(y, names)
+lo = min(r["SoL/s_max"] for r in rows.values())
+ax.set(xlim=(lo - 0.05, 1.0), xlabel="SoL / s_max on the test starts (± 1 se)", title="IL (RGB+Segm.), one change at a time")
+ax.axvline(rows["preset"]["SoL/s_max"], color="k", lw=0.8, ls=":")
+fig.tight_layout()
+assert rows["preset"]["SoL/s_max"] > max(rows["Stay"]["SoL/s_max"], rows["Random"]["SoL/s_max"])
+
+# %% [markdown]
+# What the study says, checked on its numbers below: on the quick preset's 8 train rooms the
+# policy is starved of **optimiser steps and data** more than of pixels. With the paper's $K = 100$
+# trajectories per step, the quick preset's few hundred demonstrations make only a handful of
+# optimiser steps per epoch (printed below) and the policy learns little beyond stopping; fewer
+# trajectories per step give many more. More demonstrations or epochs help further, at a
+# proportional cost in time.
+
+# %%
+study_config = load_config(study["preset"], study["overrides"])  # the settings the study started from
+for name in ("preset", "100 trajectories per step (paper's K)"):
+    k = dict(x.split("=") for x in rows[name]["settings"]).get("il.batch_trajectories",
+                                                                study_config.il.batch_trajectories)
+    print(f"{name}: {rows[name]['demonstrations']} demonstrations, {int(k)} per step: "
+          f"{-(-rows[name]['demonstrations'] // int(k))} steps per epoch")
+gain = {name: rows[name]["SoL/s_max"] - rows["preset"]["SoL/s_max"] for name in rows}
+two_se = {name: 2 * np.hypot(rows[name]["SoL/s_max_se"], rows["preset"]["SoL/s_max_se"]) for name in rows}
+for name in ("100 trajectories per step (paper's K)",):
+    print(f"{name}: {gain[name]:+.3f} (2 se {two_se[name]:.3f})")
+    assert gain[name] < -two_se[name], "the paper's batch size should cost SoL on the quick preset"
+for name in ("twice the demonstrations", "twice the epochs"):
+    print(f"{name}: {gain[name]:+.3f} (2 se {two_se[name]:.3f})")
+    assert gain[name] > 0, f"{name} should help"
 
 # %% [markdown]
 # ## Takeaway
 #
-# Imitation is supervised learning on the expert's actions; what the policy can learn depends on
-# whether the expert's actions follow from what it sees. An expert that turns toward where it goes
-# gives demonstrations whose every view shows the next moves' direction, and the checkpoint is
-# chosen on starts no table reports.
+# Imitation is supervised learning on the expert's actions: what the policy can learn depends on
+# whether the expert's actions follow from what it sees, and on how many gradient steps it gets
+# from how many demonstrations. The checkpoint is chosen on starts no table reports.
 #
 # ## Exercises
 #

@@ -21,25 +21,34 @@
 #   forward-left, forward, forward-right, the bottom row the moves backwards. A move that would
 #   leave the floor, hit furniture or cut a corner is not in $\mathcal{A}_t$: its button is greyed
 #   out. The menu **then** adds a turn after the move, so a click is one of the paper's actions
-#   $a = (m, r) \in \mathcal{A}_M \times \mathcal{A}_R$; the middle button (no move) only turns.
+#   $a = (m, r) \in \mathcal{A}_M \times \mathcal{A}_R$; it goes back to "no turn" after each move.
+#   The middle button (no move) only turns.
 # * **turn left / right 45°** turn on the spot; turning is always possible.
 # * **Stop** ends the episode where you stand (the paper's SoL is the score of this view). The
 #   buttons stay disabled until **Reset**, which starts again at the viewpoint typed into *start*
-#   or at a random test start. An episode also ends after $T = 40$ steps.
+#   (a number from 0 to the room's number of viewpoints minus one) or, left empty, at a random
+#   test start. An episode also ends after `max_steps` steps (the parameters cell; the paper's $T$).
+#   When it ends, a summary gives your steps, your score as a share of the room's best, and what
+#   the loaded policy reaches on its own from your start.
 # * **policy step** lets the loaded policy choose one action (greedy); **policy episode** lets it act
-#   until it stops. Its LSTM has seen every step of the episode, yours included. The line next to
-#   the step counter is the instruction a person would hear for its last action.
-# * **room** switches to another val/test room of the preset.
+#   until it stops, one step every `step_delay` seconds. Its LSTM has seen every step of the
+#   episode, yours included. The list under the views is every instruction a person would hear
+#   for the policy's steps.
+# * **room** switches to another val/test room of the preset (each labelled with its category).
 #
-# **The panels**: the first-person RGB image $\bm I_t$ and its class segmentation $\tilde{\bm I}_t$
-# (what the policy's CNN reads, shown enlarged), the caption $\mathcal{U}(\bm I_t)$, the detections
-# $\mathcal{O}(\bm I_t)$ with their confidences, and the score the agent is judged by,
+# **The panels**: the agent's view $\bm I_t$ as the policy reads it (small, shown enlarged with its
+# pixels), a larger *human view* of the same viewpoint rendered by the same renderer and camera,
+# and the class segmentation $\tilde{\bm I}_t$ with a legend of the classes in view. Below: the
+# caption $\mathcal{U}(\bm I_t)$, the detections $\mathcal{O}(\bm I_t)$ with their confidences,
+# and the score the agent is judged by,
 #
 # $$\mathrm{score}(\bm I) = \mathrm{sim}(\bm I, \mathcal{U}(\bm I)) + \lambda \frac{|\mathcal{O}(\bm I)|}{N},$$
 #
-# split into its two terms. The mini-map colours every reachable position by its best score over
-# the 8 headings; red is your path, the blue arrow your pose, the star the room's best viewpoint
-# ($s_{\max}$). Errors raised by a button show up in the box at the bottom.
+# split into its two terms and given as a share of the room's best score $s_{\max}$. The
+# mini-map colours every reachable position by the score you would get there **facing the heading
+# you face now**, as a share of $s_{\max}$ on a fixed 0–100 % scale, so turning on the spot repaints
+# it; red is your path, the blue arrow your pose, the star the room's best viewpoint. Errors
+# raised by a button show up in the box at the bottom until the next action succeeds.
 
 # %% tags=["parameters"]
 preset = "quick"
@@ -47,12 +56,16 @@ preset = "quick"
 overrides = []
 run_dir = "runs/quick"
 room_id = None      # which val/test room of the preset to open first (None: the first one)
+max_steps = 40      # T: steps before an episode is cut off (40 in the paper)
+step_delay = 0.4    # seconds between the steps of "policy episode" (0: no animation)
+human_px = 256      # side of the human view render in pixels
 
 # %%
 import dataclasses
 import time
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import torch
 from IPython.display import display
@@ -60,14 +73,17 @@ from IPython.display import display
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
+from esd_lib.app.plots import use_style
 from esd_lib.app.widgets import AgentStepper
 from esd_lib.config import load_config
+from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.pipeline import best_checkpoint, load_worlds, make_describer, run_folder
 from esd_lib.train.il import train_il
 
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
 torch.set_num_threads(1)  # one policy step at a time: more threads only contend on a shared machine
+use_style()
 describer = make_describer(config)
 test_rooms = list(config.rooms("valtest"))
 room_id = room_id or test_rooms[0]
@@ -80,24 +96,29 @@ print(f"{len(worlds)} val/test rooms of preset {config.name} ({time.perf_counter
 # %% [markdown]
 # ## The policy
 #
-# The paper-recipe IL+RL checkpoint of notebook 05 (the run's first seed) when this run has one,
-# else its IL (RGB+Segm.) checkpoint. Without any, a tiny imitation-learning policy is
-# trained here in a minute (2 epochs on the preset's demonstrations): it will not be good, but the
-# buttons work the same.
+# The paper-recipe IL+RL checkpoint of notebook 05 (method "IL+RL (RGB+Segm.)": REINFORCE with the
+# paper's SGD and moving-average baseline, not the "entropy + Adam" variant, which has a folder of
+# its own) of the run's first seed when this run has one, else its IL (RGB+Segm.) checkpoint.
+# Without any, a tiny imitation-learning policy is trained here in a minute (2 epochs on the
+# preset's demonstrations): it will not be good, but the buttons work the same.
 
 # %%
+PAPER_RECIPE = "IL+RL (RGB+Segm.)"
+
+
 def find_checkpoint(run_dir: Path):
-    """The paper-recipe IL+RL policy of the run's first seed, else its IL (RGB+Segm.), else None."""
-    for method in ("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"):
+    """(method, checkpoint) of the run's first seed: the paper-recipe IL+RL policy, else IL (RGB+Segm.), else None."""
+    for method in (PAPER_RECIPE, "IL (RGB+Segm.)"):
         try:
-            return best_checkpoint(run_dir, method, config.seeds[0])
+            return method, best_checkpoint(run_dir, method, config.seeds[0])
         except FileNotFoundError:
             continue
-    return None
+    return None, None
 
 
-checkpoint = find_checkpoint(run_dir)
+method, checkpoint = find_checkpoint(run_dir)
 if checkpoint is None:
+    method = "tiny IL (trained here)"
     tiny_dir = run_dir / "manual_agent" / "tiny_il"  # outside checkpoints/: not mistaken for a method
     train_worlds = load_worlds(config, "train", describer)
     demos = load_demonstrations(train_worlds, config.demos)
@@ -106,41 +127,116 @@ if checkpoint is None:
     print(f"no checkpoint under {run_dir / 'checkpoints'}: trained a tiny IL policy, loss "
           f"{history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}")
     checkpoint = tiny_dir / "best.pt"
+elif method == PAPER_RECIPE:  # check the file's own record: trained with the paper's recipe (config.rl)
+    recipe = load_checkpoint(checkpoint)[1]["rl_config"]
+    keys = ("optimizer", "lr", "entropy_coef", "episodes_per_update", "baseline_decay")
+    paper = {k: getattr(config.rl, k) for k in keys}
+    assert {k: recipe[k] for k in keys} == paper, \
+        f"{checkpoint} was trained with {recipe}, not this run's paper recipe {paper} (same overrides as notebook 05?)"
+    print("RL recipe of the checkpoint:", ", ".join(f"{k} {recipe[k]}" for k in keys))
 policy = load_policy(checkpoint, device="cpu")
-print(f"policy: {checkpoint.relative_to(run_dir)} ({policy.config.variant}, {policy.config.image_size} px)")
+print(f"policy: {method}, {checkpoint.relative_to(run_dir)} ({policy.config.variant}, {policy.config.image_size} px)")
 
 # %% [markdown]
 # ## Your turn
 #
 # Try to find the star before the policy does: which views make the captioner name what the
-# detector sees, and which only earn "a white wall"?
+# detector sees, and which only earn "a white wall"? Press **Stop** when you think you are there,
+# and compare with the policy in the summary.
 
 # %%
-stepper = AgentStepper(worlds, policy=policy, starts="test", seed=0)
+stepper = AgentStepper(worlds, policy=policy, starts="test", seed=0, max_steps=max_steps, spec=config.render,
+                       human_px=human_px, policy_delay=step_delay)
 stepper.model.pick_room(room_id)
 display(stepper)
 
 # %% [markdown]
+# Where the app cannot run (a static copy of this notebook, e.g. on a code host), here is its
+# state when it opened, as a plain figure: the agent's view, the human view, the segmentation with
+# its legend and the map.
+
+# %%
+fig = stepper.snapshot_figure()
+plt.show()
+
+# %% [markdown]
 # ## A check that runs headless
 #
-# The app's logic lives in `stepper.model`, so the notebook can drive it like the buttons do and
-# assert that the view follows (under papermill no browser is there to click). Afterwards the
-# app goes back to its start, ready for you.
+# The app's logic lives in `stepper.model`, and the buttons can be clicked from code, so the
+# notebook can drive the app and assert that the view follows (under papermill no browser is
+# there to click). Afterwards the app goes back to its start, ready for you.
 
 # %%
 m = stepper.model
 start_v, start_step, start_image = m.viewpoint, stepper.step_label.value, stepper.rgb.value
+n = m.world.num_viewpoints
+for typed in ("abc", "99999"):  # the start box says what to type instead of raising
+    stepper.start.value = typed
+    stepper.reset_button.click()
+    assert f"enter a viewpoint 0..{n - 1}, or leave it empty for a random start" in stepper.start_note.value
+    assert not stepper.out.outputs and m.viewpoint == start_v and m.steps == 0
 move = next(k for k in (1, 2, 8, 3, 7, 4, 6, 5) if m.available_moves()[k])  # forward if possible
-m.move(move)
-m.rotate(4)  # turn around
+stepper.turn.value = 4
+clicked = time.perf_counter()
+stepper.move_buttons[move].click()  # the move, then turn around: one action
+click_s = time.perf_counter() - clicked
+assert stepper.turn.value == 0 and stepper.start_note.value == "", "the turn menu did not go back to 'no turn'"
+m.rotate(4)  # turn around again
 assert stepper.step_label.value == "step 2" != start_step, stepper.step_label.value
 assert m.viewpoint != start_v and stepper.rgb.value != start_image, "the first-person view did not change"
+assert m.human_view(human_px).shape == (human_px, human_px, 3)
 action = m.policy_step()
 assert stepper.instruction.value == "policy: " + describe_action(action) and m.steps == 3
-actions = m.policy_episode()
+actions = m.policy_episode(delay=0)  # the button waits step_delay between steps; no need here
 assert m.done and stepper.step_label.value.startswith(f"step {m.steps}")
-print(f"after 2 manual steps the policy took {len(actions) + 1} step(s) and ended at score "
-      f"{m.world.score[m.viewpoint]:.3f} of s_max {m.world.s_max:.3f}: {m.caption()!r}")
-m.reset(start=start_v)
+assert len(m.policy_instructions) == len(actions) + 1
+assert all(f"<li value='{t}'>{text}</li>" in stepper.policy_log.value for t, text in m.policy_instructions)
+assert "episode over" in stepper.summary.value, "no summary after the episode"
+summary = m.summary()
+print(f"after 2 manual steps the policy took {len(actions) + 1} step(s) and ended at "
+      f"{summary['you']['percent']:.0f}% of s_max ({summary['you']['score']:.3f} of {m.world.s_max:.3f}): "
+      f"{m.caption()!r}; alone from the same start it reaches {summary['policy']['percent']:.0f}% in "
+      f"{summary['policy']['steps']} step(s)")
+print(f"one click (a move and a turn) redraws the app in {click_s:.2f} s, the {human_px} px human view included")
+stepper.start.value = str(start_v)
+stepper.reset_button.click()
+stepper.stop_button.click()
+assert "episode over" in stepper.summary.value and "after <b>1</b> step at" in stepper.summary.value
+stepper.reset_button.click()
+stepper.start.value = ""
 assert stepper.step_label.value == "step 0" and stepper.rgb.value == start_image and not m.done
+assert stepper.summary.value == "" and stepper.policy_log.value == "" and not stepper.out.outputs
 print("manual agent self-check passed")
+
+# %% [markdown]
+# ## How much the heading matters
+#
+# The map shows one heading at a time. Over all positions of the room, how far apart are the best
+# and the worst of the 8 headings of one position?
+
+# %%
+by_heading = m.world.score.reshape(-1, 8) / m.world.s_max  # (positions, headings), share of s_max
+spread = by_heading.max(1) - by_heading.min(1)
+print(f"{m.room_id}: the best and the worst of the 8 headings of a position differ by {np.median(spread):.0%} "
+      f"of s_max at the median position, by {spread.max():.0%} at most")
+
+# %% [markdown]
+# ## Takeaway
+#
+# The policy decides from a small, coarse view and a caption of it; the human view shows how much
+# more a person sees from the same viewpoint. Where you stand is only half of a viewpoint: the
+# spread printed above is how much the score can change by turning on the spot, which is why the
+# map shows the score of the heading you face, and why "turn" is part of every action. The summary
+# after Stop says, for your start, whether you or the policy got closer to the room's best.
+#
+# ## Exercises
+#
+# 1. Play three episodes from random starts (Reset with the start box empty), Stop where you think
+#    the view is best, and note your share of $s_{\max}$ and the policy's from the summaries. Where
+#    did you disagree with the score, and what did the caption say there?
+# 2. Give the policy less time: set `max_steps = 10` in the parameters cell, re-run, and run
+#    **policy episode** from the same start (type it into *start*). Does it stop on its own, or is
+#    it cut off before it gets there?
+# 3. Use the map: stand still and turn right 8 times, watching the cells repaint. Find a position
+#    whose colour changes a lot as you turn, walk there, and compare its best and worst headings
+#    in the human view: what does the caption name in one and miss in the other?

@@ -5,15 +5,21 @@ step count, the last policy instruction and, when a :class:`NavPolicy` is given,
 Its methods (:meth:`~StepperModel.move`, :meth:`~StepperModel.rotate`, :meth:`~StepperModel.stop`,
 :meth:`~StepperModel.reset`, :meth:`~StepperModel.policy_step`, :meth:`~StepperModel.policy_episode`,
 :meth:`~StepperModel.pick_room`) change the state and then tell their listeners. It needs no
-ipywidgets, so it is testable (and scriptable) without a browser; :class:`esd_lib.widgets.AgentStepper`
-is the app on top, and :mod:`esd_lib.widgets` re-exports both names here::
+ipywidgets, so it is testable (and scriptable) without a browser; :class:`esd_lib.app.widgets.AgentStepper`
+is the app on top::
 
     model = StepperModel(worlds, policy=net, starts="test")
     model.move(1)                      # forward
-    model.policy_episode()             # let the policy finish the episode
+    model.policy_episode()             # let the policy finish the episode (delay=0.4: one step at a time)
+    model.summary()                    # your score as % of s_max, and what the policy reaches from your start
+
+Besides the 64 px views the policy sees, :meth:`StepperModel.human_view` renders the current
+viewpoint larger with the same renderer and camera (on demand, 0.01-0.05 s at 256 px on a CPU, cached).
 """
 from __future__ import annotations
 
+import time
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +33,9 @@ from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import colorize_segmentation
 from esd_lib.captions.describers import default_describer
 from esd_lib.config import RenderSpec
+from esd_lib.sim import CLASS_NAMES, get_backend, segmentation_palette
+
+HUMAN_VIEWS_KEPT = 128  # larger renders kept in memory (256 px: 0.2 MB each)
 
 
 def as_worlds(source, describer=None, spec=None, root=None) -> list[RoomWorld]:
@@ -39,6 +48,30 @@ def as_worlds(source, describer=None, spec=None, root=None) -> list[RoomWorld]:
     return [x if isinstance(x, RoomWorld) else load_world(str(x), describer, spec, root=root) for x in items]
 
 
+def parse_start(text: str, num_viewpoints: int) -> int | None:
+    """The start viewpoint typed into the app's start box: None when empty (a random start).
+
+    Anything else than an integer in 0..num_viewpoints-1 is a ValueError whose message says what
+    to type, so the app can show it as it is.
+    """
+    text = str(text).strip()
+    if not text:
+        return None
+    hint = f"enter a viewpoint 0..{num_viewpoints - 1}, or leave it empty for a random start"
+    try:
+        v = int(text)
+    except ValueError:
+        raise ValueError(hint) from None
+    if not 0 <= v < num_viewpoints:
+        raise ValueError(hint)
+    return v
+
+
+def room_label(world: RoomWorld) -> str:
+    """'FloorPlan201 · living room': the room id and its category, for the room picker."""
+    return f"{world.room_id} · {str(world.room.category).replace('_', ' ')}"
+
+
 class StepperModel:
     """One interactive episode in an :class:`ESDEnv`, driven step by step.
 
@@ -47,6 +80,8 @@ class StepperModel:
             ``max_steps``, ``describer``, ``spec`` and ``root`` apply then).
         policy: optional :class:`NavPolicy` (or a checkpoint path) for the policy steps.
         seed: seeds the random starts of :meth:`reset`.
+        spec: how the worlds were rendered (size, camera, backend); :meth:`human_view` renders
+            with its camera and backend, so the larger view shows what the agent's view shows.
 
     Every step, manual or not, also advances the policy's LSTM state (when there is a policy),
     so a policy step after a few manual ones conditions on the true history s_0, a_0, ..., s_t.
@@ -62,8 +97,11 @@ class StepperModel:
         if isinstance(policy, (str, Path)):
             policy = load_policy(Path(policy), device="cpu")
         self.policy: NavPolicy | None = policy.eval() if policy is not None else None
+        self.spec = RenderSpec() if spec is None else spec
         self._listeners = []
-        self._quiet = False  # set while policy_episode runs, so listeners hear once at the end
+        self._quiet = False  # set while policy_episode runs without delay, so listeners hear once at the end
+        self._human_views: OrderedDict = OrderedDict()  # (room, viewpoint, size) -> rgb, least recent first
+        self._policy_runs: dict = {}  # (room, start) -> outcome of the policy's own episode
         self._reset(seed=seed)
 
     # ----------------------------------------------------------------------------- state
@@ -110,6 +148,41 @@ class StepperModel:
     def segmentation(self) -> np.ndarray:
         return colorize_segmentation(self.world.segmentation[self.viewpoint])
 
+    def human_view(self, size: int = 256) -> np.ndarray:
+        """uint8 (size, size, 3): the current viewpoint rendered at ``size`` px, same camera.
+
+        Rendered on demand (one viewpoint, 0.01-0.05 s at 256 px on a CPU) and kept in memory
+        for the last :data:`HUMAN_VIEWS_KEPT` viewpoints, so stepping back and forth is instant.
+        """
+        key = (self.room_id, self.viewpoint, int(size))
+        if key not in self._human_views:
+            backend = get_backend(self.spec.backend)
+            frames = backend.render(self.world.room, self.world.viewpoint([self.viewpoint]), size=int(size),
+                                    camera=self.spec.camera)
+            self._human_views[key] = frames["rgb"][0]
+            if len(self._human_views) > HUMAN_VIEWS_KEPT:
+                self._human_views.popitem(last=False)
+        self._human_views.move_to_end(key)
+        return self._human_views[key]
+
+    def classes_in_view(self) -> list[tuple[str, tuple[int, int, int], float]]:
+        """(class name, palette colour, share of the pixels) of every class in the agent's
+        segmentation of the current view, largest share first: the segmentation's legend."""
+        ids, counts = np.unique(np.asarray(self.world.segmentation[self.viewpoint]), return_counts=True)
+        palette = segmentation_palette()
+        share = counts / counts.sum()
+        order = np.argsort(-share, kind="stable")
+        return [(CLASS_NAMES[ids[i]], tuple(int(c) for c in palette[ids[i]]), float(share[i])) for i in order]
+
+    def heading_scores(self) -> np.ndarray:
+        """(P,) score / s_max in % of every reachable position when facing the current heading.
+
+        What the map colours: the score you would get standing there facing as you do now
+        (the best over all headings would paint a cell yellow that scores little from here).
+        """
+        heading = self.viewpoint % NUM_ROTATIONS  # viewpoint index v = position * 8 + heading
+        return 100.0 * self.world.score.reshape(-1, NUM_ROTATIONS)[:, heading] / self.world.s_max
+
     def caption(self) -> str:
         return str(self.world.scores.captions[self.viewpoint])
 
@@ -122,7 +195,37 @@ class StepperModel:
         """score = sim + richness (richness = lambda |O| / N) of the current view, and the room's s_max."""
         s, v = self.world.scores, self.viewpoint
         return {"score": float(self.world.score[v]), "sim": float(s.sim[v]), "richness": float(s.richness[v]),
-                "objects": len(s.terms_of(v)[0]), "s_max": self.world.s_max}
+                "objects": len(s.terms_of(v)[0]), "s_max": self.world.s_max,
+                "percent": 100.0 * float(self.world.score[v]) / self.world.s_max}
+
+    def outcome(self) -> dict:
+        """Where the episode stands: steps, score of the current view, s_max, score as % of s_max."""
+        t = self.score_terms()
+        return {"steps": self.steps, "score": t["score"], "s_max": t["s_max"], "percent": t["percent"],
+                "stopped": self.terminated, "viewpoint": self.viewpoint}
+
+    def policy_from_start(self, start: int | None = None) -> dict | None:
+        """:meth:`outcome` of the policy's own greedy episode from ``start`` (default: this
+        episode's start), run in a separate env so this episode is not touched; None without a
+        policy. Cached per room and start."""
+        if self.policy is None:
+            return None
+        start = self.trajectory[0] if start is None else int(start)
+        key = (self.room_id, start)
+        if key not in self._policy_runs:
+            env = ESDEnv([self.world], max_steps=self.env.max_steps, rho=self.env.rho)
+            twin = StepperModel(env, self.policy, seed=None, spec=self.spec)
+            twin.reset(start=start)
+            twin.policy_episode()
+            self._policy_runs[key] = {**twin.outcome(), "actions": list(twin.actions)}
+        return self._policy_runs[key]
+
+    def summary(self) -> dict | None:
+        """After the episode ended (STOP or out of steps): ``you`` (:meth:`outcome`), ``policy``
+        (:meth:`policy_from_start`, None without a policy) and ``start``; None while it runs."""
+        if not self.done:
+            return None
+        return {"you": self.outcome(), "policy": self.policy_from_start(), "start": self.trajectory[0]}
 
     # ----------------------------------------------------------------------------- listeners
     def subscribe(self, callback) -> None:
@@ -175,16 +278,26 @@ class StepperModel:
         self._changed()
         return action
 
-    def policy_episode(self) -> list[int]:
-        """Let the policy step until it STOPs or the episode runs out of steps; returns its actions."""
+    def policy_episode(self, delay: float = 0.0) -> list[int]:
+        """Let the policy step until it STOPs or the episode runs out of steps; returns its actions.
+
+        With ``delay`` > 0 the listeners hear after every step and each step waits ``delay``
+        seconds, so the app animates the walk (0.4 s reads well); with 0 (scripts, tests,
+        papermill) no time is lost and the listeners hear once at the end.
+        """
         actions = []
-        self._quiet = True
+        self._quiet = delay <= 0
         try:
             while not self.done:
                 actions.append(self._policy_step())
+                if delay > 0:
+                    self._changed()
+                    if not self.done:
+                        time.sleep(delay)
         finally:
             self._quiet = False
-            self._changed()
+            if delay <= 0 or not actions:
+                self._changed()
         return actions
 
     # ----------------------------------------------------------------------------- internals
@@ -195,6 +308,7 @@ class StepperModel:
         self.actions: list[int] = []
         self.terminated = self.truncated = False
         self.last_instruction = ""
+        self.policy_instructions: list[tuple[int, str]] = []  # (step, instruction) of every policy step
         self.last_reward = 0.0
         self._state = None  # LSTM (h, c) of the policy, fresh every episode
         self._prev_action = START_ACTION
@@ -216,6 +330,7 @@ class StepperModel:
         action = int(logits.argmax())  # unavailable actions are masked to the lowest logit
         self._take(action, state)
         self.last_instruction = describe_action(action)
+        self.policy_instructions.append((self.steps, self.last_instruction))
         return action
 
     def _check_running(self) -> None:

@@ -7,32 +7,34 @@ Two layers, so the logic is testable without a browser:
   its methods change the state and then tell their listeners.
 * :class:`AgentStepper`, this module, is an ipywidgets app on top: a compass of move buttons
   relative to the agent, turn buttons, Stop / Reset, policy buttons, a room picker; it shows the
-  first-person RGB and segmentation, the caption, the detections, the score and its two terms, a
-  mini-map and the instruction a person would hear for the last policy step. The picture helpers
-  :func:`png_bytes` and :func:`minimap_png` are here too.
+  agent's 64 px RGB view (enlarged, crisp pixels), a larger "human view" render of the same
+  viewpoint, the segmentation with a legend, the caption, the detections, the score and its two
+  terms, a mini-map, the policy's instructions and, after the episode, a summary. The pictures
+  are drawn by :mod:`esd_lib.app.pictures`.
+
+The layout wraps instead of clipping: every row is a flex row with ``flex-wrap``, and nothing
+in it may shrink, so in a narrow notebook (1280 px wide with JupyterLab's file browser open) the
+mini-map and the controls move below the views rather than being squashed.
 
 Typical use in a notebook::
 
     from esd_lib.app.widgets import AgentStepper
     stepper = AgentStepper(worlds, policy=net, starts="test")
-    stepper            # shows the app; stepper.model.move(1) steps forward from code
+    stepper                    # shows the app; stepper.model.move(1) steps forward from code
+    stepper.snapshot_figure()  # the same state as a plain matplotlib figure
 """
 from __future__ import annotations
 
 import functools
 import html
-import io
 import traceback
 
 import ipywidgets as W
-import matplotlib.pyplot as plt
-import numpy as np
-from PIL import Image as PILImage
 
 from esd_lib.agent.actions import NUM_ROTATIONS, Move, action_index
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import best_per_position, plot_room_map
-from esd_lib.app.stepper import StepperModel
+from esd_lib.app.pictures import map_title, minimap_png, png_bytes, segmentation_legend_html, snapshot_figure
+from esd_lib.app.stepper import StepperModel, parse_start, room_label
 
 # Compass layout of the moves as the agent faces "up": forward-left, forward, forward-right on
 # the top row, the agent itself (no move) in the middle, the back moves at the bottom.
@@ -40,49 +42,28 @@ COMPASS = ((Move.FORWARD_LEFT, Move.FORWARD, Move.FORWARD_RIGHT), (Move.LEFT, Mo
            (Move.BACK_LEFT, Move.BACK, Move.BACK_RIGHT))
 ARROWS = {0: "·", 1: "↑", 2: "↗", 3: "→", 4: "↘", 5: "↓", 6: "↙", 7: "←", 8: "↖"}
 TURN_OPTIONS = [("no turn", 0)] + [(describe_action(action_index(Move.NONE, r)), r) for r in range(1, NUM_ROTATIONS)]
+CONTROLS_WIDTH = "410px"  # the compass (3 buttons of 132 px) and the text under it
+TITLE_CSS = "line-height:1.3;font-size:13px;margin:2px 0 4px"  # the HTML widget's default line is 28 px
+# Browsers smooth upscaled images by default, which blurs the 64 px view the policy sees.
+STYLE = ("<style>.esd-stepper img.esd-crisp { image-rendering: crisp-edges; image-rendering: pixelated; }"
+         ".esd-stepper .esd-fixed { flex: 0 0 auto; }</style>")
 
 
-# --------------------------------------------------------------------------- pictures
+def wrap_row(children, **layout) -> W.HBox:
+    """A row whose children keep their size and wrap onto the next line when the width is short."""
+    box = W.HBox(children, layout=W.Layout(**{"flex_flow": "row wrap", "align_items": "flex-start", **layout}))
+    for child in children:
+        child.add_class("esd-fixed")
+    return box
 
 
-def png_bytes(image: np.ndarray, size: int | None = None) -> bytes:
-    """PNG of a uint8 (H, W, 3) image, upscaled with nearest neighbour to ``size`` px (crisp pixels)."""
-    img = PILImage.fromarray(np.ascontiguousarray(image))
-    if size is not None and img.size != (size, size):
-        img = img.resize((size, size), PILImage.NEAREST)
-    buf = io.BytesIO()
-    img.save(buf, format="PNG")
-    return buf.getvalue()
+def steps(n: int) -> str:
+    """'<b>1</b> step', '<b>12</b> steps'."""
+    return f"<b>{n}</b> step{'s' * (n != 1)}"
 
 
-def minimap_png(model: StepperModel, width_in: float = 3.6, dpi: int = 100) -> bytes:
-    """The room from above: best score per position as a heatmap, the trajectory so far (red),
-    the current pose (blue arrow) and the best viewpoint (star)."""
-    world, room = model.world, model.world.room
-    # the colour bar takes about a fifth of the width; the rest keeps the room's aspect ratio
-    fig, ax = plt.subplots(figsize=(width_in, 0.8 * width_in * room.depth / room.width + 0.5))
-    try:
-        traj = world.viewpoint(np.asarray(model.trajectory))
-        plot_room_map(room, ax=ax, values=best_per_position(world.score), trajectory=traj,
-                      best=world.viewpoint(world.best), label_objects=False,
-                      title=f"{room.room_id}: best score per position", colorbar_label="best score")
-        x, z, h = model.pose
-        ax.scatter([x], [z], s=70, c="#1f5fd6", edgecolors="white", zorder=9)
-        ax.arrow(x, z, 0.35 * np.sin(np.radians(h)), 0.35 * np.cos(np.radians(h)), head_width=0.12,
-                 color="#1f5fd6", zorder=10, length_includes_head=True)
-        ax.title.set_fontsize(8)
-        ax.tick_params(labelsize=6)
-        ax.xaxis.label.set_fontsize(7)
-        ax.yaxis.label.set_fontsize(7)
-        fig.tight_layout()
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        return buf.getvalue()
-    finally:
-        plt.close(fig)  # never left for the notebook's inline backend to show
-
-
-# --------------------------------------------------------------------------- the app
+def error_html(text: str) -> str:
+    return f"<span style='color:#b00020'>{html.escape(text)}</span>"
 
 
 class AgentStepper(W.VBox):
@@ -92,20 +73,25 @@ class AgentStepper(W.VBox):
         source: an ESDEnv, RoomWorlds, room ids or a ready StepperModel.
         policy: optional NavPolicy (or checkpoint path): adds "policy step" / "policy episode".
         image_px: side of the first-person images on screen (nearest-neighbour upscaled).
+        human_px: side of the human view, rendered at that size (None: no human view).
+        policy_delay: seconds between the steps of "policy episode" (0: no animation).
         show_map: draw the mini-map (about 0.1 s per step).
-        **model_kw: passed to :class:`StepperModel` (``starts``, ``seed``, ``max_steps``, ...).
+        **model_kw: passed to :class:`StepperModel` (``starts``, ``seed``, ``max_steps``, ``spec``, ...).
 
     Every control has a stable description and a CSS class (``esd-move-forward``,
     ``esd-turn-left``, ``esd-stop``, ``esd-reset``, ``esd-policy-step``, ``esd-rgb``, ``esd-step``,
     ...) so a browser test can find it. Errors raised in a callback appear in the ``out``
-    Output widget (and a short line in red), not lost in the kernel log.
+    Output widget (and a short line in red) until the next action succeeds.
     """
 
-    def __init__(self, source, policy=None, image_px: int = 192, show_map: bool = True, **model_kw):
+    def __init__(self, source, policy=None, image_px: int = 256, human_px: int | None = 256,
+                 policy_delay: float = 0.4, show_map: bool = True, **model_kw):
         super().__init__()
         self.model = source if isinstance(source, StepperModel) else StepperModel(source, policy, **model_kw)
-        self.image_px, self.show_map = image_px, show_map
+        self.image_px, self.human_px, self.show_map = image_px, human_px, show_map
+        self.policy_delay = policy_delay
         self._syncing = False  # True while refresh() writes widget values, so observers ignore it
+        self._busy = False  # True while an animated policy episode runs
         self.out = W.Output(layout=W.Layout(max_height="160px", overflow="auto", border="1px solid #ddd"))
         self.out.add_class("esd-output")
         self._build()
@@ -120,10 +106,51 @@ class AgentStepper(W.VBox):
         b.on_click(self._guard(lambda _b: callback()))
         return b
 
+    def _widget(self, cls, css, **kw):
+        w = cls(**kw)
+        w.add_class(css)
+        return w
+
+    def _image(self, css, px) -> W.Image:
+        side = f"{px}px"  # fixed width and height, never shrunk by the row: the aspect ratio holds
+        return self._widget(W.Image, css, format="png", layout=W.Layout(
+            width=side, height=side, min_width=side, min_height=side, object_fit="contain"))
+
     def _build(self) -> None:
+        self._build_controls()
+        self._build_views()
+        m = self.model
+        policy_row = [self.policy_step_button, self.policy_episode_button] if m.policy is not None else []
+        # left column: the controls and, under them, what they did (visible without scrolling
+        # while the tall map sits beside it; in a narrow notebook the map wraps below)
+        column = W.VBox([
+            W.HTML("<b>move</b> (relative to where you face)"), self.compass, self.turn,
+            wrap_row([self.turn_left, self.turn_right]), wrap_row([self.stop_button, *policy_row]),
+            wrap_row([self.start, self.reset_button, self.start_note], align_items="center"),
+            wrap_row([self.step_label, self.instruction], align_items="center"),
+            self.summary, self.info, self.policy_log,
+        ], layout=W.Layout(width=CONTROLS_WIDTH, margin="0 16px 0 0"))
+        panels = [self._panel(f"agent view ({m.world.rgb.shape[1]} px, what the policy sees)", self.rgb)]
+        if self.human_px:
+            panels.append(self._panel(f"human view ({self.human_px} px render)", self.human))
+        panels.append(self._panel("segmentation (the policy's Segm. input)", self.seg, self.seg_legend))
+        map_box = W.VBox([self.map_caption, self.minimap]) if self.show_map else None
+        self.children = [
+            W.HTML(STYLE),
+            wrap_row([self.room, self.message], align_items="center"),
+            wrap_row(panels),
+            wrap_row([column, map_box] if map_box is not None else [column]),
+            self.out,
+        ]
+
+    def _panel(self, title, image, *below) -> W.VBox:
+        width = f"{image.layout.width}"
+        heading = W.HTML(f"<div style='{TITLE_CSS}'><b>{html.escape(title)}</b></div>", layout=W.Layout(width=width))
+        return W.VBox([heading, image, *below], layout=W.Layout(margin="0 10px 6px 0"))
+
+    def _build_controls(self) -> None:
         m = self.model
         self.move_buttons: dict[int, W.Button] = {}
-        cells = []
         for row in COMPASS:
             for move in row:
                 name = "no move" if move == Move.NONE else Move(move).label
@@ -133,75 +160,65 @@ class AgentStepper(W.VBox):
                                  "stay here and only turn (pick a turn first; no move and no turn is Stop)")
                 b.add_class("esd-move")
                 self.move_buttons[move] = b
-                cells.append(b)
-        compass = W.GridBox(cells, layout=W.Layout(grid_template_columns="repeat(3, 136px)", grid_gap="3px"))
-        self.turn = W.Dropdown(options=TURN_OPTIONS, value=0, description="then", layout=W.Layout(width="240px"))
-        self.turn.add_class("esd-turn-after-move")
+        self.compass = W.GridBox(list(self.move_buttons.values()), layout=W.Layout(
+            grid_template_columns="repeat(3, 132px)", grid_gap="3px", width="max-content"))
+        self.turn = self._widget(W.Dropdown, "esd-turn-after-move", options=TURN_OPTIONS, value=0,
+                                 description="then", layout=W.Layout(width="260px"))
         self.turn.observe(self._guard(lambda _c: self._refresh_controls()), names="value")
         self.turn_left = self._button("⟲ turn left 45°", "esd-turn-left", lambda: self.model.rotate(-1))
         self.turn_right = self._button("turn right 45° ⟳", "esd-turn-right", lambda: self.model.rotate(1))
         self.stop_button = self._button("■ Stop", "esd-stop", self.model.stop, "STOP: end the episode at this view")
         self.stop_button.button_style = "danger"
-        self.start = W.Text(value="", placeholder="random", description="start", layout=W.Layout(width="160px"))
-        self.start.add_class("esd-start")
+        self.start = self._widget(W.Text, "esd-start", value="", placeholder="random", description="start",
+                                  layout=W.Layout(width="160px"))
         self.reset_button = self._button("↺ Reset", "esd-reset", self._on_reset,
                                          "start again: at the viewpoint typed in 'start', or a random start")
+        self.start_note = self._widget(W.HTML, "esd-start-note", layout=W.Layout(max_width="300px"))
         self.policy_step_button = self._button("policy step", "esd-policy-step", self.model.policy_step,
                                                "let the policy choose one action (greedy)")
-        self.policy_episode_button = self._button("policy episode", "esd-policy-episode", self.model.policy_episode,
+        self.policy_episode_button = self._button("policy episode", "esd-policy-episode", self._on_policy_episode,
                                                   "let the policy act until it stops or runs out of steps")
-        self.room = W.Dropdown(options=m.room_ids, value=m.room_id, description="room", layout=W.Layout(width="220px"))
-        self.room.add_class("esd-room")
+        self.room = self._widget(W.Dropdown, "esd-room", options=self._room_options(), value=m.room_id,
+                                 description="room", layout=W.Layout(width="320px"))
         self.room.observe(self._guard(self._on_room), names="value")
 
-        px = f"{self.image_px}px"
-        self.rgb = W.Image(format="png", layout=W.Layout(width=px, height=px))
-        self.rgb.add_class("esd-rgb")
-        self.seg = W.Image(format="png", layout=W.Layout(width=px, height=px))
-        self.seg.add_class("esd-segmentation")
-        self.minimap = W.Image(format="png", layout=W.Layout(width="340px"))
-        self.minimap.add_class("esd-minimap")
-        self.step_label = W.Label()
-        self.step_label.add_class("esd-step")
-        self.instruction = W.Label(layout=W.Layout(margin="0 0 0 16px"))
-        self.instruction.add_class("esd-instruction")
-        self.info = W.HTML()
-        self.info.add_class("esd-info")
-        self.message = W.HTML()
-        self.message.add_class("esd-message")
+    def _room_options(self) -> list[tuple[str, str]]:
+        return [(room_label(w), w.room_id) for w in self.model.worlds]
 
-        policy_row = [self.policy_step_button, self.policy_episode_button] if m.policy is not None else []
-        controls = W.VBox([
-            W.HTML("<b>move</b> (relative to where you face)"), compass, self.turn,
-            W.HBox([self.turn_left, self.turn_right]), W.HBox([self.stop_button, *policy_row]),
-            W.HBox([self.start, self.reset_button]),
-        ], layout=W.Layout(margin="0 12px"))
-        views = W.VBox([
-            W.HBox([W.VBox([W.HTML("<b>first person</b>"), self.rgb]),
-                    W.VBox([W.HTML("<b>segmentation</b>"), self.seg])]),
-            W.HBox([self.step_label, self.instruction]),
-        ])
-        self.children = [
-            W.HBox([self.room, self.message]),
-            W.HBox([views, controls, self.minimap] if self.show_map else [views, controls],
-                   layout=W.Layout(align_items="flex-start")),
-            self.info, self.out,
-        ]
+    def _build_views(self) -> None:
+        self.rgb = self._image("esd-rgb", self.image_px)
+        self.rgb.add_class("esd-crisp")
+        self.human = self._image("esd-human-view", self.human_px or self.image_px)
+        self.seg = self._image("esd-segmentation", self.image_px)
+        self.seg.add_class("esd-crisp")
+        self.seg_legend = self._widget(W.HTML, "esd-segmentation-legend", layout=W.Layout(width=f"{self.image_px}px"))
+        self.minimap = self._widget(W.Image, "esd-minimap", format="png", layout=W.Layout(width="360px"))
+        self.map_caption = self._widget(W.HTML, "esd-map-caption", layout=W.Layout(width="360px"))
+        self.step_label = self._widget(W.Label, "esd-step")
+        self.instruction = self._widget(W.Label, "esd-instruction", layout=W.Layout(margin="0 0 0 16px"))
+        self.policy_log = self._widget(W.HTML, "esd-policy-log")
+        self.info = self._widget(W.HTML, "esd-info")
+        self.summary = self._widget(W.HTML, "esd-summary")
+        self.message = self._widget(W.HTML, "esd-message")
 
     # ----------------------------------------------------------------------------- callbacks
     def _guard(self, fn):
-        """Wrap a callback: its prints and, on an exception, the traceback go to ``self.out``."""
+        """Wrap a callback: its prints and, on an exception, the traceback go to ``self.out``.
+
+        Old errors are cleared first, so after a successful action no traceback is left over.
+        """
         @functools.wraps(fn)
         def handler(*args):
+            self.out.outputs = ()
+            self.message.value = self.start_note.value = ""
+
             @self.out.capture()
             def run():
                 try:
                     fn(*args)
-                    self.message.value = ""
                 except Exception as err:  # shown to the person clicking, not lost in the kernel log
                     self.out.append_stderr(traceback.format_exc())
-                    self.message.value = (f"<span style='color:#b00020'>{type(err).__name__}: "
-                                          f"{html.escape(str(err))}</span>")
+                    self.message.value = error_html(f"{type(err).__name__}: {err}")
                     try:  # the view may be half updated: redraw it from the model
                         self.refresh()
                     except Exception:
@@ -211,10 +228,25 @@ class AgentStepper(W.VBox):
 
     def _on_move(self, move: int) -> None:
         self.model.move(move, self.turn.value)
+        self.turn.value = 0  # a turn is chosen for one move, not for every move after it
 
     def _on_reset(self) -> None:
-        text = self.start.value.strip()
-        self.model.reset(start=int(text) if text else None)
+        try:
+            start = parse_start(self.start.value, self.model.world.num_viewpoints)
+        except ValueError as err:  # a typing slip, not a bug: say what to type, no traceback
+            self.start_note.value = error_html(str(err))
+            return
+        self.model.reset(start=start)
+
+    def _on_policy_episode(self) -> None:
+        """The policy's episode, one step every ``policy_delay`` s; the controls are disabled
+        meanwhile, so clicks made during the walk are not queued up for after it."""
+        self._busy = True
+        try:
+            self.model.policy_episode(delay=self.policy_delay)
+        finally:
+            self._busy = False
+            self._refresh_controls()
 
     def _on_room(self, change) -> None:
         if not self._syncing and change["new"] != self.model.room_id:
@@ -224,12 +256,14 @@ class AgentStepper(W.VBox):
     def _refresh_controls(self) -> None:
         m = self.model
         free = m.available_moves()
+        halted = m.done or self._busy
         for move, b in self.move_buttons.items():
-            b.disabled = m.done or not free[move] or (move == Move.NONE and self.turn.value == 0)
+            b.disabled = halted or not free[move] or (move == Move.NONE and self.turn.value == 0)
         for b in (self.turn_left, self.turn_right, self.stop_button):
-            b.disabled = m.done
+            b.disabled = halted
         for b in (self.policy_step_button, self.policy_episode_button):
-            b.disabled = m.done or m.policy is None
+            b.disabled = halted or m.policy is None
+        self.reset_button.disabled = self.room.disabled = self._busy
 
     def refresh(self) -> None:
         """Redraw everything from the model."""
@@ -241,13 +275,31 @@ class AgentStepper(W.VBox):
             self._syncing = False
         self._refresh_controls()
         self.rgb.value = png_bytes(m.rgb(), self.image_px)
+        if self.human_px:
+            self.human.value = png_bytes(m.human_view(self.human_px))
         self.seg.value = png_bytes(m.segmentation(), self.image_px)
+        self.seg_legend.value = segmentation_legend_html(m.classes_in_view())
         if self.show_map:
-            self.minimap.value = minimap_png(m)
+            self.minimap.value = minimap_png(m, title=f"{m.room_id}, % of s_max facing {m.pose[2]:.0f}°")
+            self.map_caption.value = (f"<div style='{TITLE_CSS}'><b>map</b> from above, {html.escape(map_title(m))}"
+                                      " (turning on the spot repaints it)</div>")
         state = " (stopped)" if m.terminated else f" (out of steps, T = {m.env.max_steps})" if m.truncated else ""
         self.step_label.value = f"step {m.steps}{state}"
         self.instruction.value = f"policy: {m.last_instruction}" if m.last_instruction else ""
+        self.policy_log.value = self._policy_log_html()
         self.info.value = self._info_html()
+        self.summary.value = self._summary_html()
+
+    def _policy_log_html(self) -> str:
+        """Every instruction the policy gave in this episode, numbered by the step it took."""
+        log = self.model.policy_instructions
+        if not log:
+            return ""
+        items = "".join(f"<li value='{t}'>{html.escape(text)}</li>" for t, text in log)
+        return (f"<div style='font-size:13px;line-height:1.45;max-height:130px;overflow:auto'>"
+                f"<b>the policy's instructions</b> "
+                f"({len(log)} step{'s' * (len(log) != 1)}, numbered by step)<ol style='margin:2px 0'>"
+                f"{items}</ol></div>")
 
     def _info_html(self) -> str:
         m = self.model
@@ -259,7 +311,31 @@ class AgentStepper(W.VBox):
             f"<b>caption</b> U(I): <i class='esd-caption'>{html.escape(m.caption())}</i><br>"
             f"<b>detections</b> O(I): {dets}<br>"
             f"<b>score</b> = sim + &lambda;|O|/N = {t['sim']:.3f} + {t['richness']:.3f} = <b>{t['score']:.3f}</b> "
-            f"(|O| = {t['objects']} object words; room's s<sub>max</sub> = {t['s_max']:.3f}, the star on the map)<br>"
+            f"= <b>{t['percent']:.0f}%</b> of the room's best s<sub>max</sub> = {t['s_max']:.3f} (the star on the "
+            f"map; |O| = {t['objects']} object word{'s' * (t['objects'] != 1)})<br>"
             f"<span style='color:#555'>viewpoint {m.viewpoint} at x = {x:.2f}, z = {z:.2f} m, heading {h:.0f}°; "
             f"last reward {m.last_reward:+.3f}</span></div>"
         )
+
+    def _summary_html(self) -> str:
+        """After Stop or the last step: your steps and score, and the policy's from your start."""
+        s = self.model.summary()
+        if s is None:
+            return ""
+        you, policy = s["you"], s["policy"]
+        by_policy = len(self.model.policy_instructions)
+        who = "you" if by_policy == 0 else "the policy" if by_policy == you["steps"] else "you and the policy"
+        how = "stopped" if you["stopped"] else "ran out of steps"
+        lines = [f"<b>episode over</b>: {who} {how} after {steps(you['steps'])} at score {you['score']:.3f} "
+                 f"= <b>{you['percent']:.0f}%</b> of s<sub>max</sub> {you['s_max']:.3f}."]
+        if policy is not None:
+            how = "stops" if policy["stopped"] else "runs out of steps"
+            lines.append(f"The policy alone from the same start (viewpoint {s['start']}) {how} after "
+                         f"{steps(policy['steps'])} at score {policy['score']:.3f} = "
+                         f"<b>{policy['percent']:.0f}%</b> of s<sub>max</sub>.")
+        box = "font-size:13px;line-height:1.45;border-left:4px solid #1f5fd6;padding:4px 8px;background:#f2f6fd"
+        return f"<div style='{box}'>" + " ".join(lines) + " Reset to try again.</div>"
+
+    def snapshot_figure(self):
+        """The app's current state as one matplotlib figure (for a static copy of the notebook)."""
+        return snapshot_figure(self.model, human_px=self.human_px or 256)

@@ -118,6 +118,9 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
     val_bank = ObservationBank(val_worlds, net.config.variant, net.config.image_size, device) if val_worlds else None
     meta_base = {"format": RL_FORMAT, "run_key": run_key, "rl_config": dataclasses.asdict(config),
                  "policy_config": net.config.to_dict()}
+    validate = _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, val_bank)
+    if start == 0:  # the initial policy is a candidate too: fine-tuning may only make it worse
+        best = validate(0, best, baseline)
     bar = tqdm(range(start, config.updates), desc="REINFORCE", disable=not config.progress)
     for u in bar:
         t0 = time.perf_counter()
@@ -145,17 +148,27 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
         history["seconds"].append(time.perf_counter() - t0)
         bar.set_postfix(ret=f"{history['mean_return'][-1]:.3f}", SoL=f"{history['mean_SoL'][-1]:.3f}")
         if (u + 1) % config.val_every == 0 or u + 1 == config.updates:
-            if val_worlds and len(val_starts):
-                s = run_episodes(net, val_worlds, val_starts, greedy=True, observations=val_bank).summary()
-                history["val_update"].append(u + 1)
-                history["val_SoL"].append(s["SoL"])
-                history["val_SoL/s_max"].append(s["SoL/s_max"])
-                history["val_NoS"].append(s["NoS"])
-                if s["SoL/s_max"] > best:
-                    best = s["SoL/s_max"]
-                    save_training(run_dir / "best.pt", net, {**meta_base, "update": u + 1, "history": history,
-                                                             "best": best, "baseline": baseline.tolist()})
-            meta = {**meta_base, "update": u + 1, "history": history, "best": best, "baseline": baseline.tolist()}
-            save_training(run_dir / "last.pt", net, meta, opt)
-            (run_dir / "history.json").write_text(json.dumps(history, indent=1))
+            best = validate(u + 1, best, baseline)
     return net.eval(), history
+
+
+def _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, val_bank):
+    """validate(update, best, baseline) -> best: greedy SoL / s_max from the validation starts, best.pt if it
+    improved (selection among the initial policy and every validated update), then last.pt."""
+
+    def validate(update: int, best: float, baseline: torch.Tensor) -> float:
+        if val_worlds and len(val_starts):
+            s = run_episodes(net, val_worlds, val_starts, greedy=True, observations=val_bank).summary()
+            for k, x in (("val_update", update), ("val_SoL", s["SoL"]), ("val_SoL/s_max", s["SoL/s_max"]),
+                         ("val_NoS", s["NoS"])):
+                history[k].append(x)
+            if s["SoL/s_max"] > best:
+                best = s["SoL/s_max"]
+                save_training(run_dir / "best.pt", net, {**meta_base, "update": update, "history": history,
+                                                         "best": best, "baseline": baseline.tolist()})
+        meta = {**meta_base, "update": update, "history": history, "best": best, "baseline": baseline.tolist()}
+        save_training(run_dir / "last.pt", net, meta, opt)
+        (run_dir / "history.json").write_text(json.dumps(history, indent=1))
+        return best
+
+    return validate

@@ -1,9 +1,12 @@
-"""A real browser: JupyterLab runs notebook 07 in headless Chromium (Playwright) and a click moves the agent.
+"""A real browser: JupyterLab runs notebook 07 in headless Chromium (Playwright), a click moves the
+agent, and the app fits laptop-sized windows with the file browser open.
 
 Installs Debian's chromium when /usr/bin/chromium is missing (CI installs it beforehand in
 .ci/run). The server serves a temporary copy of the notebook, so JupyterLab never writes
 outputs or checkpoints into notebooks/; it is shut down in a ``finally`` even when the test
-fails. The screenshot goes to ``$ESD_RUN_DIR/manual_agent.png`` (default runs/browser/).
+fails. For each window size of :data:`WINDOWS` (the notebook is run once, then the window is
+resized) the test measures the app's buttons and images and takes a screenshot,
+``$ESD_RUN_DIR/manual_agent_<W>x<H>.png`` (default runs/browser/).
 """
 from __future__ import annotations
 
@@ -32,7 +35,9 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run"
                  "--disable-component-update", "--disable-sync"]
 SERVER_TIMEOUT_S = 90
 RUN_ALL_TIMEOUT_S = 300  # the notebook loads 4 scored rooms and may train a tiny policy first
-PASSED_MARK = "manual agent self-check passed"  # printed by the notebook's last cell
+PASSED_MARK = "manual agent self-check passed"  # printed by the notebook's self-check cell
+WINDOWS = ((1280, 800), (1440, 900))  # laptop windows; JupyterLab's file browser stays open beside the notebook
+MIN_VIEW_PX = 256  # the agent's 64 px view must be shown at least this large
 
 # JupyterLab settings for a clean, scriptable session: every cell attached to the DOM (the default
 # content-visibility windowing may skip off-screen outputs), no autosave, no news pop-up.
@@ -195,23 +200,141 @@ def _wait_for_notebook(page, timeout_s: float) -> None:
     pytest.fail(f"{NOTEBOOK.name} did not finish in {timeout_s} s in JupyterLab")
 
 
-def drive_stepper_notebook(notebook: Path, screenshot: Path, tmp: Path) -> dict:
-    """Open ``notebook`` in JupyterLab, run all cells, click a move; returns what was seen."""
+def _open_file_browser(page) -> None:
+    """Show JupyterLab's file browser in the left sidebar (a person's usual layout) if it is closed."""
+    panel = page.locator("#filebrowser")
+    if not panel.is_visible():
+        page.locator(".jp-SideBar.jp-mod-left .lm-TabBar-tab[data-id='filebrowser']").click()
+    page.wait_for_function("() => { const p = document.querySelector('#filebrowser');"
+                           " return p && p.getBoundingClientRect().width > 100; }", timeout=10_000)
+
+
+# Everything the layout checks need, measured in the page: the window, the notebook's visible
+# right edge, every button of the app (box and whether its label overflows), the three images.
+MEASURE_JS = """(app) => {
+    const box = (el) => { const r = el.getBoundingClientRect();
+                          return {left: r.left, right: r.right, width: r.width, height: r.height}; };
+    const notebook = app.closest('.jp-WindowedPanel-outer, .jp-Notebook') || app;
+    const image = (sel) => { const el = app.querySelector(sel);
+        return el ? {...box(el), natural: el.naturalWidth, rendering: getComputedStyle(el).imageRendering} : null; };
+    return {
+        window: [window.innerWidth, window.innerHeight],
+        visible_right: Math.min(window.innerWidth, notebook.getBoundingClientRect().right),
+        file_browser: box(document.querySelector('#filebrowser')),
+        app: {...box(app), scroll_width: app.scrollWidth, client_width: app.clientWidth},
+        buttons: Array.from(app.querySelectorAll('button')).map((b) => ({
+            text: b.innerText.trim(), classes: b.className, ...box(b),
+            scroll_width: b.scrollWidth, client_width: b.clientWidth})),
+        rgb: image('img.esd-rgb'), human: image('img.esd-human-view'), seg: image('img.esd-segmentation'),
+        minimap: image('img.esd-minimap'),
+    };
+}"""
+
+
+def measure_layout(page, stepper, width: int, height: int, screenshot: Path) -> dict:
+    """Resize the window, let JupyterLab lay out again, measure the app and take a screenshot."""
+    page.set_viewport_size({"width": width, "height": height})
+    page.wait_for_timeout(1500)  # JupyterLab re-lays out its panels on resize
+    _open_file_browser(page)
+    stepper.evaluate("el => el.scrollIntoView({block: 'start'})")  # the app's top in the picture
+    page.wait_for_timeout(500)
+    seen = stepper.evaluate(MEASURE_JS)
+    screenshot.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(screenshot))
+    seen["screenshot"] = str(screenshot)
+    return seen
+
+
+def layout_problems(seen: dict) -> list[str]:
+    """What a person would see wrong in a window: clipped or cut buttons, small or squashed images."""
+    problems, right = [], seen["visible_right"]
+    for b in seen["buttons"]:
+        if b["width"] == 0:  # not rendered (e.g. no policy): nothing to see
+            continue
+        if b["right"] > right + 0.5 or b["left"] < 0:
+            problems.append(f"button {b['text']!r} spans x = {b['left']:.0f}..{b['right']:.0f}, "
+                            f"outside the visible 0..{right:.0f}")
+        if b["scroll_width"] > b["client_width"]:
+            problems.append(f"button {b['text']!r} cuts its label ({b['scroll_width']} > {b['client_width']} px)")
+    moves = [b for b in seen["buttons"] if "esd-move" in b["classes"]]
+    if len(moves) != 9:
+        problems.append(f"{len(moves)} move buttons instead of 9")
+    for name in ("rgb", "human", "seg"):
+        img = seen[name]
+        if img is None:
+            problems.append(f"no {name} image")
+            continue
+        if img["width"] < MIN_VIEW_PX or abs(img["width"] - img["height"]) > 1:
+            problems.append(f"{name} image shown {img['width']:.0f} x {img['height']:.0f} px, "
+                            f"not square and >= {MIN_VIEW_PX}")
+        if img["right"] > right + 0.5:
+            problems.append(f"{name} image reaches x = {img['right']:.0f}, past the visible {right:.0f}")
+    for name in ("rgb", "seg"):  # the upscaled 64 px images keep their pixels square and sharp
+        if seen[name] and seen[name]["rendering"] != "pixelated":
+            problems.append(f"{name} image-rendering is {seen[name]['rendering']!r}, not 'pixelated'")
+    if seen["minimap"] and seen["minimap"]["right"] > right + 0.5:
+        problems.append(f"the mini-map reaches x = {seen['minimap']['right']:.0f}, past the visible {right:.0f}")
+    if seen["app"]["scroll_width"] > seen["app"]["client_width"] + 1:
+        problems.append(f"the app overflows sideways ({seen['app']['scroll_width']} > "
+                        f"{seen['app']['client_width']} px)")
+    if seen["file_browser"]["width"] < 100:
+        problems.append("the file browser is not open")
+    return problems
+
+
+def try_start_box_and_policy_episode(page, screenshot: Path) -> dict:
+    """Type a bad start and press Reset, then let the policy play its episode; returns what showed:
+    the start box's message and where it sits, every step label the browser drew, the summary."""
+    seen = {}
+    page.locator(".esd-start input").fill("abc")
+    page.locator("button.esd-reset").click()
+    note = page.locator(".esd-start-note")
+    note.filter(has_text="enter a viewpoint").wait_for(timeout=30_000)
+    seen["start_note"] = note.inner_text().strip()
+    seen["start_note_right"] = note.evaluate("el => el.getBoundingClientRect().right")
+    seen["start_note_visible_right"] = note.evaluate(
+        "el => Math.min(window.innerWidth,"
+        " el.closest('.jp-WindowedPanel-outer, .jp-Notebook').getBoundingClientRect().right)")
+    # record every text the step label shows, to see the episode drawn step by step
+    page.evaluate("""() => { window.esdSteps = [];
+        const label = document.querySelector('.esd-step');
+        new MutationObserver(() => window.esdSteps.push(label.innerText.trim()))
+            .observe(label, {childList: true, subtree: true, characterData: true}); }""")
+    page.locator("button.esd-policy-episode").click()
+    page.locator(".esd-summary", has_text="episode over").wait_for(timeout=120_000)
+    seen["step_labels"] = list(dict.fromkeys(page.evaluate("() => window.esdSteps")))
+    seen["policy_log_items"] = page.locator(".esd-policy-log li").count()
+    seen["start_note_after"] = note.inner_text().strip()
+    summary = page.locator(".esd-summary")
+    seen["summary"] = summary.inner_text().strip()
+    summary.evaluate("el => el.scrollIntoView({block: 'center'})")
+    page.wait_for_timeout(300)
+    page.screenshot(path=str(screenshot))
+    seen["policy_screenshot"] = str(screenshot)
+    return seen
+
+
+def drive_stepper_notebook(notebook: Path, screenshots: Path, tmp: Path) -> dict:
+    """Open ``notebook`` in JupyterLab, run all cells, click a move, then measure the app in each
+    window of :data:`WINDOWS` (screenshots into the folder ``screenshots``); returns what was seen."""
     from playwright.sync_api import sync_playwright
 
     chromium = ensure_chromium()
     root = tmp / "notebooks"
     root.mkdir()
     shutil.copy(notebook, root / notebook.name)
-    seen = {}
+    seen = {"windows": {}}
+    screenshots.mkdir(parents=True, exist_ok=True)
     with jupyter_lab(root, tmp) as (base, token, log_path), sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=str(chromium), args=CHROMIUM_ARGS)  # a fresh profile
         try:
-            page = browser.new_page(viewport={"width": 1600, "height": 1100})
+            width, height = WINDOWS[-1]
+            page = browser.new_page(viewport={"width": width, "height": height})
             page.set_default_timeout(60_000)
             page.goto(f"{base}/lab/tree/{notebook.name}?token={token}")
             page.wait_for_selector(".jp-NotebookPanel .jp-Cell", timeout=120_000)
             _accept_kernel(page)
+            _open_file_browser(page)
             _run_all_cells(page)
             _wait_for_notebook(page, RUN_ALL_TIMEOUT_S)
 
@@ -232,14 +355,13 @@ def drive_stepper_notebook(notebook: Path, screenshot: Path, tmp: Path) -> dict:
             seen["step_after"] = step_label.inner_text().strip()
             seen["src_after"], seen["image_after"] = _image_digest(page, "img.esd-rgb")
             seen["output"] = page.locator(".esd-output").inner_text()
-            screenshot.parent.mkdir(parents=True, exist_ok=True)
-            stepper.evaluate("el => el.scrollIntoView({block: 'start'})")  # the whole app in the picture
-            page.screenshot(path=str(screenshot))
-            seen["screenshot"] = str(screenshot)
+            for width, height in WINDOWS:
+                shot = screenshots / f"manual_agent_{width}x{height}.png"
+                seen["windows"][f"{width}x{height}"] = measure_layout(page, stepper, width, height, shot)
+            seen.update(try_start_box_and_policy_episode(page, screenshots / "manual_agent_policy_episode.png"))
         except Exception:
-            screenshot.parent.mkdir(parents=True, exist_ok=True)
             try:  # whatever the page showed when it went wrong, for the person debugging
-                page.screenshot(path=str(screenshot.with_name(screenshot.stem + "_failed.png")))
+                page.screenshot(path=str(screenshots / "manual_agent_failed.png"))
             except Exception:
                 pass
             print(f"jupyter log ({log_path}):\n{log_path.read_text()[-3000:]}")
@@ -249,16 +371,41 @@ def drive_stepper_notebook(notebook: Path, screenshot: Path, tmp: Path) -> dict:
     return seen
 
 
+def summarise(window: dict) -> dict:
+    """The measurements worth printing: sizes of the images and the widest button's right edge."""
+    moves = [b for b in window["buttons"] if "esd-move" in b["classes"]]
+    return {"window": window["window"], "visible_right": round(window["visible_right"]),
+            "file_browser_width": round(window["file_browser"]["width"]),
+            "app_width": round(window["app"]["width"]),
+            "move_buttons_right": round(max(b["right"] for b in moves)) if moves else None,
+            "buttons_right": round(max(b["right"] for b in window["buttons"] if b["width"])),
+            **{k: [round(window[k]["width"]), round(window[k]["height"])] for k in ("rgb", "human", "seg")
+               if window[k]},
+            "screenshot": window["screenshot"]}
+
+
 def test_manual_agent_notebook_in_a_real_browser(tmp_path):
-    from esd_lib.captions.corpus import DEFAULT_CAPTIONER
+    from esd_lib.captions.describers import DEFAULT_CAPTIONER
 
     if not DEFAULT_CAPTIONER.exists():
         pytest.fail(f"notebook 07 needs the shipped captioner {DEFAULT_CAPTIONER}")
     run_dir = Path(os.environ.get("ESD_RUN_DIR") or REPO / "runs" / "browser")
-    seen = drive_stepper_notebook(NOTEBOOK, run_dir / "manual_agent.png", tmp_path)
-    print(json.dumps(seen, indent=1))
+    seen = drive_stepper_notebook(NOTEBOOK, run_dir, tmp_path)
+    print(json.dumps({k: v for k, v in seen.items() if k != "windows"}, indent=1, ensure_ascii=False))
+    print(json.dumps({k: summarise(w) for k, w in seen["windows"].items()}, indent=1))
     assert seen["step_before"] == "step 0", seen
     assert seen["step_after"] == "step 1", seen
     assert seen["src_after"] != seen["src_before"] and seen["image_after"] != seen["image_before"], seen
     assert "Traceback" not in seen["output"], seen["output"]
-    assert Path(seen["screenshot"]).stat().st_size > 10_000
+    problems = {size: layout_problems(w) for size, w in seen["windows"].items()}
+    assert set(problems) == {f"{w}x{h}" for w, h in WINDOWS}
+    assert not any(problems.values()), json.dumps(problems, indent=1)
+    for window in seen["windows"].values():
+        assert Path(window["screenshot"]).stat().st_size > 10_000
+    # the start box says what to type, beside Reset and inside the window; the next action clears it
+    assert seen["start_note"].startswith("enter a viewpoint 0..") and "random start" in seen["start_note"], seen
+    assert seen["start_note_right"] <= seen["start_note_visible_right"] + 0.5, seen
+    assert seen["start_note_after"] == "", seen
+    # "policy episode" draws every step (one step label per policy step) and lists every instruction
+    assert seen["policy_log_items"] >= 1 and len(seen["step_labels"]) == seen["policy_log_items"], seen
+    assert "episode over" in seen["summary"] and "The policy alone from the same start" in seen["summary"], seen
