@@ -405,7 +405,7 @@ class RunConfig:
 PRESETS: dict[str, RunConfig] = {
     "quick": RunConfig(name="quick", train_per_category=2, valtest_per_category=1, seeds=(0,),
                        demos=DemoConfig(per_room=60, target="nearest"), il=ILConfig(epochs=12, batch_trajectories=16),
-                       rl=RLConfig(updates=12, episodes_per_update=32)),
+                       rl=RLConfig(updates=60, episodes_per_update=32)),
     "paper": RunConfig(name="paper"),
 }
 

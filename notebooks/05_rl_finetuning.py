@@ -38,6 +38,7 @@ run_dir = "runs/quick"
 
 # %%
 import dataclasses
+import json
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -47,9 +48,10 @@ from esd_lib.agent.episodes import StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.plots import method_colour, plot_room_map, use_style
 from esd_lib.config import load_config
+from esd_lib.core.cache import REPO
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import best_checkpoint, checkpoint_dir, load_worlds, run_folder
-from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
+from esd_lib.train.rl import episode_returns, literature_recipe, reinforce_loss, train_rl
 
 use_style()
 config = load_config(preset, overrides)
@@ -59,8 +61,7 @@ train_worlds = load_worlds(config, "train")
 train_starts = all_starts(train_worlds, "train")
 select = evaluation_starts(train_worlds, "select")
 paper = config.rl
-tuned = dataclasses.replace(paper, optimizer="adam", lr=1e-4, entropy_coef=0.01,
-                            episodes_per_update=2 * paper.episodes_per_update)
+tuned = literature_recipe(paper)
 print("paper recipe:", paper)
 
 # %% [markdown]
@@ -180,6 +181,35 @@ for row, (name, pol) in enumerate([("IL", before), ("IL+RL", after)]):
         same = all(first[i] == ep.trajectory(i) for i in range(len(starts)))
 fig.tight_layout()
 print("fine-tuning left these episodes unchanged" if same else "fine-tuning changed where these episodes go")
+
+# %% [markdown]
+# ## How many updates? A measured budget
+#
+# `benchmarks/bench_rl_budget.py` fine-tunes one IL (RGB+Segm.) checkpoint of the quick preset
+# for many more updates than the preset gives, with the paper's recipe and with the options the
+# literature suggests, and trains RL from scratch, validating every 10 updates on the selection
+# starts. Its committed result (`benchmarks/results/rl_budget.json`) is drawn below with the test
+# SoL / s_max each recipe's best checkpoint reaches; the preset's `rl.updates` was read off these
+# curves.
+
+# %%
+budget = json.loads((REPO / "benchmarks" / "results" / "rl_budget.json").read_text())
+fig, ax = plt.subplots(figsize=(9, 3.8))
+for name, row in budget["recipes"].items():
+    ax.plot(row["val_update"], row["val_SoL/s_max"], marker="o", ms=3, color=method_colour(
+        "IL+RL (RGB+Segm.)" if row["from"] == "IL" else "RL (RGB+Segm.)"),
+        ls="-" if "paper" in name else "--" if "entropy" in name else ":", label=name)
+    print(f"{name:34s} {row['seconds_per_update']:.2f} s/update, best at update {row['best_update']:3d}: "
+          f"selection {max(row['val_SoL/s_max']):.3f} (update 0: {row['val_SoL/s_max'][0]:.3f}), "
+          f"test {row['test_SoL/s_max_of_best']:.3f}")
+ax.axvline(config.rl.updates, color="k", lw=0.8, ls=":", label=f"this run's rl.updates = {config.rl.updates}")
+ax.set(xlabel="update", ylabel="SoL / s_max, selection starts", title=f"REINFORCE budget ({budget['preset']} preset)")
+ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5))
+fig.tight_layout()
+print(f"test starts: Stay {budget['baselines']['Stay']:.3f}, Random {budget['baselines']['Random']:.3f}")
+paper_curve = budget["recipes"]["IL+RL, paper recipe (SGD 1e-3)"]["val_SoL/s_max"]
+print(f"paper recipe: the selection score moves at most {max(abs(x - paper_curve[0]) for x in paper_curve):.3f} "
+      f"from its IL start over {budget['recipes']['IL+RL, paper recipe (SGD 1e-3)']['updates']} updates")
 
 # %% [markdown]
 # ## Takeaway

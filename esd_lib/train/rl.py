@@ -42,6 +42,13 @@ from esd_lib.paper import T as HORIZON
 RL_FORMAT = 1
 
 
+def literature_recipe(config: RLConfig) -> RLConfig:
+    """The options beyond the paper's recipe that fine-tune a policy where SGD 1e-3 barely moves it
+    (``benchmarks/bench_rl_budget.py`` measures both): Adam 1e-4 and an entropy bonus of 0.01,
+    everything else (budget, episodes, baseline) as in ``config``. The "entropy + Adam" row."""
+    return dataclasses.replace(config, optimizer="adam", lr=1e-4, entropy_coef=0.01)
+
+
 def episode_returns(ep: Episodes, rho: float, beta: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Rewards r_t and discounted returns G_t of a batch of episodes, both float32 (N, T).
 
