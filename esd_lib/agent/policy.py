@@ -162,13 +162,18 @@ class ObservationBank:
         self.device = torch.device("cpu") if device is None else torch.device(device)
         sizes = [w.num_viewpoints for w in worlds]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        parts = []
-        for w in worlds:  # one room's renders at a time: read, resized, dropped again
+        self.images = None
+        for i, w in enumerate(worlds):  # one room's renders at a time: read, resized, dropped again
             was_loaded = w.images_loaded
-            parts.append(torch.from_numpy(world_images(w, variant, size)))
+            part = torch.from_numpy(world_images(w, variant, size))
+            if self.images is None:  # filled in place: a cat of the parts would hold the bank twice
+                self.images = torch.empty((int(self.offsets[-1]), *part.shape[1:]), dtype=part.dtype)
+            self.images[self.offsets[i]:self.offsets[i + 1]] = part
             if not was_loaded:
                 w.release_images()
-        self.images = torch.cat(parts).to(self.device)
+        if self.images is None:
+            raise ValueError("ObservationBank needs at least one world")
+        self.images = self.images.to(self.device)
         self.bow = torch.cat([torch.from_numpy(w.bow) for w in worlds]).to(self.device)
 
     def keys(self, world_index, viewpoints) -> np.ndarray:
