@@ -69,6 +69,38 @@ fig.tight_layout()
 assert np.isfinite(graph.distances).all(), "the reachable area is connected"
 
 # %% [markdown]
+# ## Fewest moves, written out
+#
+# Every move costs one step, so the distances are what a breadth-first search finds: positions
+# one move away from the source, then those one move further, and so on. `neighbours[p, d]` is the
+# position one step from `p` in direction `d` (-1 where that move is blocked). The search must give
+# the Floyd-Warshall row of the map above.
+
+# %%
+def bfs_steps(neighbours, source):
+    """Fewest moves (P,) from position ``source`` to every position (inf where unreachable)."""
+    steps = np.full(len(neighbours), np.inf)
+    steps[source], frontier = 0, [source]
+    while frontier:
+        reached = []
+        for p in frontier:
+            for q in neighbours[p]:
+                if q >= 0 and steps[q] == np.inf:
+                    steps[q] = steps[p] + 1
+                    reached.append(q)
+        frontier = reached
+    return steps
+
+
+mine = bfs_steps(graph.neighbours, p0)
+assert np.array_equal(mine, graph.distances[p0]), "breadth-first search and Floyd-Warshall disagree"
+# Hand check: a neighbour is one move away, and a shortest path is that many moves long.
+q = int(graph.neighbours[p0][graph.neighbours[p0] >= 0][0])
+far = int(np.argmax(mine))
+assert mine[q] == 1 and len(graph.path(p0, far)) - 1 == mine[far]
+print(f"from position {p0}: {int((mine == 1).sum())} positions one move away, the farthest {int(mine[far])} moves")
+
+# %% [markdown]
 # ## Target candidates within $0.95\, s_{max}$, written out
 #
 # The band is one comparison; the library's `targets` must give the same viewpoints. Orange rings:
