@@ -39,7 +39,7 @@ from esd_lib.core.cache import cache_root, content_key, key_hash
 from esd_lib.paper import GRID_STEP
 from esd_lib.sim.ai2thor_room import ThorRoom, name_class_id, thor_room
 from esd_lib.sim.camera import Camera
-from esd_lib.sim.room import check_viewpoints
+from esd_lib.sim.room import EXTRA_PREFIX, check_viewpoints
 
 AI2THOR_BACKEND_VERSION = 1  # bump when the room mapping or the pixels it stores change
 
@@ -165,6 +165,9 @@ class AI2ThorBackend:
         # any scene name of the build is allowed (RoboTHOR too); AI2-THOR's reset checks it
         if not isinstance(room_id, str) or not room_id:
             raise ValueError(f"an AI2-THOR scene name must be a non-empty string, got {room_id!r}")
+        if room_id.startswith(EXTRA_PREFIX):  # otherwise AI2-THOR fails late, with its own message
+            raise ValueError(f"{room_id!r} is one of the kit's extra procedural rooms, not an AI2-THOR scene: "
+                             "use the procedural backend, or extra_train_per_category=0 with AI2-THOR")
 
     def load_room(self, room_id: str) -> ThorRoom:
         """The scene as a :class:`ThorRoom` (cached here and, unless ``room_root=False``, on disk)."""

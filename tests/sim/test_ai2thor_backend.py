@@ -196,6 +196,15 @@ def test_rooms_reload_from_disk_without_the_simulator(tmp_path):
     assert again.object_ids == room.object_ids and again.origin == room.origin
 
 
+def test_extra_procedural_rooms_are_refused_before_the_simulator_starts(tmp_path):
+    def no_simulator(**kwargs):
+        raise AssertionError("the simulator should not start")
+
+    backend = AI2ThorBackend(controller_factory=no_simulator, room_root=tmp_path / "rooms")
+    with pytest.raises(ValueError, match="extra procedural rooms, not an AI2-THOR scene"):
+        backend.load_room("Extra-kitchen-1")
+
+
 def test_room_map_plots(tmp_path):
     import matplotlib
 
