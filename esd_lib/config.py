@@ -336,7 +336,7 @@ class RLConfig:
 
 
 # ----------------------------------------------------------------------------- the run
-DESCRIBERS = ("captioner",)
+DESCRIBERS = ("captioner", "dense", "paragraph")
 SEGMENTATIONS = ("learned", "oracle")
 
 
@@ -354,7 +354,9 @@ class RunConfig:
     """Extra procedural training rooms per category (>= 0), an extension beyond the paper's
     100 train rooms (ids ``Extra-<category>-<k>``; never val/test rooms)."""
     describer: str = "captioner"
-    """U(I): "captioner" (the kit's Show-and-Tell model, data/captioner/)."""
+    """U(I): "captioner" (the kit's Show-and-Tell model, data/captioner/), "dense" (dense captions,
+    data/dense_captioner/; k = IoU * C) or "paragraph" (image paragraphs, data/paragraph/; k = 1).
+    Other describers run into runs/<name>-<describer> by default."""
     segmentation: str = "learned"
     """The policy's Segm. input: "learned" (the kit's segmenter, data/segmenter/, as the paper's
     PSPNet) or "oracle" (the renderer's exact class map)."""

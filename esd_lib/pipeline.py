@@ -14,7 +14,7 @@ from pathlib import Path
 
 from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.world import RoomWorld, load_world
-from esd_lib.captions.describers import default_describer
+from esd_lib.captions.task_describers import describer_by_name
 from esd_lib.config import RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.renders.views import build_views
@@ -49,10 +49,9 @@ def run_folder(run_dir: Path | str) -> Path:
 
 
 def make_describer(config: RunConfig):
-    """The describer U(I) the configuration names (``config.describer``)."""
-    if config.describer == "captioner":
-        return default_describer()
-    raise ValueError(f"unknown describer {config.describer!r}")  # RunConfig checked the name already
+    """The describer U(I) the configuration names (``config.describer``: "captioner", "dense" or
+    "paragraph"), from the shipped weights."""
+    return describer_by_name(config.describer)
 
 
 def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str | None = None) -> list[RoomWorld]:

@@ -85,9 +85,12 @@ def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Pa
 
 
 def run_dir_of(config: RunConfig, out_dir: str | Path | None) -> Path:
-    """The run folder: ``out_dir``, else ``runs/<preset>``; a relative path is taken from the
-    repository root, as the notebooks take their ``run_dir`` and the cache its ``$ESD_CACHE``."""
-    path = Path(out_dir).expanduser() if out_dir else Path("runs") / config.name
+    """The run folder: ``out_dir``, else ``runs/<preset>`` (``runs/<preset>-<describer>`` for a
+    describer other than the captioner, so each task's results have their own folder); a relative
+    path is taken from the repository root, as the notebooks take their ``run_dir`` and the cache
+    its ``$ESD_CACHE``."""
+    default = config.name if config.describer == "captioner" else f"{config.name}-{config.describer}"
+    path = Path(out_dir).expanduser() if out_dir else Path("runs") / default
     return (path if path.is_absolute() else REPO / path).resolve()
 
 

@@ -130,7 +130,8 @@ class CaptionerConfig:
 
 
 # ----------------------------------------------------------------------------- model
-def _conv_block(c_in: int, c_out: int) -> nn.Sequential:
+def conv_block(c_in: int, c_out: int) -> nn.Sequential:
+    """Stride-2 conv 3x3 (no bias), batch norm, ReLU: halves the resolution (shared by the kit's describers)."""
     # A stride-2 conv halves the resolution: about 5x faster on CPU than conv + max pool at
     # full resolution, which matters when training on a laptop.
     return nn.Sequential(
@@ -147,7 +148,7 @@ class ShowAndTell(nn.Module):
         super().__init__()
         self.vocab, self.config = vocab, config
         widths = (3, *config.cnn_widths)
-        self.cnn = nn.Sequential(*[_conv_block(a, b) for a, b in zip(widths[:-1], widths[1:])])
+        self.cnn = nn.Sequential(*[conv_block(a, b) for a, b in zip(widths[:-1], widths[1:])])
         self.image_proj = nn.Linear(widths[-1], config.embed_size)
         self.embed = nn.Embedding(len(vocab), config.embed_size, padding_idx=PAD_ID)
         self.lstm = nn.LSTM(config.embed_size, config.hidden_size, batch_first=True)
@@ -216,8 +217,12 @@ def check_images(images) -> torch.Tensor:
 
 # ----------------------------------------------------------------------------- decoding
 @torch.no_grad()
-def _greedy_ids(model: ShowAndTell, images: torch.Tensor, max_len: int) -> torch.Tensor:
-    """Greedy word ids (B, <= max_len); after <eos> a row holds <pad>."""
+def greedy_ids(model, images: torch.Tensor, max_len: int) -> torch.Tensor:
+    """Greedy word ids (B, <= max_len); after <eos> a row holds <pad>.
+
+    ``model`` is any decoder with ``start(inputs) -> state``, ``step(tokens, state)`` and
+    ``device`` (the captioner, or the word decoder of :mod:`esd_lib.captions.decoder`).
+    """
     state = model.start(images)
     b = len(images)
     tokens = torch.full((b,), BOS_ID, dtype=torch.long, device=model.device)
@@ -277,7 +282,7 @@ def _decode_all(model: ShowAndTell, images, batch: int, fn, **kw) -> list[str]:
 
 def greedy_decode(model: ShowAndTell, images, max_len: int | None = None, batch: int = 512) -> list[str]:
     """Greedy captions of uint8 (N, H, W, 3) images: N strings."""
-    return _decode_all(model, images, batch, _greedy_ids, max_len=max_len or model.config.max_len)
+    return _decode_all(model, images, batch, greedy_ids, max_len=max_len or model.config.max_len)
 
 
 def beam_search(model: ShowAndTell, images, beam_size: int = 3, max_len: int | None = None,

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from esd_lib.captions.describers import Description
+from esd_lib.captions.describers import Description, Region
+from esd_lib.captions.task_describers import regions_array, regions_from_arrays, task_of
 from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.core.cache import CacheError, cache_root, check_npz, content_key, get_or_build, key_hash, load_npz
 from esd_lib.paper import GAMMA
@@ -37,6 +38,12 @@ from esd_lib.sim import get_backend
 
 SCORES_FORMAT = 2  # 2: object and noun terms (not words), every class detected
 SCORE_ARRAYS = ("captions", "object_terms", "noun_terms", "sim", "richness", "score")
+#: also stored for a dense describer: its regions, so rescoring keeps k = IoU * C
+REGION_ARRAYS = ("region_view", "region_boxes", "region_conf", "region_text")
+
+
+class MissingBoxesError(ValueError):
+    """A dense describer's output has text but no region boxes, and k = IoU * C needs them."""
 
 
 class ScoreBand:
@@ -79,6 +86,12 @@ class RoomScores(ScoreBand):
     richness: np.ndarray
     score: np.ndarray
     detections: PackedDetections | list[list[Detection]]
+    regions: list[list[Region]] | None = None
+    """per view the dense describer's regions (None for captions and paragraphs)"""
+
+    def description(self, v: int) -> Description:
+        """The description of viewpoint ``v`` as the describer gave it (regions included)."""
+        return Description(str(self.captions[v]), list(self.regions[v]) if self.regions is not None else [])
 
     def terms_of(self, v: int) -> tuple[list[str], list[str]]:
         """(object terms, noun terms) of viewpoint ``v``."""
@@ -93,16 +106,23 @@ def split_terms(joined) -> list[str]:
     return [x for x in str(joined).split(TERM_SEP) if x]
 
 
-def score_description(dets: list[Detection], desc, config: ScoreConfig, vectors):
+def score_description(dets: list[Detection], desc, config: ScoreConfig, vectors, dense: bool | None = None):
     """(ScoreTerms, object terms, noun terms) of one view's detections and description.
 
     For a plain caption or paragraph k = 1 (the paper). For dense captions each object term
     carries the box of its detection, each noun the box and confidence of its region, and
-    k = IoU(box(o), box(w)) * C(w).
+    k = IoU(box(o), box(w)) * C(w). ``dense``: whether the description comes from a dense
+    describer (None: whether it has regions); a dense description whose text names objects
+    but has no regions raises :class:`MissingBoxesError` (k cannot be computed without boxes).
     """
     counted = object_classes(config)
     kept = [d for d in dets if d.class_id in counted]
-    if not getattr(desc, "regions", None):
+    regions = list(getattr(desc, "regions", None) or [])
+    dense = bool(regions) if dense is None else dense
+    if dense and not regions and noun_terms(desc.caption, config):
+        raise MissingBoxesError(f"a dense description without region boxes ({desc.caption!r}): k = IoU(BB(o), BB(w))"
+                                " * C(w) needs a box and a confidence for every phrase")
+    if not dense:
         objs, nouns = object_terms([d.label for d in kept], config), noun_terms(desc.caption, config)
         return viewpoint_score(objs, nouns, vectors, config), objs, nouns
     rows, row_boxes, cols, col_boxes, col_conf = [], [], [], [], []
@@ -110,7 +130,9 @@ def score_description(dets: list[Detection], desc, config: ScoreConfig, vectors)
         for term in object_terms([d.label], config):
             rows.append(term)
             row_boxes.append(d.box)
-    for box, text, conf in desc.regions:
+    for box, text, conf in regions:
+        if len(box) != 4 or not np.all(np.isfinite(np.asarray(box, dtype=float))):
+            raise MissingBoxesError(f"region {text!r} has no valid box (x0, y0, x1, y1): {box!r}")
         for term in noun_terms(text, config):
             cols.append(term)
             col_boxes.append(box)
@@ -133,7 +155,8 @@ def score_views(views: RoomViews, describer, detector: DetectorConfig = Detector
     descriptions = []
     for i in range(0, len(views), batch):
         descriptions.extend(describer.describe(views.rgb[i:i + batch]))
-    rows = [score_description(dets, desc, config, vectors) for dets, desc in zip(detections, descriptions)]
+    dense = True if task_of(describer) == "dense" else None  # None: dense where a description has regions
+    rows = [score_description(dets, desc, config, vectors, dense) for dets, desc in zip(detections, descriptions)]
     sim = np.array([r[0].sim for r in rows], dtype=np.float32)
     richness = np.array([r[0].richness for r in rows], dtype=np.float32)
     return {
@@ -142,18 +165,24 @@ def score_views(views: RoomViews, describer, detector: DetectorConfig = Detector
         "noun_terms": np.array([TERM_SEP.join(r[2]) for r in rows], dtype=str),
         "sim": sim, "richness": richness, "score": sim + richness,
         **pack_detections(detections),
+        **(regions_array(descriptions) if dense or any(d.regions for d in descriptions) else {}),
     }
 
 
 def rescore(scores: RoomScores, config: ScoreConfig, vectors=None) -> dict[str, np.ndarray]:
-    """sim, richness and score (float32 (V,)) of a room's cached captions and detections under
-    another reading of the score (captions only: dense regions are not cached)."""
+    """sim, richness and score (float32 (V,)) of a room's cached descriptions and detections under
+    another reading of the score (a dense describer's regions are cached too, so k stays IoU * C)."""
     vectors = vec.load_default() if vectors is None else vectors
     memo: dict = {}
     out = np.zeros((3, len(scores.captions)), dtype=np.float32)
     packed = isinstance(scores.detections, PackedDetections)
     for v, caption in enumerate(scores.captions):
         ids = scores.detections.class_ids(v) if packed else [d.class_id for d in scores.detections[v]]
+        dense = scores.regions is not None
+        if dense:  # boxes matter: no reuse across views
+            terms, _, _ = score_description(scores.detections[v], scores.description(v), config, vectors)
+            out[0, v], out[1, v] = terms.sim, terms.richness
+            continue
         key = (tuple(sorted(set(int(c) for c in ids))), str(caption))
         if key not in memo:  # captions and detected classes repeat a lot within a room
             terms, _, _ = score_description(scores.detections[v], Description(str(caption)), config, vectors)
@@ -190,7 +219,7 @@ def build_scores(room_ids, describer, spec: RenderSpec = RenderSpec(), detector:
         key = scores_key(rid, spec, describer, detector, config)
         paths[rid] = scores_path(rid, key, root)
         try:
-            check_npz(paths[rid], key, SCORE_ARRAYS)
+            check_npz(paths[rid], key, SCORE_ARRAYS + (REGION_ARRAYS if task_of(describer) == "dense" else ()))
         except CacheError:
             _load_or_score(rid, describer, spec, detector, config, root)
     return paths
@@ -213,4 +242,5 @@ def load_scores(room_id: str, describer, spec: RenderSpec = RenderSpec(), detect
         arrays = load_npz(scores_path(room_id, key, root), key)
     dets = PackedDetections(arrays)
     keep = SCORE_ARRAYS
-    return RoomScores(room_id=room_id, detections=dets, **{k: arrays[k] for k in keep})
+    regions = regions_from_arrays(arrays, len(arrays["captions"])) if "region_view" in arrays else None
+    return RoomScores(room_id=room_id, detections=dets, regions=regions, **{k: arrays[k] for k in keep})

@@ -73,3 +73,15 @@ def test_rescore_equals_scoring_from_scratch(tmp_path):
         fresh = load_scores(ROOM, d, SPEC, config=config, root=tmp_path)
         np.testing.assert_allclose(again["score"], fresh.score, rtol=1e-6)
         np.testing.assert_allclose(again["sim"], fresh.sim, rtol=1e-6)
+
+
+def test_rescore_keeps_dense_regions(tmp_path):
+    d = MeanColourDescriber("dense", regions=True)
+    scores = load_scores(ROOM, d, SPEC, root=tmp_path)
+    assert scores.regions is not None and any(scores.regions)
+    v = next(i for i, r in enumerate(scores.regions) if r)
+    assert scores.description(v).regions[0].text == "a toilet"
+    for config in (ScoreConfig(), ScoreConfig(lam=3.0, normalise="max")):
+        again = rescore(scores, config)
+        fresh = load_scores(ROOM, d, SPEC, config=config, root=tmp_path)
+        np.testing.assert_allclose(again["sim"], fresh.sim, rtol=1e-6)  # k = IoU * C, not 1
