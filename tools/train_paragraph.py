@@ -18,6 +18,8 @@ from pathlib import Path
 
 import torch
 
+from esd_lib.captions.describers import DEFAULT_CAPTIONER
+from esd_lib.captions.files import load_captioner
 from esd_lib.captions.paragraph import ParagraphConfig, paragraph_texts, save_paragraph, train_paragraph
 from esd_lib.captions.regions import join_sentences, target_corpus
 from esd_lib.config import load_config
@@ -36,6 +38,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--init-cnn", type=Path, default=DEFAULT_CAPTIONER,
+                    help="captioner file whose CNN the paragraph model starts from ('' for none)")
+    ap.add_argument("--train-cnn", action="store_true", help="train the CNN too (default: frozen)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     preset = load_config(args.preset)
@@ -43,10 +48,12 @@ def main() -> None:
     train = target_corpus(preset.rooms("train"), preset.render, stride=args.stride, seed=args.seed)
     val = target_corpus(preset.rooms("valtest"), preset.render, stride=args.val_stride, seed=args.seed)
     print(f"corpus: {len(train)} train views, {len(val)} val/test views", flush=True)
-    config = ParagraphConfig(seed=args.seed)
+    config = ParagraphConfig(seed=args.seed, freeze_cnn=not args.train_cnn)
+    cnn_state = load_captioner(args.init_cnn)[0].cnn.state_dict() if str(args.init_cnn) else None
     if args.epochs is not None:
         config = replace(config, epochs=args.epochs)
-    model, history = train_paragraph(train.images, train.paragraphs, config, val=(val.images, val.paragraphs))
+    model, history = train_paragraph(train.images, train.paragraphs, config, val=(val.images, val.paragraphs),
+                                     cnn_state=cnn_state)
     texts = paragraph_texts(model, val.images)
     keys = [f"{r}/{v}" for r, v in val.index]
     refs = {k: [join_sentences(p) for p in ps] for k, ps in zip(keys, val.paragraphs)}

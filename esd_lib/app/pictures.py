@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.transforms import offset_copy
 from PIL import Image as PILImage
+from PIL import ImageDraw
 
 from esd_lib.app.plots import PATH_COLOUR, plot_room_map, segmentation_legend, wrap
 from esd_lib.app.stepper import StepperModel
@@ -31,6 +32,23 @@ def png_bytes(image: np.ndarray, size: int | None = None) -> bytes:
     img = PILImage.fromarray(np.ascontiguousarray(image))
     if size is not None and img.size != (size, size):
         img = img.resize((size, size), PILImage.NEAREST)
+    buf = io.BytesIO()
+    img.save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def with_regions(image: np.ndarray, regions, view_px: int, size: int) -> bytes:
+    """PNG of ``image`` at ``size`` px with dense-captioning regions (boxes in pixels of a
+    ``view_px`` view, phrase, confidence) outlined and labelled."""
+    img = PILImage.fromarray(np.ascontiguousarray(image)).resize((size, size), PILImage.NEAREST)
+    draw, scale = ImageDraw.Draw(img), size / view_px
+    for box, text, conf in regions:
+        x0, y0, x1, y1 = (float(b) * scale for b in box)
+        draw.rectangle([x0, y0, x1 - 1, y1 - 1], outline=(255, 212, 0), width=2)
+        label = f"{text} {conf:.2f}"
+        top = max(y0 - 11, 0)
+        draw.rectangle([x0, top, x0 + 6 * len(label), top + 10], fill=(255, 212, 0))
+        draw.text((x0 + 1, top - 1), label, fill=(0, 0, 0))
     buf = io.BytesIO()
     img.save(buf, format="PNG")
     return buf.getvalue()

@@ -248,3 +248,23 @@ def plot_score_curves(history: dict, keys, ax=None, xlabel="epoch", title=None):
     if title:
         ax.set_title(title)
     return ax
+
+
+def draw_regions(ax, image: np.ndarray, regions, title: str | None = None, fontsize: int = 7, colour="#ffd400"):
+    """Show uint8 (S, S, 3) ``image`` with dense-captioning regions drawn on it.
+
+    ``regions``: (box (x0, y0, x1, y1) pixels, phrase, confidence) tuples (or Regions / TrueRegions,
+    whose ``phrases[0]`` is used); each box is outlined and labelled "phrase (confidence)".
+    """
+    ax.imshow(image, interpolation="nearest")
+    for r in regions:
+        box, text, conf = (r.box, r.phrases[0], None) if hasattr(r, "phrases") else tuple(r)
+        x0, y0, x1, y1 = box
+        ax.add_patch(Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, lw=1.5, ec=colour))
+        label = text if conf is None else f"{text} ({conf:.2f})"
+        ax.text(x0, y0 - 1, label, fontsize=fontsize, color="k", va="bottom",
+                bbox=dict(boxstyle="square,pad=0.1", fc=colour, ec="none", alpha=0.85))
+    ax.set_xticks([])
+    ax.set_yticks([])
+    if title:
+        ax.set_title(wrap(title, 40), fontsize=fontsize + 1)

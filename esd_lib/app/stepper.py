@@ -186,6 +186,18 @@ class StepperModel:
     def caption(self) -> str:
         return str(self.world.scores.captions[self.viewpoint])
 
+    def regions(self) -> list:
+        """The dense describer's regions (box in pixels of the agent's view, phrase, confidence) of
+        the current view; empty for captions and paragraphs."""
+        regions = self.world.scores.regions
+        return [] if regions is None else list(regions[self.viewpoint])
+
+    def description_kind(self) -> str:
+        """What U(I) is here: "regions" (dense captions), "paragraph" (several sentences) or "caption"."""
+        if self.world.scores.regions is not None:
+            return "regions"
+        return "paragraph" if ". " in self.caption() else "caption"
+
     def detections(self) -> list[tuple[str, float]]:
         """(label, confidence) of the detector's objects in the current view, most confident first."""
         dets = self.world.scores.detections[self.viewpoint]

@@ -33,7 +33,14 @@ import ipywidgets as W
 
 from esd_lib.agent.actions import NUM_ROTATIONS, Move, action_index
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.pictures import map_title, minimap_png, png_bytes, segmentation_legend_html, snapshot_figure
+from esd_lib.app.pictures import (
+    map_title,
+    minimap_png,
+    png_bytes,
+    segmentation_legend_html,
+    snapshot_figure,
+    with_regions,
+)
 from esd_lib.app.stepper import StepperModel, parse_start, room_label
 
 # Compass layout of the moves as the agent faces "up": forward-left, forward, forward-right on
@@ -275,8 +282,10 @@ class AgentStepper(W.VBox):
             self._syncing = False
         self._refresh_controls()
         self.rgb.value = png_bytes(m.rgb(), self.image_px)
-        if self.human_px:
-            self.human.value = png_bytes(m.human_view(self.human_px))
+        if self.human_px:  # a dense describer's regions are drawn on the larger view
+            regions, view_px = m.regions(), m.rgb().shape[0]
+            self.human.value = (with_regions(m.human_view(self.human_px), regions, view_px, self.human_px)
+                                if regions else png_bytes(m.human_view(self.human_px)))
         self.seg.value = png_bytes(m.segmentation(), self.image_px)
         self.seg_legend.value = segmentation_legend_html(m.classes_in_view())
         if self.show_map:
@@ -308,7 +317,7 @@ class AgentStepper(W.VBox):
         dets = ", ".join(f"{html.escape(label)} {conf:.2f}" for label, conf in m.detections()) or "none"
         return (
             f"<div style='font-size:13px;line-height:1.5'>"
-            f"<b>caption</b> U(I): <i class='esd-caption'>{html.escape(m.caption())}</i><br>"
+            f"{self._description_html()}<br>"
             f"<b>detections</b> O(I): {dets}<br>"
             f"<b>score</b> = sim + &lambda;|O|/N = {t['sim']:.3f} + {t['richness']:.3f} = <b>{t['score']:.3f}</b> "
             f"= <b>{t['percent']:.0f}%</b> of the room's best s<sub>max</sub> = {t['s_max']:.3f} (the star on the "
@@ -316,6 +325,16 @@ class AgentStepper(W.VBox):
             f"<span style='color:#555'>viewpoint {m.viewpoint} at x = {x:.2f}, z = {z:.2f} m, heading {h:.0f}°; "
             f"last reward {m.last_reward:+.3f}</span></div>"
         )
+
+    def _description_html(self) -> str:
+        """U(I) as the describer gave it: a caption, a paragraph, or regions with their confidences."""
+        m = self.model
+        kind = m.description_kind()
+        if kind == "regions":
+            items = ", ".join(f"{html.escape(text)} {conf:.2f}" for _, text, conf in m.regions()) or "none"
+            return (f"<b>regions</b> U(I) (phrase and confidence C; boxes on the human view): "
+                    f"<i class='esd-caption'>{items}</i>")
+        return f"<b>{kind}</b> U(I): <i class='esd-caption'>{html.escape(m.caption())}</i>"
 
     def _summary_html(self) -> str:
         """After Stop or the last step: your steps and score, and the policy's from your start."""

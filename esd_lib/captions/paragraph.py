@@ -57,6 +57,9 @@ class ParagraphConfig:
     max_words: int = 12
     """most words per sentence"""
     min_word_count: int = 2
+    freeze_cnn: bool = True
+    """keep the CNN as given (e.g. the captioner's, see :func:`train_paragraph`) and train the two
+    RNNs on its pooled features, computed once (Krause et al. also start from a trained image model)"""
     stop_weight: float = 1.0
     """weight of the stop cross-entropy beside the words' cross-entropy"""
     lr: float = 2e-3
@@ -98,17 +101,18 @@ class ParagraphModel(nn.Module):
     def device(self) -> torch.device:
         return self.topic.weight.device
 
-    def encode_images(self, images: torch.Tensor) -> torch.Tensor:
-        """uint8 (B, H, W, 3) -> image embeddings (B, E)."""
+    def pooled(self, images: torch.Tensor) -> torch.Tensor:
+        """uint8 (B, H, W, 3) -> the CNN's globally pooled features (B, C)."""
         x = images.to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
         size = self.config.image_size
         if x.shape[-2:] != (size, size):
             x = F.interpolate(x, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
-        return torch.relu(self.image_proj(self.cnn((x - 0.5) / 0.25).mean(dim=(2, 3))))
+        return self.cnn((x - 0.5) / 0.25).mean(dim=(2, 3))
 
-    def sentences(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Topic vectors (B, S, E) and stop logits (B, S) of S = ``max_sentences`` sentences."""
-        v = self.encode_images(images)
+    def sentences(self, images: torch.Tensor | None = None, pooled: torch.Tensor | None = None):
+        """Topic vectors (B, S, E) and stop logits (B, S) of S = ``max_sentences`` sentences, from
+        uint8 images (B, H, W, 3) or from their :meth:`pooled` features (B, C)."""
+        v = torch.relu(self.image_proj(self.pooled(images) if pooled is None else pooled))
         h = c = v.new_zeros(len(v), self.config.hidden_size)
         topics, stops = [], []
         for _ in range(self.config.max_sentences):
@@ -126,9 +130,10 @@ def encode_paragraph(sentences: list[str], vocab: Vocabulary, config: ParagraphC
     return table, len(sentences)
 
 
-def paragraph_loss(model: ParagraphModel, images: torch.Tensor, tokens: np.ndarray, counts: np.ndarray):
-    """(words CE, stop BCE) of a batch: tokens (B, S, T), counts (B,) real sentences per paragraph."""
-    topics, stop_logits = model.sentences(images)
+def paragraph_loss(model: ParagraphModel, images, tokens: np.ndarray, counts: np.ndarray, pooled=None):
+    """(words CE, stop BCE) of a batch: uint8 images (B, H, W, 3) or pooled CNN features (B, C),
+    tokens (B, S, T), counts (B,) real sentences per paragraph."""
+    topics, stop_logits = model.sentences(images, pooled)
     counts_t = torch.as_tensor(counts, device=model.device)
     s_idx = torch.arange(topics.shape[1], device=model.device)
     real = s_idx[None, :] < counts_t[:, None]                        # (B, S)
@@ -143,10 +148,13 @@ def paragraph_loss(model: ParagraphModel, images: torch.Tensor, tokens: np.ndarr
 
 
 def train_paragraph(images, paragraphs: list[list[list[str]]], config: ParagraphConfig | None = None,
-                    val=None, device=None, progress: bool = True) -> tuple[ParagraphModel, dict]:
+                    val=None, device=None, progress: bool = True, cnn_state: dict | None = None):
     """Train on uint8 (N, S, S, 3) images, each with a list of reference paragraphs (lists of sentences).
 
-    ``val`` = (images, paragraphs) adds a validation loss per epoch. Seeded by ``config.seed``.
+    ``cnn_state``: weights for the CNN to start from (a state dict of the same conv blocks, e.g.
+    the shipped captioner's ``model.cnn.state_dict()``); with ``config.freeze_cnn`` the CNN stays
+    as given and only the sentence and word RNNs learn. ``val`` = (images, paragraphs) adds a
+    validation loss per epoch. Seeded by ``config.seed``.
     Returns the model (eval mode) and a history: per epoch ``train_loss`` (words + stop),
     ``val_loss``, ``epoch_s``; ``num_parameters``, ``vocab_size``.
     """
@@ -159,8 +167,14 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
     rng = np.random.default_rng(config.seed)
     vocab = Vocabulary.build((s for ps in paragraphs for p in ps for s in p), config.min_word_count)
     model = ParagraphModel(vocab, config).to(default_device(device))
+    if cnn_state is not None:
+        model.cnn.load_state_dict(cnn_state)
+    frozen = config.freeze_cnn
+    if frozen:
+        model.cnn.requires_grad_(False)
+        feats = pooled_features(model, images)
     tables = [[encode_paragraph(p, vocab, config) for p in ps] for ps in paragraphs]
-    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=config.lr)
     history = {"train_loss": [], "val_loss": [], "epoch_s": [], "num_parameters": num_parameters(model),
                "vocab_size": len(vocab)}
     n = len(images)
@@ -169,13 +183,17 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
         for _ in range(config.epochs):
             t0, total = time.perf_counter(), 0.0
             model.train()
+            if frozen:
+                model.cnn.eval()  # batch-norm statistics stay the given CNN's
             order = rng.permutation(n)
             for s in range(0, n, config.batch_size):
                 b = order[s : s + config.batch_size]
                 picks = [tables[i][int(rng.integers(len(tables[i])))] for i in b]
                 tokens = np.stack([t for t, _ in picks])
                 counts = np.array([c for _, c in picks])
-                words, stop = paragraph_loss(model, images[torch.from_numpy(b)], tokens, counts)
+                idx = torch.from_numpy(b)
+                words, stop = (paragraph_loss(model, None, tokens, counts, pooled=feats[idx]) if frozen
+                               else paragraph_loss(model, images[idx], tokens, counts))
                 loss = words + config.stop_weight * stop
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
@@ -191,6 +209,16 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
             bar.set_postfix(loss=f"{history['train_loss'][-1]:.3f}")
     bar.close()
     return model.eval(), history
+
+
+@torch.no_grad()
+def pooled_features(model: ParagraphModel, images, batch: int = 512) -> torch.Tensor:
+    """The CNN's pooled features (N, C) of uint8 images (N, H, W, 3), in eval mode."""
+    was = model.cnn.training
+    model.cnn.eval()
+    out = torch.cat([model.pooled(images[s : s + batch]) for s in range(0, len(images), batch)])
+    model.cnn.train(was)
+    return out
 
 
 @torch.no_grad()
@@ -211,7 +239,10 @@ def evaluate_paragraph_loss(model: ParagraphModel, images, paragraphs, batch: in
 
 @torch.no_grad()
 def paragraph_sentences(model: ParagraphModel, images, batch: int = 256) -> list[list[str]]:
-    """Greedy paragraphs of uint8 (N, H, W, 3) images: N lists of sentences (at least one each)."""
+    """Greedy paragraphs of uint8 (N, H, W, 3) images: N lists of sentences (at least one each).
+
+    Sentences are written until the first with p(stop) > 0.5; a sentence that repeats an earlier
+    one of the same paragraph is dropped."""
     images = check_images(images)
     was = model.training
     model.eval()
@@ -222,7 +253,9 @@ def paragraph_sentences(model: ParagraphModel, images, batch: int = 256) -> list
         stops = (torch.sigmoid(stop_logits) > 0.5).cpu().numpy()
         lengths = [next((k + 1 for k in range(n_s) if stops[i, k]), n_s) for i in range(b)]
         texts = decode_texts(model.words, model.vocab, topics.reshape(b * n_s, -1), model.config.max_words)
-        out.extend([t for t in texts[i * n_s : i * n_s + lengths[i]] if t] or [texts[i * n_s]] for i in range(b))
+        for i in range(b):  # an empty or repeated sentence says nothing new: dropped
+            said = list(dict.fromkeys(t for t in texts[i * n_s : i * n_s + lengths[i]] if t))
+            out.append(said or [texts[i * n_s]])
     model.train(was)
     return out
 

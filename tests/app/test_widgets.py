@@ -463,3 +463,27 @@ def test_summary_says_who_took_the_steps(worlds, tiny_policy):
     s.turn_right.click()
     s.policy_episode_button.click()
     assert "episode over</b>: you and the policy " in s.summary.value
+
+
+def test_dense_regions_and_paragraphs_are_shown(worlds):
+    import dataclasses
+
+    from esd_lib.captions.describers import Region
+
+    w = worlds[0]
+    n = len(w.score)
+    regions = [[Region((1.0, 2.0, 9.0, 12.0), "a blue chair", 0.75)] if v % 2 == 0 else [] for v in range(n)]
+    dense = dataclasses.replace(w, scores=dataclasses.replace(w.scores, regions=regions))
+    s = app([dense], human_px=64)
+    s.model.reset(start=0)
+    s.refresh()
+    assert s.model.description_kind() == "regions" and s.model.regions() == regions[0]
+    assert "<b>regions</b>" in s.info.value and "a blue chair 0.75" in s.info.value
+    boxed = np.asarray(PILImage.open(io.BytesIO(s.human.value)))
+    plain = np.asarray(PILImage.open(io.BytesIO(app([w], human_px=64).human.value)))
+    assert boxed.shape == plain.shape and (boxed != plain).any()  # the box is drawn on the human view
+    captions = w.scores.captions.copy()
+    captions[:] = "a bathroom with a sink. there is a towel on the left."
+    para = dataclasses.replace(w, scores=dataclasses.replace(w.scores, captions=captions))
+    s = app([para])
+    assert s.model.description_kind() == "paragraph" and "<b>paragraph</b>" in s.info.value

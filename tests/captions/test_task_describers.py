@@ -5,7 +5,15 @@ import torch
 
 from esd_lib.captions.dense import DenseConfig, dense_regions, load_dense, nms, save_dense, train_dense
 from esd_lib.captions.describers import Describer, Description, Region
-from esd_lib.captions.paragraph import ParagraphConfig, load_paragraph, paragraph_texts, save_paragraph, train_paragraph
+from esd_lib.captions.model import SPECIALS, Vocabulary
+from esd_lib.captions.paragraph import (
+    ParagraphConfig,
+    ParagraphModel,
+    load_paragraph,
+    paragraph_texts,
+    save_paragraph,
+    train_paragraph,
+)
 from esd_lib.captions.regions import TrueRegion
 from esd_lib.captions.task_describers import DenseDescriber, ParagraphDescriber, describer_by_name
 from esd_lib.config import ConfigError, DetectorConfig, RenderSpec, ScoreConfig, load_config
@@ -51,8 +59,12 @@ def dense_file(tmp_path_factory):
 @pytest.fixture(scope="module")
 def paragraph_file(tmp_path_factory):
     images, _, paragraphs = _squares()
-    model, history = train_paragraph(images, paragraphs, PARAGRAPH, progress=False)
+    torch.manual_seed(1)
+    given = {k: v.clone() for k, v in ParagraphModel(Vocabulary([*SPECIALS]), PARAGRAPH).cnn.state_dict().items()}
+    model, history = train_paragraph(images, paragraphs, PARAGRAPH, progress=False, cnn_state=given)
     assert history["train_loss"][-1] < history["train_loss"][0]
+    for k, v in model.cnn.state_dict().items():  # frozen: the given CNN, batch-norm statistics included
+        torch.testing.assert_close(v, given[k])
     path = tmp_path_factory.mktemp("paragraph") / "paragraph.pt"
     save_paragraph(path, model)
     return path, model
