@@ -166,7 +166,11 @@ for name, f in figures.items():
 default = figures["default"]
 print(f"\nvisible = at least {MIN_VISIBLE_PIXELS} pixels of the {config.render.size} x {config.render.size} view")
 assert default["band_grounded_fraction"] >= 0.85, default
-assert default["rooms_with_band_above_median"] == len(worlds), default
+if config.describer == "captioner":  # the default reading was chosen for captions (see above)
+    assert default["rooms_with_band_above_median"] == len(worlds), default
+else:  # dense captions (k = IoU * C) and paragraphs score views differently: notebook 08 compares the tasks
+    print(f"describer={config.describer}: the band sees more objects than the room's median in "
+          f"{default['rooms_with_band_above_median']} of {len(worlds)} rooms (checked for the captioner only)")
 path = write_perception(run_dir, "score", {
     "reading": dataclasses.asdict(config.score), **default,
     "candidates": [{"name": n, **dataclasses.asdict(readings[n]), **f} for n, f in figures.items()]})
