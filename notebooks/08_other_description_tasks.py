@@ -1,0 +1,338 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python (ESD kit)
+#     language: python
+#     name: esd-kit
+# ---
+
+# %% [markdown]
+# # 08 · The paper's other description tasks: dense captioning and image paragraphing
+#
+# room → viewpoints → renders → **descriptions** and detections → **scores** → demonstrations → policy → episodes → **metrics**
+#
+# The paper's description operator $\mathcal{U}(\bm I)$ "can be easily implemented by existing work,
+# such as *Image Captioning*, *Dense Captioning*, *Image Paragraphing*" (Problem Formulation). The
+# rest of the series uses a captioner; this notebook runs the other two, each a model the kit
+# trains on the **train rooms only** (weights in `data/dense_captioner/` and `data/paragraph/`,
+# with the command that made them in the `REPORT.md` beside each):
+#
+# - **dense captioner** (`describer=dense`, DenseCap-style): boxes, a short phrase and a confidence
+#   $C(w)$ per region — a CNN with an 8 × 8 grid box head, RoI features, an LSTM phrase decoder;
+# - **paragraph describer** (`describer=paragraph`, Krause et al. style): a sentence RNN that emits
+#   a topic vector per sentence and when to stop, and a word LSTM that writes each sentence.
+#
+# The whole pipeline runs with either: `python -m esd_lib reproduce --preset quick --set describer=dense`
+# writes its results to `runs/quick-dense/` (scores, demonstrations, IL, RL, evaluation; every cache
+# is keyed by the describer's weights). Here: (1) what changes in the score, (2) what each describer
+# says, good and bad, with its own measure, (3) the score and the baselines under each describer,
+# computed now on the val/test rooms, and (4) the three tasks' full quick-preset tables side by side,
+# read from the committed result files of those runs (the full series per describer takes too long
+# for CI).
+
+# %% tags=["parameters"]
+preset = "quick"
+# settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
+overrides = []
+run_dir = "runs/quick"
+stride = 10  # every n-th viewpoint of the val/test rooms for the describers' own measures
+
+# %%
+import dataclasses
+import inspect
+import json
+from collections import Counter
+
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import Markdown, display
+
+from esd_lib.agent.episodes import run_episodes
+from esd_lib.app.plots import draw_regions, use_style
+from esd_lib.captions.describers import Description, Region
+from esd_lib.captions.references import references_for_views
+from esd_lib.captions.regions import join_sentences, room_targets, target_corpus
+from esd_lib.captions.task_describers import describer_by_name
+from esd_lib.captions.words import caption_nouns
+from esd_lib.config import load_config
+from esd_lib.core.cache import REPO
+from esd_lib.evaluation.caption_metrics import ALL_METRICS, caption_metrics_many
+from esd_lib.evaluation.dense_metrics import dense_ap, text_match, whole_view_baseline
+from esd_lib.evaluation.table import baseline_runs, evaluate_runs, evaluation_starts
+from esd_lib.pipeline import load_worlds, run_folder
+from esd_lib.renders.views import load_spec_room, load_views
+from esd_lib.scoring import vectors
+from esd_lib.scoring.detector import Detection
+from esd_lib.scoring.matching import box_iou, dense_weights, noun_terms
+from esd_lib.scoring.scored_views import score_description
+from esd_lib.sim import CLASS_ID
+
+use_style()
+config = load_config(preset, overrides)
+run_dir = run_folder(run_dir)
+metrics = ALL_METRICS if config.meteor else tuple(m for m in ALL_METRICS if m != "METEOR")
+TASKS = ("captioner", "dense", "paragraph")
+describers = {name: describer_by_name(name) for name in TASKS}
+V = vectors.load_default()
+for name, d in describers.items():
+    print(f"{name:10s} {d.key}")
+
+# %% [markdown]
+# ## 1 · What changes in the score
+#
+# $$R(o_i, w_j) = k(o_i, w_j)\,\cos\langle o_i, w_j\rangle,\qquad
+#   \mathrm{score}(\bm I) = \mathrm{sim}(\bm I, \mathcal{U}(\bm I)) + \lambda\frac{|\mathcal{O}(\bm I)|}{N}$$
+#
+# For a caption and for a paragraph $k = 1$: the nouns of the whole text are matched with the
+# detected objects, a paragraph simply has more of them. For dense captions every noun $w$ comes
+# from a region with a box $BB(w)$ and a confidence $C(w)$, every object $o$ from a detection with a
+# box $BB(o)$, and
+#
+# $$k(o, w) = \mathrm{IoU}(BB(o), BB(w)) \cdot C(w),$$
+#
+# so a phrase counts only as much as its box lies on the object and the model believes it. The code
+# (`esd_lib/scoring/matching.py`), then a hand-checked example: a sofa detected at
+# $[0, 10] \times [0, 10]$ px and the region "a sofa" at $[5, 15] \times [0, 10]$ with $C = 0.8$:
+# IoU = 50 / 150 = 1/3, $\cos = 1$, so $R = 0.8/3 = 0.267$ and, with one noun, sim = 0.267 (a caption
+# "a sofa" gets sim = 1). The richness term $\lambda |\mathcal{O}| / N$ is the same for every task.
+
+# %%
+print(inspect.getsource(dense_weights))
+sofa = Detection("Sofa", CLASS_ID["Sofa"], 1, (0.0, 0.0, 10.0, 10.0), 1.0, 100)
+region = Region((5.0, 0.0, 15.0, 10.0), "a sofa", 0.8)
+k = dense_weights([sofa.box], [region.box], [region.confidence])
+dense_terms, _, _ = score_description([sofa], Description("a sofa", [region]), config.score, V)
+plain_terms, _, _ = score_description([sofa], Description("a sofa"), config.score, V)
+print(f"k = {k[0, 0]:.4f}; sim dense = {dense_terms.sim:.4f}, sim caption = {plain_terms.sim:.4f}; "
+      f"richness {dense_terms.richness:.4f} both")
+assert abs(k[0, 0] - 0.8 / 3) < 1e-9 and abs(dense_terms.sim - 0.8 / 3) < 1e-6 and abs(plain_terms.sim - 1) < 1e-6
+paragraph = "a living room with a sofa. there is a lamp on the left. the wall is white."
+print(f"paragraph nouns W(U(I)) = {noun_terms(paragraph, config.score)} (k = 1; the wall is structural)")
+
+# %% [markdown]
+# ## 2 · What each describer says, measured on its own task
+#
+# Every `stride`-th view of the val/test rooms (never seen in training), with the targets each task
+# is trained on (`esd_lib/captions/regions.py`, from the renderer's instance segmentation): the view's
+# **true regions** (every object instance covering ≥ 1 % of the image, its tight box and 3 reference
+# phrases) and **3 reference paragraphs**; the captioner's 5 reference captions for comparison.
+#
+# **Dense captions: mean AP.** DenseCap's measure: a predicted region is a hit when it overlaps a
+# still-unmatched true region by IoU ≥ t and its phrase is good enough; AP is averaged over
+# t ∈ {0.3, …, 0.7} and text criteria. DenseCap's text criterion is METEOR ≥ m; the kit's phrases
+# come from a closed set of COCO-style names ("a blue couch", "a sofa"), where METEOR on 2–3 words
+# mostly measures the article, so the kit uses three exact criteria instead: the box only (**any**,
+# DenseCap's m = 0), the phrase names the object (**noun**: what the score reads from it), and the
+# phrase is one of the references (**exact**). The trivial baseline calls the whole view a region
+# with the most frequent training phrase.
+#
+# **Paragraphs: BLEU / METEOR / ROUGE_L / CIDEr** against the 3 reference paragraphs; beside it the
+# captioner's one sentence and a fixed paragraph (the most frequent training paragraph) against the
+# same references.
+
+# %%
+rooms = config.rooms("valtest")
+corpus = target_corpus(rooms, config.render, stride=stride)
+train_corpus = target_corpus(config.rooms("train"), config.render, stride=4 * stride)
+captions_refs = []
+for rid in rooms:  # the captioner's own references of the same views
+    views = load_views(rid, config.render)
+    room_refs = references_for_views(views, load_spec_room(rid, config.render), n=5)
+    captions_refs.extend(room_refs[v] for r, v in corpus.index if r == rid)
+outputs = {name: d.describe(corpus.images) for name, d in describers.items()}
+print(f"{len(corpus)} views of {len(rooms)} val/test rooms, {sum(len(r) for r in corpus.regions)} true regions")
+
+# %%
+common = Counter(r.phrases[0] for regs in train_corpus.regions for r in regs).most_common(1)[0][0]
+ap = dense_ap([d.regions for d in outputs["dense"]], corpus.regions)
+ap_base = dense_ap(whole_view_baseline(len(corpus), common, config.render.size), corpus.regions)
+rows = [f"| {c} | " + " | ".join(f"{v:.3f}" for v in ap["AP"][c].values()) +
+        f" | **{ap['per_criterion'][c]:.3f}** | {ap_base['per_criterion'][c]:.3f} |" for c in ap["AP"]]
+display(Markdown("| text criterion | " + " | ".join(f"IoU {t}" for t in ap["AP"]["any"]) + " | mean | baseline |\n"
+                 + "|---" * 8 + "|\n" + "\n".join(rows)))
+print(f"dense captioner mean AP {ap['mAP']:.3f} ({ap['n_predicted']} regions for {ap['n_true']} true ones); "
+      f"whole-view baseline '{common}': {ap_base['mAP']:.3f}")
+assert ap["mAP"] > ap_base["mAP"] + 0.05, "the dense captioner must beat the whole-view baseline"
+assert ap["per_criterion"]["noun"] > ap_base["per_criterion"]["noun"], "its phrases must name objects"
+
+# %%
+keys = [f"{r}/{v}" for r, v in corpus.index]
+par_refs = {k: [join_sentences(p) for p in ps] for k, ps in zip(keys, corpus.paragraphs)}
+fixed = Counter(join_sentences(ps[0]) for ps in train_corpus.paragraphs).most_common(1)[0][0]
+corpora = {
+    "paragraph describer vs reference paragraphs": (par_refs, {k: d.caption for k, d in zip(keys, outputs["paragraph"])}),
+    "captioner vs reference paragraphs": (par_refs, {k: d.caption for k, d in zip(keys, outputs["captioner"])}),
+    f"fixed paragraph '{fixed}'": (par_refs, {k: fixed for k in keys}),
+    "captioner vs reference captions": (dict(zip(keys, captions_refs)),
+                                        {k: d.caption for k, d in zip(keys, outputs["captioner"])}),
+}
+text_scores = caption_metrics_many(corpora, metrics=metrics)
+display(Markdown("| describer vs references | " + " | ".join(metrics) + " |\n" + "|---" * (len(metrics) + 1) + "|\n"
+                 + "\n".join(f"| {name} | " + " | ".join(f"{s[m]:.3f}" for m in metrics) + " |"
+                             for name, s in text_scores.items())))
+par = text_scores["paragraph describer vs reference paragraphs"]
+for other in list(text_scores)[1:3]:
+    assert par["CIDEr"] > text_scores[other]["CIDEr"], f"the paragraph describer must beat {other} on CIDEr"
+
+# %% [markdown]
+# ### Good and bad outputs
+#
+# Dense: views ranked by the F1 of their regions (a predicted region is right when IoU ≥ 0.5 with a
+# true region whose phrases share its noun); predicted regions in yellow, the true ones in cyan
+# below. Paragraphs: views ranked by the F1 of the paragraph's nouns against the true regions' nouns.
+
+
+# %%
+def region_f1(pred, true):
+    """F1 of one view's regions: a prediction is right when IoU >= 0.5 with a still-unmatched true
+    region whose reference phrases share a noun with it (greedy, most confident first)."""
+    if not pred or not true:
+        return float(not pred and not true)
+    iou = box_iou([p.box for p in pred], [t.box for t in true])
+    free, hits = np.ones(len(true), bool), 0
+    for i in np.argsort([-p.confidence for p in pred], kind="stable"):
+        ok = [j for j in np.argsort(-iou[i]) if free[j] and iou[i, j] >= 0.5
+              and text_match(pred[i].text, true[j].phrases, "noun")]
+        if ok:
+            free[ok[0]], hits = False, hits + 1
+    return 2 * hits / (len(pred) + len(true))
+
+
+def noun_f1(text, true):
+    """F1 of a text's nouns against the nouns of a view's true regions' phrases."""
+    said, there = set(caption_nouns(text)), {n for t in true for p in t.phrases for n in caption_nouns(p)}
+    if not said and not there:
+        return 1.0
+    return 2 * len(said & there) / (len(said) + len(there))
+
+
+rich = [i for i, regs in enumerate(corpus.regions) if len(regs) >= 2]
+f1 = np.array([region_f1(list(outputs["dense"][i].regions), corpus.regions[i]) for i in rich])
+order = np.argsort(-f1, kind="stable")
+picks = [rich[i] for i in order[:3]] + [rich[i] for i in order[::-1][:3]]
+fig, axes = plt.subplots(2, 6, figsize=(18, 6.6))
+for c, i in enumerate(picks):
+    tag = "good" if c < 3 else "bad"
+    draw_regions(axes[0, c], corpus.images[i], outputs["dense"][i].regions,
+                 f"{tag}: {corpus.index[i][0]}/{corpus.index[i][1]}, F1 {f1[list(rich).index(i)]:.2f}")
+    draw_regions(axes[1, c], corpus.images[i], corpus.regions[i], "true regions", colour="#7fe7ff")
+fig.tight_layout()
+
+# %%
+pf1 = np.array([noun_f1(outputs["paragraph"][i].caption, corpus.regions[i]) for i in rich])
+order = np.argsort(-pf1, kind="stable")
+picks = [rich[i] for i in order[:3]] + [rich[i] for i in order[::-1][:3]]
+fig, axes = plt.subplots(1, 6, figsize=(18, 4.2))
+for c, (ax, i) in enumerate(zip(axes, picks)):
+    ax.imshow(corpus.images[i], interpolation="nearest")
+    ax.set_axis_off()
+    ax.set_title(f"{'good' if c < 3 else 'bad'} (noun F1 {pf1[list(rich).index(i)]:.2f})", fontsize=9)
+    ax.text(0, 70, "\n".join(s.strip() for s in outputs["paragraph"][i].caption.split(". ")), fontsize=7, va="top")
+fig.tight_layout()
+print("a bad paragraph beside one of its references:")
+i = picks[-1]
+print("  said:", outputs["paragraph"][i].caption, "\n  reference:", join_sentences(corpus.paragraphs[i][0]))
+
+# %% [markdown]
+# ## 3 · The score and the baselines under each describer (val/test rooms, computed now)
+#
+# Each describer gives every viewpoint its own score, so each has its own best viewpoint and band.
+# Stay, Random and Oracle need no training, so they run here for all three; the region-level
+# measure of the dense task is the mean AP of the dense captioner's regions at the views where the
+# episodes ended (against those views' true regions): does walking to the best viewpoint give views
+# the dense captioner describes better?
+
+# %%
+def true_regions_at(views_of_rooms):
+    """The true regions of (room id, viewpoint) pairs, each room's targets computed once."""
+    out, by_room = {}, {}
+    for rid, v in views_of_rooms:
+        by_room.setdefault(rid, set()).add(v)
+    for rid, vs in by_room.items():
+        keep = sorted(vs)
+        regs, _ = room_targets(load_views(rid, config.render), load_spec_room(rid, config.render), keep=keep)
+        out.update({(rid, v): r for v, r in zip(keep, regs)})
+    return [out[p] for p in views_of_rooms]
+
+
+ended_ap, all_runs = {}, []
+for name in TASKS:
+    worlds = load_worlds(config.replace(describer=name), "valtest", describer=describers[name])
+    runs = baseline_runs(worlds, config.seeds[:1])
+    all_runs += [dataclasses.replace(r, method=f"{name}|{r.method}") for r in runs]
+    if name == "dense":
+        starts = {s: evaluation_starts(worlds, s) for s in ("val", "test")}
+        for run in runs:
+            ep = run_episodes(run.policy, worlds, starts["test"], greedy=run.greedy, seed=run.seed)
+            last = [(worlds[int(ep.world_index[i])], int(ep.trajectory(i)[-1])) for i in range(len(ep))]
+            truths = true_regions_at([(w.room_id, v) for w, v in last])
+            ended_ap[run.method] = dense_ap([list(w.scores.regions[v]) for w, v in last], truths)["mAP"]
+rows_all = evaluate_runs(all_runs, metrics=metrics)  # one METEOR start for all nine rows
+live = {name: {m.split("|")[1]: r for m, r in rows_all.items() if m.startswith(name + "|")} for name in TASKS}
+cols = ("SoL/s_max", "NoS", "stop_rate", "BLEU-4", "CIDEr")
+lines = ["| describer | method | " + " | ".join(cols) + " | region mAP at the end |", "|---" * (len(cols) + 3) + "|"]
+for name, rows in live.items():
+    for method in ("Stay", "Random", "Oracle"):
+        extra = f"{ended_ap[method]:.3f}" if name == "dense" else ""
+        lines.append(f"| {name} | {method} | " + " | ".join(f"{rows[method][c]:.3f}" for c in cols) + f" | {extra} |")
+display(Markdown("\n".join(lines)))
+for name, rows in live.items():
+    assert rows["Oracle"]["SoL/s_max"] >= max(rows["Stay"]["SoL/s_max"], rows["Random"]["SoL/s_max"]), name
+    assert rows["Oracle"]["SoL/s_max"] > 0.99, f"{name}: the oracle reaches the best viewpoint"
+
+# %% [markdown]
+# ## 4 · The three tasks side by side: the full quick-preset series of each
+#
+# The table notebook 06 writes, for each describer, from `python -m esd_lib reproduce --preset quick`
+# with `--set describer=dense` or `paragraph`: SoL/s_max, NoS and the stop rate of every method, and
+# the sentence metrics of its final descriptions against its band references (for the dense task,
+# the phrases of its regions joined). This run's own table is read from `run_dir`; the other tasks'
+# from the committed files `data/results/quick-<describer>/results.json` made by the commands in the
+# README section "Other description tasks" (they are not recomputed here: the series takes minutes
+# per describer).
+
+# %%
+tables = {}
+for name in TASKS:
+    here = run_dir / "results.json"
+    committed = REPO / "data" / "results" / f"quick-{name}" / "results.json"
+    if config.describer == name and here.exists():
+        tables[name] = (json.loads(here.read_text()), str(here))
+    elif committed.exists():
+        tables[name] = (json.loads(committed.read_text()), str(committed.relative_to(REPO)))
+for name, (_, src) in tables.items():
+    print(f"{name:10s} from {src}")
+print("missing:", [n for n in TASKS if n not in tables] or "none")
+assert tables, "no results table of any describer: run notebook 06 or the commands of the README first"
+methods = ("Stay", "Random", "IL (RGB+Segm.)", "RL (RGB+Segm.)", "IL+RL (RGB+Segm.)", "Oracle")
+cols = ("SoL/s_max", "NoS", "stop_rate", "BLEU-4", "METEOR", "ROUGE_L", "CIDEr")
+lines = ["| method | describer | " + " | ".join(cols) + " |", "|---" * (len(cols) + 2) + "|"]
+for m in methods:
+    for name, (table, _) in tables.items():
+        rows = table.get("rows", table)
+        if m in rows:
+            lines.append(f"| {m} | {name} | " + " | ".join(
+                f"{rows[m][c]:.3f}" if isinstance(rows[m].get(c), (int, float)) else "–" for c in cols) + " |")
+display(Markdown("\n".join(lines)))
+for name, (table, _) in tables.items():
+    rows = table.get("rows", table)
+    best = max(rows[m]["SoL/s_max"] for m in methods if m in rows)
+    assert rows["Oracle"]["SoL/s_max"] >= best - 1e-9, f"{name}: the oracle must be on top"
+
+# %% [markdown]
+# ## Takeaway
+#
+# The navigation problem does not care which description task defines the score: the same pipeline
+# runs with a caption, dense regions or a paragraph. What changes is what a viewpoint is worth. A
+# paragraph names more objects, so more detections can be matched and more views score alike; dense
+# captions only earn what their boxes cover and their confidence allows (k = IoU · C), so a view
+# whose objects are small or cut off by the border is worth less than its caption would say.
+#
+# ## Exercises
+#
+# 1. Raise the dense describer's `min_confidence` (`DenseDescriber(min_confidence=0.6)`): which
+#    views lose score, and how does the band of the best viewpoints change?
+# 2. Score the dense captioner's regions with k = 1 (drop the boxes: `Description(d.caption)`) on
+#    one room and compare s_max and the best viewpoint with the IoU · C score.
+# 3. Find a val/test view where the paragraph names an object the captioner misses, and one where
+#    its extra sentences name something that is not there (a hallucination). Which kind is more common?
