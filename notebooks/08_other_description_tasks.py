@@ -261,6 +261,10 @@ for name in TASKS:
     runs = baseline_runs(worlds, config.seeds[:1])
     all_runs += [dataclasses.replace(r, method=f"{name}|{r.method}") for r in runs]
     if name == "dense":
+        per_view = np.array([len(r) for w in worlds for r in w.scores.regions])
+        at_best = np.array([len(w.scores.regions[v]) for w in worlds for v in w.targets()])
+        print(f"dense: {per_view.mean():.2f} regions per viewpoint, {at_best.mean():.2f} in the target bands "
+              f"({np.mean(at_best <= 1):.0%} of the band's views have at most one region)")
         starts = {s: evaluation_starts(worlds, s) for s in ("val", "test")}
         for run in runs:
             ep = run_episodes(run.policy, worlds, starts["test"], greedy=run.greedy, seed=run.seed)
@@ -324,9 +328,15 @@ for name, (table, _) in tables.items():
 #
 # The navigation problem does not care which description task defines the score: the same pipeline
 # runs with a caption, dense regions or a paragraph. What changes is what a viewpoint is worth. A
-# paragraph names more objects, so more detections can be matched and more views score alike; dense
-# captions only earn what their boxes cover and their confidence allows (k = IoU · C), so a view
-# whose objects are small or cut off by the border is worth less than its caption would say.
+# paragraph names more objects than a caption but its nouns are read the same way (k = 1), and its
+# scores, bands and baselines stay close to the captioner's. Dense captions only earn what their
+# boxes cover and their confidence allows (k = IoU · C, divided by the number of phrases): one big,
+# well-boxed object scores more than a rich view of small, partly hidden ones, so the dense score's
+# best viewpoints show few regions (printed in section 3; their phrase lists are so short that the
+# Oracle's BLEU-4 falls to pycocoevalcap's floor of about 0.03 when no final description has four
+# words) and the bands are small. That score is harder to learn from the quick preset's 8 train
+# rooms: the learned agents end barely above Random with it (section 4), while the same
+# agents gain clearly with the captioner's score.
 #
 # ## Exercises
 #
