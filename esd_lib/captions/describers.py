@@ -14,6 +14,10 @@ Implementations:
 * :class:`HFDescriber` - optional adapter for a Hugging Face image captioner (BLIP, ViT-GPT2, any
   ``VisionEncoderDecoderModel``) saved in a **local** folder; it never downloads anything.
   Needs ``pip install esd-kit[hf]``.
+
+The paper's other two tasks, dense captioning (regions) and image paragraphing, are in
+:mod:`esd_lib.captions.task_describers`; ``describer_by_name`` there builds any of the three
+from the run configuration's name.
 """
 from __future__ import annotations
 
