@@ -101,3 +101,11 @@ def test_resume_continues_and_matches_an_uninterrupted_run(worlds, tmp_path, mon
     with pytest.warns(UserWarning, match="cannot be read"):
         _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
     assert again["step_loss"] == straight["step_loss"], "a rebuilt run is the same run"
+    best = tmp_path / "b" / "best.pt"
+    best.write_bytes(best.read_bytes()[:100])  # a truncated best.pt beside an intact last.pt
+    with pytest.warns(UserWarning, match=f"{best}.*cannot be read"):
+        _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+    assert again["step_loss"] == straight["step_loss"] and load_checkpoint(best)
+    # the thread count is part of the run key: another count never silently continues a run
+    with pytest.warns(UserWarning, match=r"settings or inputs differ: config.threads"):
+        train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, threads=2, epochs=1), tmp_path / "b")
