@@ -133,3 +133,14 @@ def test_fingerprint_is_stable_and_follows_the_files(tmp_path, monkeypatch):
         assert vectors.default_fingerprint() != fp
     finally:
         vectors.default_fingerprint.cache_clear()
+
+
+@pytest.mark.parametrize("row", [[np.nan, 1.0, 0.0], [0.0, 0.0, 0.0], [np.inf, 0.0, 1.0]])
+def test_vectors_with_nan_or_zero_rows_are_refused_on_load(tmp_path, row):
+    matrix = np.array([[1.0, 0.0, 0.0], row], dtype=np.float32)
+    with pytest.raises(ValueError, match=r"1 word vectors are NaN, infinite or all zero \(first: \['bad'\]\)"):
+        vectors.from_arrays(["good", "bad"], matrix)
+    text = tmp_path / "vecs.txt"
+    text.write_text("good 1 0 0\nbad " + " ".join(str(x) for x in row) + "\n")
+    with pytest.raises(ValueError, match="NaN, infinite or all zero"):
+        load(text)

@@ -191,3 +191,12 @@ def test_camera_must_be_inside_the_room():
     room = make_room([])
     with pytest.raises(ValueError, match="eye height"):
         render(room, [[1.0, 1.0, 0.0]], camera=Camera(eye_height=3.0))
+
+
+@pytest.mark.parametrize("kwargs", [{"fov_deg": float("nan")}, {"fov_deg": 0}, {"fov_deg": 180}, {"fov_deg": -30},
+                                    {"near": -0.1}, {"near": float("inf")}, {"eye_height": 0},
+                                    {"horizon_deg": 90}, {"fov_deg": "90"}])
+def test_bad_camera_settings_are_named(kwargs):
+    name = next(iter(kwargs))
+    with pytest.raises(ValueError, match=f"Camera.{name} must be a finite number"):
+        Camera(**kwargs)
