@@ -188,13 +188,13 @@ for name, reading in (("previous default", previous), ("default", config.score))
     s = rescore(world.scores, reading)["score"]
     top = np.argsort(-s, kind="stable")[:5]
     fig_rows.append((name, top, s))
-fig, axes = plt.subplots(2, 5, figsize=(15, 6.6))
+fig, axes = plt.subplots(2, 5, figsize=(15, 7.4))
 for row, (name, top, s) in enumerate(fig_rows):
     for ax, v in zip(axes[row], top):
         ax.imshow(views.rgb[v])
         ax.axis("off")
         ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max\n" + wrap(str(world.scores.captions[v]), 30), fontsize=8)
-fig.tight_layout()
+fig.tight_layout(h_pad=2.5)  # room for three-line titles between the rows
 
 # %% [markdown]
 # ## Score heatmaps over the rooms

@@ -147,7 +147,7 @@ for ax, expert in zip(axes, ("face-motion", "keep-heading")):
     plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
                   trajectory=w.viewpoint(path), target=w.viewpoint(w.best), label_objects=False,
                   legend=expert == "face-motion")
-    ax.set_title(f"{expert}: {len(actions) - 1} moves + STOP")
+    ax.set_title(f"{expert}: {len(actions) - 1} move{'s' * (len(actions) != 2)} + STOP")
     print(f"{expert:12s}:", "; ".join(describe_action(a) for a in actions))
 fig.tight_layout()
 
@@ -168,12 +168,14 @@ print(f"{len(demos)} demonstrations ({config.demos.expert} expert), {demos.lengt
       f"{turning:.0%} turn before their last move")
 w = train_worlds[0]
 fig, axes = plt.subplots(1, 3, figsize=(15, 5.8))
-for ax, i in zip(axes, np.nonzero(demos.world_index == 0)[0][:3]):
+in_room = np.nonzero(demos.world_index == 0)[0]
+by_length = in_room[np.argsort(demos.lengths[in_room], kind="stable")]
+for ax, i in zip(axes, by_length[[-1, len(by_length) // 2, 0]]):  # the longest, a median one, the shortest
     views, acts = demos.trajectory(i)
     plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
                   trajectory=w.viewpoint(views), target=w.viewpoint(demos.target[i]), label_objects=False,
                   legend=ax is axes[0])
-    ax.set_title(f"demonstration {i}: {len(acts) - 1} moves + STOP")
+    ax.set_title(f"demonstration {i}: {len(acts) - 1} move{'s' * (len(acts) != 2)} + STOP")
     print(f"demonstration {i}:", "; ".join(describe_action(a) for a in acts))
 fig.tight_layout()
 plt.figure(figsize=(5, 3))

@@ -132,7 +132,7 @@ display(Markdown(results_markdown(results)))
 committed_path = REPO / "data" / "results" / "paper" / "results.json"
 committed = json.loads(committed_path.read_text()) if committed_path.exists() else {}
 names = [m for m in METHODS if m in results]
-fig, axes = plt.subplots(1, 2, figsize=(14, 4.2))
+fig, axes = plt.subplots(1, 2, figsize=(15, 4.6))
 for ax, key, label in ((axes[0], "SoL/s_max", "SoL / s_max (test starts)"), (axes[1], "NoS", "NoS (test starts)")):
     x = np.arange(len(names))
     for offset, table, name in ((-0.2, results, f"this run ({config.name})"), (0.2, committed, "committed paper preset")):
@@ -143,7 +143,7 @@ for ax, key, label in ((axes[0], "SoL/s_max", "SoL / s_max (test starts)"), (axe
         ax.bar(x + offset, vals, 0.4, yerr=errs, color=[method_colour(m) for m in names],
                alpha=1.0 if offset < 0 else 0.45, edgecolor="k", label=name)
     ax.set_xticks(x)
-    ax.set_xticklabels([wrap(m, 14) for m in names], fontsize=8)
+    ax.set_xticklabels([wrap(m, 9) for m in names], fontsize=8)  # about 9 characters fit under a bar
     ax.set_ylabel(label)
     ax.legend()
 fig.tight_layout()

@@ -114,5 +114,5 @@ def snapshot_figure(model: StepperModel, human_px: int = 256):
     state = "stopped" if model.terminated else "out of steps" if model.truncated else "running"
     fig.suptitle(wrap(f"{model.room_id}, viewpoint {v}, step {model.steps} ({state}): \"{model.caption()}\" "
                       f"score {t['score']:.3f} = {t['percent']:.0f}% of s_max {t['s_max']:.3f}", 120), fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.93))  # keep the panel titles below the figure's title
     return fig  # a notebook's inline backend saves with bbox_inches="tight": the legends below stay in

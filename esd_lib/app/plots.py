@@ -37,8 +37,8 @@ def use_style() -> None:
 
 
 def wrap(text: str, width: int = 28) -> str:
-    """``text`` wrapped onto lines of at most ``width`` characters (titles are never cut)."""
-    return "\n".join(textwrap.wrap(str(text), width)) or " "
+    """``text`` wrapped onto lines of about ``width`` characters, words kept whole (titles are never cut)."""
+    return "\n".join(textwrap.wrap(str(text), width, break_long_words=False)) or " "
 
 
 def method_colour(method: str) -> str:
@@ -144,11 +144,12 @@ def draw_trajectory(ax, trajectory: np.ndarray, color=PATH_COLOUR, label="path")
     for x, z, h in trajectory:
         _arrow(ax, x, z, h, HEADING_COLOUR, length=0.14, width=0.05, zorder=7)
     ax.scatter(xz[:1, 0], xz[:1, 1], c=color, s=60, marker="o", edgecolors="k", zorder=9)
-    ax.scatter(xz[-1:, 0], xz[-1:, 1], c="white", s=60, marker="s", edgecolors=color, lw=2, zorder=9)
+    # a hollow, larger square: an episode that stops where it started shows both markers
+    ax.scatter(xz[-1:, 0], xz[-1:, 1], facecolors="none", s=150, marker="s", edgecolors=color, lw=2, zorder=10)
     return [Line2D([], [], color=color, lw=2, marker=">", label=f"{label} (motion)"),
             Line2D([], [], color=HEADING_COLOUR, lw=1, label="heading"),
             Line2D([], [], marker="o", ls="", color=color, mec="k", label="start"),
-            Line2D([], [], marker="s", ls="", mfc="white", mec=color, label="end")]
+            Line2D([], [], marker="s", ls="", mfc="none", mec=color, mew=2, ms=9, label="end")]
 
 
 def best_per_position(values: np.ndarray) -> np.ndarray:
