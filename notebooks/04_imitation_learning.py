@@ -91,6 +91,7 @@ with torch.no_grad():
 print(f"8 demonstrations, {int(batch['valid'].sum())} steps: loss {mine:.4f} (library {kit:.4f}); "
       f"an untrained policy is near log of the available actions, {np.log(batch['mask'][batch['valid']].sum(1)).mean():.2f}")
 assert abs(float(mine) - float(kit)) < 1e-5
+del bank, batch  # train_il builds its own bank; on the paper preset this one would hold 0.8 GB more
 
 # %% [markdown]
 # ## Training the variants

@@ -158,7 +158,7 @@ class ObservationBank:
     """
 
     def __init__(self, worlds, variant: str, size: int | None, device=None):
-        self.variant, self.size = variant, size
+        self.variant, self.size, self.worlds = variant, size, list(worlds)
         self.device = torch.device("cpu") if device is None else torch.device(device)
         sizes = [w.num_viewpoints for w in worlds]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
@@ -187,6 +187,16 @@ class ObservationBank:
     def __call__(self, world_index, viewpoints) -> Observation:
         """Observation (B, ...) of viewpoints ``viewpoints`` (B,) in worlds ``world_index`` (B,)."""
         return self.rows(self.keys(world_index, viewpoints))
+
+
+def shared_bank(bank: ObservationBank, worlds, variant: str, size: int | None, device=None) -> ObservationBank:
+    """``bank`` itself when ``worlds`` are the very worlds it was built from (validating on held-out
+    starts of the training rooms), else a new bank: the paper preset's 100 rooms are not held twice."""
+    if len(worlds) == len(bank.offsets) - 1 and all(a is b for a, b in zip(worlds, bank.worlds)) \
+            and (variant, size) == (bank.variant, bank.size) \
+            and torch.device("cpu" if device is None else device) == bank.device:
+        return bank
+    return ObservationBank(worlds, variant, size, device)
 
 
 # --------------------------------------------------------------------------- the network

@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.demonstrations import Demonstrations
 from esd_lib.agent.episodes import random_baseline, run_episodes
-from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig
+from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig, shared_bank
 from esd_lib.config import ILConfig
 from esd_lib.core.cache import arrays_sha256, content_key, key_hash
 from esd_lib.core.checkpoints import resume_training, save_training
@@ -168,7 +168,7 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     train, held = demos.split(config.val_fraction, seed=config.seed)
     bank = ObservationBank(train_worlds, config.variant, config.image_size, device)
     table = np.concatenate([w.transitions for w in train_worlds])
-    val_bank = ObservationBank(val_worlds, config.variant, config.image_size, device) if val_worlds else None
+    val_bank = shared_bank(bank, val_worlds, config.variant, config.image_size, device) if val_worlds else None
     val_starts = np.asarray(val_starts, dtype=np.int64).reshape(-1, 2)
     meta_base = {"format": CHECKPOINT_FORMAT, "run_key": run_key, "il_config": dataclasses.asdict(config),
                  "policy_config": net.config.to_dict()}

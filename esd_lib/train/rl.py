@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from esd_lib.agent.demonstrations import world_fingerprint
 from esd_lib.agent.episodes import Episodes, run_episodes
-from esd_lib.agent.policy import NavPolicy, ObservationBank, PolicyConfig
+from esd_lib.agent.policy import NavPolicy, ObservationBank, PolicyConfig, shared_bank
 from esd_lib.config import RLConfig
 from esd_lib.core.cache import file_sha256
 from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
@@ -122,7 +122,7 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
     train_starts = np.asarray(train_starts, dtype=np.int64).reshape(-1, 2)
     val_starts = np.asarray(val_starts, dtype=np.int64).reshape(-1, 2)
     bank = ObservationBank(train_worlds, net.config.variant, net.config.image_size, device)
-    val_bank = ObservationBank(val_worlds, net.config.variant, net.config.image_size, device) if val_worlds else None
+    val_bank = shared_bank(bank, val_worlds, net.config.variant, net.config.image_size, device) if val_worlds else None
     meta_base = {"format": RL_FORMAT, "run_key": run_key, "rl_config": dataclasses.asdict(config),
                  "policy_config": net.config.to_dict()}
     validate = _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, val_bank)

@@ -13,6 +13,7 @@ from esd_lib.agent.policy import (
     count_weighted_layers,
     observation,
     observe,
+    shared_bank,
     world_images,
 )
 from esd_lib.sim import segmentation_palette
@@ -103,3 +104,14 @@ def test_model_resizes_other_image_sizes(world):
         a, _ = net.step(big, mask, torch.full((2,), STOP))
         b, _ = net.step(up, mask, torch.full((2,), STOP))
     torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)
+
+
+def test_a_bank_is_shared_only_for_the_very_same_worlds(world):
+    bank = ObservationBank([world], "rgb+segm", 16)
+    assert shared_bank(bank, [world], "rgb+segm", 16) is bank
+    other = stand_in_world("FloorPlan420", size=16)
+    for args in (([other], "rgb+segm", 16), ([world], "rgb", 16), ([world], "rgb+segm", 8),
+                 ([world, world], "rgb+segm", 16)):
+        new = shared_bank(bank, *args)
+        assert new is not bank and len(new.images) == sum(w.num_viewpoints for w in args[0])
+    np.testing.assert_array_equal(shared_bank(bank, [other], "rgb+segm", 16).images.numpy(), bank.images.numpy())
