@@ -14,7 +14,8 @@ from worlds import MeanColourDescriber
 def test_presets_are_run_configurations():
     quick, full = PRESETS["quick"], PRESETS["paper"]
     assert isinstance(quick, RunConfig) and isinstance(full, RunConfig)
-    assert full == RunConfig(name="paper")  # the paper preset is the defaults
+    # the paper preset is the defaults (the paper's recipe) but for the imitation study's two choices
+    assert full == RunConfig(name="paper", demos=DemoConfig(target="nearest"), il=ILConfig(batch_trajectories=16))
     assert len(full.rooms("train")) == 100 and len(full.rooms("valtest")) == 20
     assert len(quick.rooms("train")) == 8 and len(quick.rooms("valtest")) == 4
     assert full.demos.gamma == paper.GAMMA and full.rl.rho == paper.RHO and full.rl.beta == paper.BETA
