@@ -177,14 +177,14 @@ fig.tight_layout()
 # ## The checks this table must pass, and how it compares with the paper's
 #
 # On every preset the oracle must be on top, and the learned agents must end clearly above an agent
-# that stops at once and above Random (SoL / s_max, test starts): by 0.05 with the captioner, and at
-# all with the other describers (`describer=dense` or `paragraph`), whose scores the quick preset's
-# few train rooms teach less well (notebook 08 compares the three tasks). The paper's orderings are
-# then checked on the same column, with the gaps beside the paper's.
+# that stops at once and above Random (SoL / s_max, test starts): by 0.05 with the captioner and the
+# paragraph describer, and at all with dense captions (`describer=dense`), whose score favours views
+# of one large, well-boxed object (notebook 08 measures it and compares the three tasks). The
+# paper's orderings are then checked on the same column, with the gaps beside the paper's.
 
 # %%
 r = {m: results[m]["SoL/s_max"] for m in METHODS}
-margin = 0.05 if config.describer == "captioner" else 0.0
+margin = 0.0 if config.describer == "dense" else 0.05
 for m in ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)"):
     print(f"{m:18s} SoL/s_max {r[m]:.3f}: {r[m] - r['Random']:+.3f} over Random, {r[m] - r['Stay']:+.3f} over Stay")
     assert r[m] >= max(r["Random"], r["Stay"]) + margin, f"{m} is not {margin} above Random and Stay"
