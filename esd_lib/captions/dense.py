@@ -32,9 +32,9 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table, words_loss
+from esd_lib.captions.files import load_model_file, save_model_file
 from esd_lib.captions.model import Vocabulary, check_images, conv_block, num_parameters
 from esd_lib.captions.regions import TrueRegion
-from esd_lib.core.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from esd_lib.core.runtime import default_device, deterministic_algorithms
 
 FILE_FORMAT = "esd-dense-captioner"
@@ -320,19 +320,10 @@ def dense_regions(model: DenseCaptioner, images, min_confidence: float = 0.3, ma
 # ----------------------------------------------------------------------------- files
 def save_dense(path, model: DenseCaptioner, report: dict | None = None) -> None:
     """float16 weights + vocabulary + settings + ``report``, loadable with ``torch.load(weights_only=True)``."""
-    weights = {k: (t.detach().cpu().half() if t.is_floating_point() else t.detach().cpu().clone())
-               for k, t in model.state_dict().items()}
-    meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "vocab": model.vocab.to_json(),
-            "config": model.config.to_json(), "report": report or {}}
-    save_checkpoint(path, {"model": weights}, meta)
+    save_model_file(path, model, FILE_FORMAT, FILE_VERSION, report)
 
 
 def load_dense(path, device=None) -> tuple[DenseCaptioner, dict]:
     """(model in eval mode, metadata) of a file of :func:`save_dense`; CheckpointError otherwise."""
-    state, meta = load_checkpoint(path)
-    if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
-        raise CheckpointError(f"{path} is not a {FILE_FORMAT} v{FILE_VERSION} file; "
-                              "retrain it with `python tools/train_dense_captioner.py`")
-    model = DenseCaptioner(Vocabulary.from_json(meta["vocab"]), DenseConfig.from_json(meta["config"]))
-    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()})
-    return model.to(default_device(device)).eval(), meta
+    return load_model_file(path, DenseCaptioner, DenseConfig, FILE_FORMAT, FILE_VERSION,
+                           "python tools/train_dense_captioner.py", device=device)

@@ -25,30 +25,47 @@ class CaptionerFileError(CheckpointError):
     """A captioner file is missing, corrupt, or not a captioner file of this kit."""
 
 
-def save_captioner(path, model: ShowAndTell, report: dict | None = None, half: bool = True) -> Path:
-    """Write weights (float16 when ``half``) + vocabulary, settings and ``report`` to ``path`` atomically."""
+def save_model_file(path, model, file_format: str, version: int, report: dict | None = None,
+                    half: bool = True) -> Path:
+    """Write a describer model's weights (float16 when ``half``) + its ``vocab`` and ``config`` (both
+    with ``to_json``) and ``report`` as a kit checkpoint of ``file_format`` v``version``, atomically."""
     weights = {}
     for name, t in model.state_dict().items():
         t = t.detach().cpu()
         weights[name] = t.half() if half and t.is_floating_point() else t.clone()
-    meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "vocab": model.vocab.to_json(),
+    meta = {"format": file_format, "version": version, "vocab": model.vocab.to_json(),
             "config": model.config.to_json(), "report": report or {}}
     return save_checkpoint(path, {"model": weights}, meta)
 
 
-def load_captioner(path, device=None) -> tuple[ShowAndTell, dict]:
-    """(model in eval mode on ``device``, metadata) of a file written by :func:`save_captioner`."""
+def load_model_file(path, model_class, config_class, file_format: str, version: int, retrain: str,
+                    error=CheckpointError, device=None):
+    """(model in eval mode on ``device``, metadata) of a file of :func:`save_model_file`: the model is
+    ``model_class(Vocabulary, config_class.from_json(...))``. ``error`` (a CheckpointError) names the
+    file for a missing, corrupt or foreign one, with the ``retrain`` command."""
     path = Path(path)
     try:
         state, meta = load_checkpoint(path)
     except CheckpointError as err:
-        raise CaptionerFileError(f"{err}; retrain it with `python tools/train_captioner.py` (data/README.md)") from err
-    if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
+        raise error(f"{err}; retrain it with `{retrain}`") from err
+    if meta.get("format") != file_format or meta.get("version") != version:
         found = {k: meta.get(k) for k in ("format", "version")}
-        raise CaptionerFileError(f"{path} is not a {FILE_FORMAT} v{FILE_VERSION} file (found {found})")
+        raise error(f"{path} is not a {file_format} v{version} file (found {found}); retrain it with `{retrain}`")
     try:
-        model = ShowAndTell(Vocabulary.from_json(meta["vocab"]), CaptionerConfig.from_json(meta["config"]))
+        model = model_class(Vocabulary.from_json(meta["vocab"]), config_class.from_json(meta["config"]))
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()})
     except Exception as err:
-        raise CaptionerFileError(f"captioner file {path} does not match its metadata: {err}") from err
+        raise error(f"{file_format} file {path} does not match its metadata: {err}") from err
     return model.to(default_device(device)).eval(), meta
+
+
+def save_captioner(path, model: ShowAndTell, report: dict | None = None, half: bool = True) -> Path:
+    """Write weights (float16 when ``half``) + vocabulary, settings and ``report`` to ``path`` atomically."""
+    return save_model_file(path, model, FILE_FORMAT, FILE_VERSION, report, half)
+
+
+def load_captioner(path, device=None) -> tuple[ShowAndTell, dict]:
+    """(model in eval mode on ``device``, metadata) of a file written by :func:`save_captioner`."""
+    return load_model_file(path, ShowAndTell, CaptionerConfig, FILE_FORMAT, FILE_VERSION,
+                           "python tools/train_captioner.py",
+                           CaptionerFileError, device)

@@ -30,9 +30,9 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table
+from esd_lib.captions.files import load_model_file, save_model_file
 from esd_lib.captions.model import PAD_ID, Vocabulary, check_images, conv_block, num_parameters
 from esd_lib.captions.regions import join_sentences
-from esd_lib.core.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from esd_lib.core.runtime import default_device, deterministic_algorithms
 
 FILE_FORMAT = "esd-paragraph"
@@ -268,19 +268,10 @@ def paragraph_texts(model: ParagraphModel, images, batch: int = 256) -> list[str
 # ----------------------------------------------------------------------------- files
 def save_paragraph(path, model: ParagraphModel, report: dict | None = None) -> None:
     """float16 weights + vocabulary + settings + ``report``, loadable with ``torch.load(weights_only=True)``."""
-    weights = {k: (t.detach().cpu().half() if t.is_floating_point() else t.detach().cpu().clone())
-               for k, t in model.state_dict().items()}
-    meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "vocab": model.vocab.to_json(),
-            "config": model.config.to_json(), "report": report or {}}
-    save_checkpoint(path, {"model": weights}, meta)
+    save_model_file(path, model, FILE_FORMAT, FILE_VERSION, report)
 
 
 def load_paragraph(path, device=None) -> tuple[ParagraphModel, dict]:
     """(model in eval mode, metadata) of a file of :func:`save_paragraph`; CheckpointError otherwise."""
-    state, meta = load_checkpoint(path)
-    if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
-        raise CheckpointError(f"{path} is not a {FILE_FORMAT} v{FILE_VERSION} file; "
-                              "retrain it with `python tools/train_paragraph.py`")
-    model = ParagraphModel(Vocabulary.from_json(meta["vocab"]), ParagraphConfig.from_json(meta["config"]))
-    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()})
-    return model.to(default_device(device)).eval(), meta
+    return load_model_file(path, ParagraphModel, ParagraphConfig, FILE_FORMAT, FILE_VERSION,
+                           "python tools/train_paragraph.py", device=device)
