@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from esd_lib.captions.model import BOS_ID, EOS_ID, PAD_ID, Vocabulary, greedy_ids
+from esd_lib.captions.model import BOS_ID, EOS_ID, PAD_ID, Vocabulary, greedy_ids, word_step
 
 
 class WordDecoder(nn.Module):
@@ -50,11 +50,7 @@ class WordDecoder(nn.Module):
 
     def step(self, tokens: torch.Tensor, state):
         """One greedy step: tokens (B,) -> (log-probabilities (B, V), state); never <pad>/<bos>."""
-        h, state = self.lstm(self.embed(tokens).unsqueeze(1), state)
-        logp = F.log_softmax(self.out(h[:, 0]), dim=-1)
-        logp[:, PAD_ID] = -float("inf")
-        logp[:, BOS_ID] = -float("inf")
-        return logp, state
+        return word_step(self.embed, self.lstm, self.out, tokens, state)
 
 
 def token_table(texts: Sequence[str], vocab: Vocabulary, max_len: int) -> np.ndarray:

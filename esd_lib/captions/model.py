@@ -190,12 +190,18 @@ class ShowAndTell(nn.Module):
 
     def step(self, tokens: torch.Tensor, state):
         """One decoding step. tokens (B,) -> (log-probabilities (B, V), new state)."""
-        h, state = self.lstm(self.embed(tokens).unsqueeze(1), state)
-        logp = F.log_softmax(self.out(h[:, 0]), dim=-1)
-        # Never emit <pad> or <bos>: they are not words.
-        logp[:, PAD_ID] = -float("inf")
-        logp[:, BOS_ID] = -float("inf")
-        return logp, state
+        return word_step(self.embed, self.lstm, self.out, tokens, state)
+
+
+def word_step(embed: nn.Embedding, lstm: nn.LSTM, out: nn.Linear, tokens: torch.Tensor, state):
+    """One step of an embedding + LSTM + output word decoder (the captioner's and
+    :class:`esd_lib.captions.decoder.WordDecoder`'s): tokens (B,) -> (log-probabilities (B, V), state)."""
+    h, state = lstm(embed(tokens).unsqueeze(1), state)
+    logp = F.log_softmax(out(h[:, 0]), dim=-1)
+    # Never emit <pad> or <bos>: they are not words.
+    logp[:, PAD_ID] = -float("inf")
+    logp[:, BOS_ID] = -float("inf")
+    return logp, state
 
 
 def num_parameters(model: nn.Module) -> int:
