@@ -23,7 +23,7 @@ Decoding (:func:`dense_regions`): confidence = sigmoid(objectness), boxes above
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 
 from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table, words_loss
 from esd_lib.captions.files import load_model_file, save_model_file
-from esd_lib.captions.model import Vocabulary, check_images, conv_block, num_parameters
+from esd_lib.captions.model import JsonSettings, Vocabulary, check_images, conv_block, num_parameters
 from esd_lib.captions.regions import TrueRegion
 from esd_lib.core.runtime import default_device, deterministic_algorithms
 
@@ -43,7 +43,7 @@ STRIDE = 8  # pixels per grid cell
 
 
 @dataclass
-class DenseConfig:
+class DenseConfig(JsonSettings):
     """Hyperparameters of the dense captioner and its training."""
 
     image_size: int = 64
@@ -69,19 +69,6 @@ class DenseConfig:
     seed: int = 0
     deterministic: bool = True
 
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["cnn_widths"], d["anchors"] = list(self.cnn_widths), list(self.anchors)
-        return d
-
-    @classmethod
-    def from_json(cls, d: dict) -> "DenseConfig":
-        known = {f.name for f in fields(cls)}
-        d = {k: v for k, v in d.items() if k in known}
-        for k in ("cnn_widths", "anchors"):
-            if k in d:
-                d[k] = tuple(d[k])
-        return cls(**d)
 
 
 def _sample(maps: torch.Tensor, boxes: torch.Tensor, size: int, points: int) -> torch.Tensor:

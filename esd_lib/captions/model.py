@@ -82,8 +82,23 @@ class Vocabulary:
 
 
 # ----------------------------------------------------------------------------- config
+class JsonSettings:
+    """``to_json``/``from_json`` of a describer's settings dataclass, stored in its model file:
+    tuples are written as lists and read back as tuples; keys of fields dropped in later versions
+    are ignored."""
+
+    def to_json(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_json(cls, d: dict):
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: tuple(v) if isinstance(getattr(cls, k, None), tuple) else v
+                      for k, v in d.items() if k in names})
+
+
 @dataclass
-class CaptionerConfig:
+class CaptionerConfig(JsonSettings):
     """Hyperparameters of the captioner and its training (one place, cleanrl style)."""
 
     image_size: int = 64
@@ -115,18 +130,6 @@ class CaptionerConfig:
     deterministic: bool = True
     """use torch's deterministic algorithms while training (cheap on CPU)"""
 
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["cnn_widths"] = list(self.cnn_widths)
-        return d
-
-    @classmethod
-    def from_json(cls, d: dict) -> "CaptionerConfig":
-        known = {f.name for f in fields(cls)}
-        d = {k: v for k, v in d.items() if k in known}  # tolerate fields dropped in later versions
-        if "cnn_widths" in d:
-            d["cnn_widths"] = tuple(d["cnn_widths"])
-        return cls(**d)
 
 
 # ----------------------------------------------------------------------------- model

@@ -21,7 +21,7 @@ p(stop) > 0.5 (or at ``max_sentences``)::
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -31,7 +31,7 @@ from tqdm.auto import tqdm
 
 from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table
 from esd_lib.captions.files import load_model_file, save_model_file
-from esd_lib.captions.model import PAD_ID, Vocabulary, check_images, conv_block, num_parameters
+from esd_lib.captions.model import PAD_ID, JsonSettings, Vocabulary, check_images, conv_block, num_parameters
 from esd_lib.captions.regions import join_sentences
 from esd_lib.core.runtime import default_device, deterministic_algorithms
 
@@ -40,7 +40,7 @@ FILE_VERSION = 1
 
 
 @dataclass
-class ParagraphConfig:
+class ParagraphConfig(JsonSettings):
     """Hyperparameters of the paragraph model and its training."""
 
     image_size: int = 64
@@ -69,18 +69,6 @@ class ParagraphConfig:
     seed: int = 0
     deterministic: bool = True
 
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["cnn_widths"] = list(self.cnn_widths)
-        return d
-
-    @classmethod
-    def from_json(cls, d: dict) -> "ParagraphConfig":
-        known = {f.name for f in fields(cls)}
-        d = {k: v for k, v in d.items() if k in known}
-        if "cnn_widths" in d:
-            d["cnn_widths"] = tuple(d["cnn_widths"])
-        return cls(**d)
 
 
 class ParagraphModel(nn.Module):
