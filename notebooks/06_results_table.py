@@ -59,6 +59,7 @@ from esd_lib.evaluation.table import (
     evaluate_runs,
     evaluation_starts,
     ground_truth,
+    paper_targets,
     results_markdown,
     write_results,
 )
@@ -203,6 +204,18 @@ for better, worse in [("IL (RGB+Segm.)", "IL (Segm.)"), ("IL (RGB+Segm.)", "IL (
           f"paper {paper_gap:+.4f} in units of its best row's SoL")
 seg_cost = results["IL (RGB+oracle Segm.)"]["SoL/s_max"] - results["IL (RGB+Segm.)"]["SoL/s_max"]
 print(f"exact instead of learned segmentation: {seg_cost:+.4f} SoL/s_max")
+
+# %% [markdown]
+# On the paper preset the kit sets itself targets beyond those checks (issue "3 of 6"): IL (RGB+Segm.)
+# at least 0.85, IL+RL at least 0.88 with a gain over IL of +0.02 and more than twice either row's
+# seed std, RL from scratch 0.05 above Random, IL+RL's NoS at most 1.5 times the oracle's, and the
+# paper's orderings. They are printed, not asserted: a missed target is reported with the study that
+# explains it (README, "Results table, paper preset"), never hidden by a softer check.
+
+# %%
+if config.name == "paper":
+    for target, reached, ok in paper_targets(results):
+        print(f"{'reached' if ok else 'MISSED ':8s} {target:48s} {reached}")
 
 # %% [markdown]
 # ## Takeaway

@@ -234,3 +234,27 @@ def check_paper_order(results: dict[str, dict], key: str = "SoL/s_max") -> list[
 
 ORDERINGS = ("Random lowest", "RL-only below every IL row", "IL (RGB+Segm.) at least the single-input rows",
              "IL+RL at least IL (RGB+Segm.)", "Oracle on top")
+
+
+def paper_targets(results: dict[str, dict], key: str = "SoL/s_max") -> list[tuple[str, str, bool]]:
+    """The paper preset's targets (issue "3 of 6") on a results table: ``(target, reached, ok)``.
+
+    IL (RGB+Segm.) >= 0.85; IL+RL (RGB+Segm.) >= 0.88; IL+RL's gain over IL >= +0.02 and more
+    than twice either row's seed std (the standard error over starts for a single seed); RL from
+    scratch >= Random + 0.05; IL+RL NoS <= 1.5 x Oracle's; the paper's five orderings.
+    """
+    il, both, rl = results["IL (RGB+Segm.)"], results["IL+RL (RGB+Segm.)"], results["RL (RGB+Segm.)"]
+    spread = max(r.get(f"{key}_std", r.get(f"{key}_se", 0.0)) for r in (il, both))
+    gain = both[key] - il[key]
+    rl_gain = rl[key] - results["Random"][key]
+    nos_cap = 1.5 * results["Oracle"]["NoS"]
+    broken = check_paper_order(results, key)
+    return [
+        ("IL (RGB+Segm.) >= 0.85", f"{il[key]:.3f}", il[key] >= 0.85),
+        ("IL+RL (RGB+Segm.) >= 0.88", f"{both[key]:.3f}", both[key] >= 0.88),
+        ("IL+RL gain over IL >= +0.02 and > 2 x seed std", f"{gain:+.4f} (2 x std {2 * spread:.4f})",
+         gain >= 0.02 and gain > 2 * spread),
+        ("RL from scratch >= Random + 0.05", f"{rl_gain:+.3f}", rl_gain >= 0.05),
+        ("IL+RL NoS <= 1.5 x Oracle's", f"{both['NoS']:.2f} <= {nos_cap:.2f}", both["NoS"] <= nos_cap),
+        ("the paper's five orderings", "all hold" if not broken else "broken: " + "; ".join(broken), not broken),
+    ]

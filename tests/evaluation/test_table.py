@@ -19,6 +19,7 @@ from esd_lib.evaluation.table import (
     evaluate_runs,
     evaluation_starts,
     ground_truth,
+    paper_targets,
     write_results,
 )
 
@@ -114,3 +115,23 @@ def test_write_results_files(worlds, tmp_path):
     assert "Oracle on top" not in broken
     with pytest.raises(ValueError, match="lack the rows"):
         write_results({"Random": base["Random"]}, tmp_path)
+
+
+def _row(sol, nos=5.0, std=None):
+    row = {"SoL/s_max": sol, "NoS": nos, "SoL/s_max_se": 0.003}
+    return row if std is None else row | {"SoL/s_max_std": std}
+
+
+def test_paper_targets_pass_and_fail():
+    good = {"Stay": _row(0.65, 0), "Random": _row(0.65, 28), "IL (RGB)": _row(0.84), "IL (Segm.)": _row(0.85),
+            "IL (RGB+Segm.)": _row(0.86, std=0.004), "IL (RGB+oracle Segm.)": _row(0.86), "RL (RGB+Segm.)": _row(0.71),
+            "IL+RL (RGB+Segm.)": _row(0.89, 6.0, std=0.005), "Oracle": _row(1.0, 9.4)}
+    assert all(ok for _, _, ok in paper_targets(good))
+    # a gain of +0.03 is not enough when a seed std is 0.02; NoS above 1.5 x Oracle's fails
+    bad = good | {"IL+RL (RGB+Segm.)": _row(0.89, 15.0, std=0.02)}
+    failed = [name for name, _, ok in paper_targets(bad) if not ok]
+    assert failed == ["IL+RL gain over IL >= +0.02 and > 2 x seed std", "IL+RL NoS <= 1.5 x Oracle's"]
+    tie = good | {"IL+RL (RGB+Segm.)": _row(0.859, std=0.004)}
+    failed = {name for name, _, ok in paper_targets(tie) if not ok}
+    assert failed == {"IL+RL (RGB+Segm.) >= 0.88", "IL+RL gain over IL >= +0.02 and > 2 x seed std",
+                      "the paper's five orderings"}
