@@ -4,7 +4,8 @@
 
 What is measured: the process's resident set size (RSS, from /proc) after each stage that
 notebook 04 runs, in the order it runs them: the train worlds with the learned and the oracle
-segmentation (both lists, as notebook 04 holds them), the demonstrations, then ``train_il`` of
+segmentation (as notebook 04 holds them: one load, the oracle list sharing its tables), the
+demonstrations, then ``train_il`` of
 IL (RGB+Segm.) (the 6-channel input, the largest observation bank) for ``--epochs`` epochs in a
 temporary run folder, validating on the train rooms' held-out starts as the series does.
 ``peak_rss_mb`` is the kernel's high-water mark (``ru_maxrss``) at the end. The whole series'
@@ -24,7 +25,7 @@ from pathlib import Path
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.config import load_config
 from esd_lib.evaluation.table import evaluation_starts
-from esd_lib.pipeline import load_worlds
+from esd_lib.pipeline import load_worlds_by_segmentation
 from esd_lib.train.il import train_il
 
 
@@ -48,7 +49,7 @@ def main() -> None:
         out["stages"][name] = {"rss_mb": round(rss_mb(), 1), "seconds": round(time.perf_counter() - t0, 1)}
 
     stage("start")
-    worlds = {seg: load_worlds(config, "train", segmentation=seg) for seg in ("learned", "oracle")}
+    worlds = load_worlds_by_segmentation(config, "train", ("learned", "oracle"))
     stage("train worlds, learned and oracle segmentation")
     train_worlds = worlds["learned"]
     demos = load_demonstrations(train_worlds, config.demos)

@@ -10,6 +10,7 @@ and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from esd_lib.agent.env import ESDEnv
@@ -64,6 +65,28 @@ def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str
     build_views(room_ids, config.render)
     seg = config.segmentation if segmentation is None else segmentation
     return [load_world(r, describer, config.render, config.detector, config.score, seg) for r in room_ids]
+
+
+def load_worlds_by_segmentation(config: RunConfig, split: str, segmentations) -> dict[str, list[RoomWorld]]:
+    """``{segmentation: worlds}`` of the ``split`` rooms for each of ``segmentations`` ("learned",
+    "oracle"), for the notebooks that compare the learned segmenter's input with the exact one.
+
+    The rooms are loaded once: an "oracle" list shares every table (scores, transitions, bag of
+    words, renders) with the other list and differs only in the policy's Segm. input, so the paper
+    preset's 100 train rooms are not held twice.
+    """
+    wanted = list(dict.fromkeys(segmentations))
+    first = "learned" if "learned" in wanted else wanted[0]
+    worlds = {first: load_worlds(config, split, segmentation=first)}
+    for seg in wanted:
+        if seg not in worlds:  # only "oracle" can follow "learned"
+            worlds[seg] = with_oracle_segmentation(worlds[first])
+    return worlds
+
+
+def with_oracle_segmentation(worlds: list[RoomWorld]) -> list[RoomWorld]:
+    """The same worlds with the renderer's exact class map as the policy's Segm. input (tables shared)."""
+    return [dataclasses.replace(w, segmentation=w.class_ids, segmentation_source="oracle") for w in worlds]
 
 
 def checkpoint_dir(run_dir: Path | str, method: str, seed: int) -> Path:

@@ -50,14 +50,21 @@ from esd_lib.app.plots import best_per_position, method_colour, plot_room_map, u
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.table import evaluation_starts
-from esd_lib.pipeline import IL_METHODS, best_checkpoint, checkpoint_dir, load_worlds, run_folder
+from esd_lib.pipeline import (
+    IL_METHODS,
+    best_checkpoint,
+    checkpoint_dir,
+    load_worlds,
+    load_worlds_by_segmentation,
+    run_folder,
+)
 from esd_lib.train.il import IGNORE, assert_loss_fell, batch_logits, batch_loss, make_batch, policy_config, train_il
 
 use_style()
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
 seeds = config.seeds
-worlds = {seg: load_worlds(config, "train", segmentation=seg) for seg in sorted({s for _, s in IL_METHODS.values()})}
+worlds = load_worlds_by_segmentation(config, "train", [config.segmentation] + [s for _, s in IL_METHODS.values()])
 train_worlds = worlds[config.segmentation]
 demos = load_demonstrations(train_worlds, config.demos)
 select = evaluation_starts(train_worlds, "select")

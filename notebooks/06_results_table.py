@@ -63,13 +63,13 @@ from esd_lib.evaluation.table import (
     results_markdown,
     write_results,
 )
-from esd_lib.pipeline import METHOD_DIRS, best_checkpoint, load_worlds, run_folder, segmentation_of
+from esd_lib.pipeline import METHOD_DIRS, best_checkpoint, load_worlds_by_segmentation, run_folder, segmentation_of
 
 use_style()
 config = load_config(preset, overrides)
 seeds = config.seeds
 run_dir = run_folder(run_dir)
-worlds = {seg: load_worlds(config, "valtest", segmentation=seg) for seg in (config.segmentation, "oracle")}
+worlds = load_worlds_by_segmentation(config, "valtest", (config.segmentation, "oracle"))
 test_worlds = worlds[config.segmentation]
 starts = {k: evaluation_starts(test_worlds, k) for k in ("val", "test")}
 metrics = ALL_METRICS if config.meteor else tuple(m for m in ALL_METRICS if m != "METEOR")

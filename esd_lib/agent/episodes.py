@@ -165,10 +165,13 @@ class Episodes:
                 "stopped": float(self.stopped.mean()), "episodes": len(self)}
 
 
-def _stack_tables(worlds):
-    """Transitions of all worlds in one (sum V, 72) table of local next viewpoints, plus offsets."""
+def _stack_tables(worlds, observations: ObservationBank | None = None):
+    """Transitions of all worlds in one (sum V, 72) table of local next viewpoints, their scores
+    and offsets; the table is the bank's own when ``observations`` holds these very worlds."""
     offsets = np.concatenate([[0], np.cumsum([w.num_viewpoints for w in worlds])]).astype(np.int64)
-    return np.concatenate([w.transitions for w in worlds]), np.concatenate([w.score for w in worlds]), offsets
+    stacked = observations is not None and observations.built_from(worlds)
+    table = observations.transitions if stacked else np.concatenate([w.transitions for w in worlds])
+    return table, np.concatenate([w.score for w in worlds]), offsets
 
 
 def run_episodes(policy, worlds: list[RoomWorld], starts, T: int = HORIZON, greedy: bool = True, seed: int = 0,
@@ -183,7 +186,7 @@ def run_episodes(policy, worlds: list[RoomWorld], starts, T: int = HORIZON, gree
     ``train=True`` the log-probabilities keep their graph for REINFORCE.
     """
     starts = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
-    table, score_all, offsets = _stack_tables(worlds)
+    table, score_all, offsets = _stack_tables(worlds, observations)
     s_max = np.array([w.s_max for w in worlds], dtype=np.float32)
     if isinstance(policy, NavPolicy):
         device = policy.device if device is None else torch.device(device)

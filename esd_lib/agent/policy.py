@@ -21,6 +21,7 @@ normalises and resizes them itself, so callers never think about dtypes or scale
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -33,7 +34,7 @@ import torch.nn.functional as F
 from esd_lib.agent.actions import NUM_ACTIONS
 from esd_lib.agent.world import RoomWorld, default_bow_vocabulary
 from esd_lib.core.checkpoints import load_checkpoint
-from esd_lib.core.runtime import default_device
+from esd_lib.core.runtime import default_device, release_free_memory
 from esd_lib.sim.classes import segmentation_palette
 
 VARIANT_CHANNELS = {"rgb": 3, "segm": 3, "rgb+segm": 6}
@@ -119,8 +120,12 @@ def world_images(world: RoomWorld, variant: str, size: int | None = None, viewpo
     return np.ascontiguousarray(img)
 
 
-def resize_uint8(images: torch.Tensor, size: int, chunk: int = 2048) -> torch.Tensor:
-    """Area-resize uint8 (N, C, S, S) images to (N, C, size, size), rounding back to uint8."""
+def resize_uint8(images: torch.Tensor, size: int, chunk: int = 256) -> torch.Tensor:
+    """Area-resize uint8 (N, C, S, S) images to (N, C, size, size), rounding back to uint8.
+
+    ``chunk`` images at a time go through float32 (each image is resized alone, so the result does
+    not depend on it): 256 six-channel 64 px images are 25 MB, where a whole room at once is 130 MB.
+    """
     out = [F.interpolate(images[i:i + chunk].float(), size=(size, size), mode="area").round().to(torch.uint8)
            for i in range(0, len(images), chunk)]
     return torch.cat(out) if out else images.new_zeros((0, images.shape[1], size, size))
@@ -171,10 +176,23 @@ class ObservationBank:
             self.images[self.offsets[i]:self.offsets[i + 1]] = part
             if not was_loaded:
                 w.release_images()
+            # the room's reads and resizes are freed, but glibc would keep them resident, and
+            # 100 rooms of such fragments cost as much as the bank itself
+            release_free_memory(collect=False)
         if self.images is None:
             raise ValueError("ObservationBank needs at least one world")
         self.images = self.images.to(self.device)
         self.bow = torch.cat([torch.from_numpy(w.bow) for w in worlds]).to(self.device)
+
+    def built_from(self, worlds) -> bool:
+        """Whether ``worlds`` are the very worlds (same objects, same order) the bank holds."""
+        return len(worlds) == len(self.worlds) and all(a is b for a, b in zip(worlds, self.worlds))
+
+    @functools.cached_property
+    def transitions(self) -> np.ndarray:
+        """int64 (sum V, 72) the worlds' transition tables stacked, rows as the bank's keys; built
+        once (on the paper preset it is 78 MB, which every training step and rollout would copy)."""
+        return np.concatenate([w.transitions for w in self.worlds])
 
     def keys(self, world_index, viewpoints) -> np.ndarray:
         """Global row of each (world, viewpoint) pair, same shape as the inputs."""
@@ -192,8 +210,7 @@ class ObservationBank:
 def shared_bank(bank: ObservationBank, worlds, variant: str, size: int | None, device=None) -> ObservationBank:
     """``bank`` itself when ``worlds`` are the very worlds it was built from (validating on held-out
     starts of the training rooms), else a new bank: the paper preset's 100 rooms are not held twice."""
-    if len(worlds) == len(bank.offsets) - 1 and all(a is b for a, b in zip(worlds, bank.worlds)) \
-            and (variant, size) == (bank.variant, bank.size) \
+    if bank.built_from(worlds) and (variant, size) == (bank.variant, bank.size) \
             and torch.device("cpu" if device is None else device) == bank.device:
         return bank
     return ObservationBank(worlds, variant, size, device)

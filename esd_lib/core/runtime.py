@@ -1,7 +1,12 @@
-"""Where torch runs and how it is seeded: device choice, seeding, CPU thread settings."""
+"""Where torch runs and how it is seeded: device choice, seeding, CPU thread settings, and
+handing freed memory back to the operating system."""
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
+import functools
+import gc
 
 import numpy as np
 import torch
@@ -43,3 +48,30 @@ def deterministic_algorithms(enabled: bool = True):
         yield
     finally:
         torch.use_deterministic_algorithms(prev, warn_only=prev_warn)
+
+
+@functools.lru_cache(maxsize=1)
+def _glibc():
+    """glibc, or None (macOS, Windows, musl): only glibc keeps freed heap memory resident this way."""
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        return libc if libc is not None and hasattr(libc, "malloc_trim") else None
+    except OSError:
+        return None
+
+
+def release_free_memory(collect: bool = True) -> None:
+    """Collect garbage and return the C heap's free pages to the operating system.
+
+    Building an observation bank room by room leaves hundreds of MB of freed, fragmented heap that
+    glibc keeps resident (it only trims the top of its heaps); ``malloc_trim(0)`` releases every
+    free page. Called after the big builds and between training runs: it changes no result, only
+    the resident set size (the paper preset's memory target, README "Memory"). ``collect=False``
+    skips the garbage collection (for calls in a loop). A no-op without glibc.
+    """
+    if collect:
+        gc.collect()
+    libc = _glibc()
+    if libc is not None:
+        libc.malloc_trim(0)

@@ -37,7 +37,7 @@ from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, Polic
 from esd_lib.config import ILConfig
 from esd_lib.core.cache import arrays_sha256, content_key, key_hash
 from esd_lib.core.checkpoints import resume_training, save_training
-from esd_lib.core.runtime import default_device, seed_everything, torch_threads
+from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
 CHECKPOINT_FORMAT = 1
@@ -142,8 +142,11 @@ def train_il(train_worlds, demos: Demonstrations, val_worlds, val_starts, config
     ``val_worlds`` (either may be empty: then no SoL is tracked and best.pt follows the
     held-out loss). History lists are per epoch, except ``step_loss`` (per optimiser step).
     """
-    with torch_threads(config.threads):
-        return _train_il(train_worlds, demos, val_worlds, val_starts, config, Path(run_dir))
+    try:
+        with torch_threads(config.threads):
+            return _train_il(train_worlds, demos, val_worlds, val_starts, config, Path(run_dir))
+    finally:
+        release_free_memory()  # the run's observation bank is gone: hand its pages back before the next run
 
 
 def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run_dir: Path):
@@ -167,7 +170,7 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
 
     train, held = demos.split(config.val_fraction, seed=config.seed)
     bank = ObservationBank(train_worlds, config.variant, config.image_size, device)
-    table = np.concatenate([w.transitions for w in train_worlds])
+    table = bank.transitions
     val_bank = shared_bank(bank, val_worlds, config.variant, config.image_size, device) if val_worlds else None
     val_starts = np.asarray(val_starts, dtype=np.int64).reshape(-1, 2)
     meta_base = {"format": CHECKPOINT_FORMAT, "run_key": run_key, "il_config": dataclasses.asdict(config),

@@ -36,7 +36,7 @@ from esd_lib.agent.policy import NavPolicy, ObservationBank, PolicyConfig, share
 from esd_lib.config import RLConfig
 from esd_lib.core.cache import file_sha256
 from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
-from esd_lib.core.runtime import default_device, seed_everything, torch_threads
+from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
 RL_FORMAT = 1
@@ -86,8 +86,11 @@ def train_rl(train_worlds, train_starts, val_worlds, val_starts, config: RLConfi
     and the history: per update ``mean_return``, ``mean_SoL``, ``mean_NoS``, ``baseline`` (mean b_t)
     and, every ``val_every`` updates, ``val_SoL``, ``val_SoL/s_max`` and ``val_NoS``.
     """
-    with torch_threads(config.threads):
-        return _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, Path(run_dir), init)
+    try:
+        with torch_threads(config.threads):
+            return _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, Path(run_dir), init)
+    finally:
+        release_free_memory()  # the run's observation bank is gone: hand its pages back before the next run
 
 
 def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_dir, init):

@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from esd_lib.agent.actions import NUM_ACTIONS, STOP
+from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.policy import (
     START_ACTION,
     NavPolicy,
@@ -13,6 +14,7 @@ from esd_lib.agent.policy import (
     count_weighted_layers,
     observation,
     observe,
+    resize_uint8,
     shared_bank,
     world_images,
 )
@@ -115,3 +117,22 @@ def test_a_bank_is_shared_only_for_the_very_same_worlds(world):
         new = shared_bank(bank, *args)
         assert new is not bank and len(new.images) == sum(w.num_viewpoints for w in args[0])
     np.testing.assert_array_equal(shared_bank(bank, [other], "rgb+segm", 16).images.numpy(), bank.images.numpy())
+
+
+def test_resizing_does_not_depend_on_the_chunk(world):
+    images = torch.from_numpy(world_images(world, "rgb+segm"))
+    whole = resize_uint8(images, 8, chunk=len(images))
+    for chunk in (1, 7, 256):
+        assert torch.equal(resize_uint8(images, 8, chunk=chunk), whole)
+
+
+def test_a_bank_stacks_the_transitions_once_and_rollouts_read_them(world):
+    other = stand_in_world("FloorPlan407", size=16)
+    bank = ObservationBank([world, other], "rgb+segm", 16)
+    np.testing.assert_array_equal(bank.transitions, np.concatenate([world.transitions, other.transitions]))
+    assert bank.transitions is bank.transitions  # built once
+    assert bank.built_from([world, other]) and not bank.built_from([other, world])
+    starts = np.array([[0, 3], [1, 5], [1, 40]])
+    with_bank = run_episodes(small(), [world, other], starts, observations=bank)
+    without = run_episodes(small(), [world, other], starts)
+    np.testing.assert_array_equal(with_bank.viewpoints, without.viewpoints)
