@@ -18,7 +18,7 @@ from esd_lib.captions.references import COCO_NAMES, SCENE_WORDS
 from esd_lib.captions.words import bag_of_words, singularize
 from esd_lib.config import SEGMENTATIONS, DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.core.cache import LazyArray, load_npz_member
-from esd_lib.renders.segmentation import load_predicted_classes, segmenter_sha256
+from esd_lib.renders.segmentation import ensure_predicted_classes, load_predicted_classes, segmenter_sha256
 from esd_lib.renders.views import build_views, load_spec_room, views_key
 from esd_lib.scoring.scored_views import RoomScores, ScoreBand, load_scores
 from esd_lib.sim import Room
@@ -111,6 +111,14 @@ class RoomWorld(ScoreBand):
         """Whether the renders are in memory (always, unless they are read lazily from the cache)."""
         return all(getattr(a, "loaded", True) for a in (self.rgb, self.class_ids, self.segmentation))
 
+    def prepare_images(self) -> None:
+        """Build the cache files the lazily read images need (the learned segmenter's predictions)
+        without keeping them in memory, so that expensive first reads can happen before a caller
+        fills a large buffer (see :class:`~esd_lib.agent.policy.ObservationBank`)."""
+        for a in (self.rgb, self.class_ids, self.segmentation):
+            if isinstance(a, LazyArray):
+                a.prepare()
+
     def release_images(self) -> None:
         """Drop lazily read renders from memory (they are read again when next used)."""
         for a in (self.rgb, self.class_ids, self.segmentation):
@@ -144,7 +152,8 @@ def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detecto
     if segmentation == "oracle":
         seen, source = class_ids, "oracle"
     else:
-        seen = LazyArray(lambda: load_predicted_classes(room_id, spec, root=root), (v, s, s), np.uint8)
+        seen = LazyArray(lambda: load_predicted_classes(room_id, spec, root=root), (v, s, s), np.uint8,
+                         prepare=lambda: ensure_predicted_classes(room_id, spec, root=root))
         source = "segmenter:" + segmenter_sha256()[:16]
     return RoomWorld(room=room, rgb=rgb, class_ids=class_ids, segmentation=seen, bow=bow,
                      score=scores.score.astype(np.float32), transitions=transition_table(room), scores=scores,

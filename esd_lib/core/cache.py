@@ -172,14 +172,23 @@ class LazyArray:
     rooms can be kept at the cost of their small tables and read one room at a time.
 
     Indexing, ``len``, ``shape``, ``dtype`` and ``np.asarray`` work as on the array itself.
+    ``prepare`` (optional) builds whatever ``load`` reads, e.g. a cache file, without keeping the
+    array: :meth:`prepare` runs it unless the array is already in memory.
     """
 
-    def __init__(self, load: Callable[[], np.ndarray], shape: tuple, dtype):
+    def __init__(self, load: Callable[[], np.ndarray], shape: tuple, dtype,
+                 prepare: Callable[[], None] | None = None):
         self._load, self.shape, self.dtype, self._array = load, tuple(shape), np.dtype(dtype), None
+        self._prepare = prepare
 
     @property
     def loaded(self) -> bool:
         return self._array is not None
+
+    def prepare(self) -> None:
+        """Build the source ``load`` reads, keeping nothing in memory (no-op without a ``prepare``)."""
+        if self._array is None and self._prepare is not None:
+            self._prepare()
 
     def get(self) -> np.ndarray:
         if self._array is None:

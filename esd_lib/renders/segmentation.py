@@ -338,3 +338,15 @@ def load_predicted_classes(room_id: str, spec: RenderSpec = RenderSpec(), segmen
 
     arrays = get_or_build(path, predictions_key(room_id, spec, sha), build, what=f"the predicted classes of {room_id}")
     return arrays["class_ids"]
+
+
+def ensure_predicted_classes(room_id: str, spec: RenderSpec = RenderSpec(), segmenter_path=DEFAULT_SEGMENTER,
+                             root: Path | None = None) -> None:
+    """Predict and cache a room's classes unless its cache file exists, keeping nothing in memory.
+
+    Running the segmenter holds about 1 GB for a moment (256 images a batch); calling this for
+    every room before filling a big buffer keeps that moment away from the full buffer. An existing
+    but damaged file is left for :func:`load_predicted_classes` to name and rebuild.
+    """
+    if not predictions_path(room_id, spec, segmenter_sha256(segmenter_path), root).exists():
+        load_predicted_classes(room_id, spec, segmenter_path, root)

@@ -1,4 +1,6 @@
 """The navigation model: variants, masking, sequence/step agreement, observations."""
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -18,6 +20,7 @@ from esd_lib.agent.policy import (
     shared_bank,
     world_images,
 )
+from esd_lib.core.cache import LazyArray
 from esd_lib.sim import segmentation_palette
 
 from worlds import stand_in_world
@@ -136,3 +139,23 @@ def test_a_bank_stacks_the_transitions_once_and_rollouts_read_them(world):
     with_bank = run_episodes(small(), [world, other], starts, observations=bank)
     without = run_episodes(small(), [world, other], starts)
     np.testing.assert_array_equal(with_bank.viewpoints, without.viewpoints)
+
+
+def test_a_bank_prepares_every_lazy_input_before_it_fills(world):
+    events = []
+
+    def lazy(w, name):
+        def load():
+            events.append(("load", name))
+            return w.segmentation if isinstance(w.segmentation, np.ndarray) else np.asarray(w.segmentation)
+        return LazyArray(load, w.class_ids.shape, np.uint8, prepare=lambda: events.append(("prepare", name)))
+
+    worlds = [dataclasses.replace(world, segmentation=lazy(world, "a")),
+              dataclasses.replace(world, segmentation=lazy(world, "b"))]
+    bank = ObservationBank(worlds, "segm", 16)
+    assert events == [("prepare", "a"), ("prepare", "b"), ("load", "a"), ("load", "b")]
+    assert not any(w.segmentation.loaded for w in worlds)  # read, copied and dropped again
+    np.testing.assert_array_equal(bank.images.numpy(), ObservationBank([world, world], "segm", 16).images.numpy())
+    worlds[0].segmentation.get()
+    worlds[0].prepare_images()  # already in memory: nothing to build
+    assert events[-1] == ("load", "a")

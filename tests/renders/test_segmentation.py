@@ -12,6 +12,7 @@ from esd_lib.renders.segmentation import (
     Segmenter,
     SegmenterConfig,
     SegmenterFileError,
+    ensure_predicted_classes,
     load_predicted_classes,
     load_segmenter,
     predict_classes,
@@ -181,3 +182,21 @@ def test_prediction_cache_is_reused_and_rebuilt(room_views, trained, tmp_path, m
 
     other = save_segmenter(tmp_path / "other.pt", Segmenter(TINY))  # another segmenter: another file
     assert predictions_path(ROOM, SPEC, segmenter_sha256(other), root) != path
+
+
+def test_ensure_builds_a_missing_prediction_file_and_keeps_nothing(room_views, trained, tmp_path, monkeypatch):
+    views_root, views = room_views
+    root = tmp_path / "root"  # the renders alone: no prediction file of another test
+    (root / "views").mkdir(parents=True)
+    for f in (views_root / "views").iterdir():
+        (root / "views" / f.name).write_bytes(f.read_bytes())
+    weights = save_segmenter(tmp_path / "seg.pt", trained[0])
+    path = predictions_path(ROOM, SPEC, segmenter_sha256(weights), root)
+    assert not path.exists()
+    assert ensure_predicted_classes(ROOM, SPEC, weights, root=root) is None and path.exists()
+    monkeypatch.setattr(seg, "predict_classes", lambda *a, **k: pytest.fail("an existing file must be reused"))
+    ensure_predicted_classes(ROOM, SPEC, weights, root=root)
+    model, _ = load_segmenter(weights)
+    monkeypatch.undo()
+    np.testing.assert_array_equal(load_predicted_classes(ROOM, SPEC, weights, root=root),
+                                  predict_classes(model, views.rgb))
