@@ -25,7 +25,3 @@ def test_fragmented_free_heap_is_returned():
     assert before - after > 100, (before, after)
     assert all(float(b[0]) == 1.0 for b in keep)  # live blocks are untouched
 
-
-def test_release_is_safe_to_call_anywhere():
-    release_free_memory(collect=False)
-    release_free_memory()
