@@ -168,8 +168,9 @@ class ObservationBank:
         sizes = [w.num_viewpoints for w in worlds]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.images = None
-        for w in self.worlds:  # missing segmenter predictions first, while the bank holds nothing:
-            w.prepare_images()  # the segmenter's ~1 GB working set never meets a nearly full bank
+        if variant != "rgb":  # missing segmenter predictions first, while the bank holds nothing:
+            for w in self.worlds:  # the segmenter's ~1 GB working set never meets a nearly full bank
+                w.prepare_images()
         for i, w in enumerate(worlds):  # one room's renders at a time: read, resized, dropped again
             was_loaded = w.images_loaded
             part = torch.from_numpy(world_images(w, variant, size))

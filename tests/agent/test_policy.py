@@ -156,6 +156,9 @@ def test_a_bank_prepares_every_lazy_input_before_it_fills(world):
     assert events == [("prepare", "a"), ("prepare", "b"), ("load", "a"), ("load", "b")]
     assert not any(w.segmentation.loaded for w in worlds)  # read, copied and dropped again
     np.testing.assert_array_equal(bank.images.numpy(), ObservationBank([world, world], "segm", 16).images.numpy())
+    events.clear()
+    ObservationBank(worlds, "rgb", 16)  # no Segm. input: no segmenter predictions to build
+    assert events == []
     worlds[0].segmentation.get()
     worlds[0].prepare_images()  # already in memory: nothing to build
-    assert events[-1] == ("load", "a")
+    assert events == [("load", "a")]
