@@ -5,9 +5,9 @@
 What is measured: the process's resident set size (RSS, from /proc) after each stage that
 notebook 04 runs, in the order it runs them: the train worlds with the learned and the oracle
 segmentation (as notebook 04 holds them: one load, the oracle list sharing its tables), the
-demonstrations, then ``train_il`` of
-IL (RGB+Segm.) (the 6-channel input, the largest observation bank) for ``--epochs`` epochs in a
-temporary run folder, validating on the train rooms' held-out starts as the series does.
+demonstrations, then ``train_il`` of IL (RGB+Segm.) (the 6-channel input, the largest observation
+bank) for ``--epochs`` epochs in a temporary run folder, validating on the train rooms' held-out
+starts as the series does.
 ``peak_rss_mb`` is the kernel's high-water mark (``ru_maxrss``) at the end. The whole series'
 peak is measured by ``/usr/bin/time -v python -m esd_lib reproduce ...`` (README, Measured results);
 this script says which stage holds the memory.

@@ -16,7 +16,7 @@ from pathlib import Path
 from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.task_describers import describer_by_name
-from esd_lib.config import RunConfig, load_config
+from esd_lib.config import SEGMENTATIONS, RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.renders.views import build_views
 
@@ -76,6 +76,8 @@ def load_worlds_by_segmentation(config: RunConfig, split: str, segmentations) ->
     preset's 100 train rooms are not held twice.
     """
     wanted = list(dict.fromkeys(segmentations))
+    if not wanted or not set(wanted) <= set(SEGMENTATIONS):
+        raise ValueError(f"segmentations must be a non-empty list of {SEGMENTATIONS}, got {list(segmentations)!r}")
     first = "learned" if "learned" in wanted else wanted[0]
     worlds = {first: load_worlds(config, split, segmentation=first)}
     for seg in wanted:

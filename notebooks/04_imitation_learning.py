@@ -90,7 +90,7 @@ def il_loss(logits, targets):
 torch.manual_seed(0)
 net = NavPolicy(policy_config(config.il))
 bank = ObservationBank(train_worlds, config.il.variant, config.il.image_size)
-table = np.concatenate([w.transitions for w in train_worlds])
+table = bank.transitions  # every transition table, stacked in the order of the bank's rows
 batch = make_batch(demos, np.arange(8), bank, table)
 with torch.no_grad():
     mine = il_loss(batch_logits(net, bank, batch), torch.as_tensor(batch["targets"]))

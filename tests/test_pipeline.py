@@ -2,6 +2,7 @@
 import dataclasses
 
 import numpy as np
+import pytest
 
 import esd_lib.pipeline as pipeline
 from esd_lib.agent.policy import ObservationBank
@@ -42,3 +43,7 @@ def test_both_segmentations_cost_one_load(monkeypatch):
     calls.clear()
     only = load_worlds_by_segmentation(load_config("quick"), "valtest", ["oracle"])
     assert calls == [("valtest", "oracle")] and only["oracle"] == [world]
+
+    for bad in ([], ["learned", "exact"]):
+        with pytest.raises(ValueError, match="segmentations must be"):
+            load_worlds_by_segmentation(load_config("quick"), "train", bad)
