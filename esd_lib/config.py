@@ -405,13 +405,14 @@ class RunConfig:
 
 
 PRESETS: dict[str, RunConfig] = {
+    # A few rooms, minutes. Its two imitation choices (band targets nearest to the start, K = 16
+    # trajectories per optimiser step) win on the train rooms' selection starts of
+    # benchmarks/bench_il_study.py (benchmarks/results/il_study.json); the paper preset keeps the paper's.
     "quick": RunConfig(name="quick", train_per_category=2, valtest_per_category=1, seeds=(0,),
                        demos=DemoConfig(per_room=60, target="nearest"), il=ILConfig(epochs=12, batch_trajectories=16),
                        rl=RLConfig(updates=60, episodes_per_update=32)),
-    # The paper's rooms and recipe, with the two imitation settings the study chose
-    # (benchmarks/results/il_study.json): band targets nearest to the start, and K = 16
-    # trajectories per optimiser step (K = 100 left 5 steps per epoch on the quick preset).
-    "paper": RunConfig(name="paper", demos=DemoConfig(target="nearest"), il=ILConfig(batch_trajectories=16)),
+    # The paper's rooms and protocol: targets drawn uniformly from the band, K = 100 (the defaults).
+    "paper": RunConfig(name="paper"),
 }
 
 

@@ -18,26 +18,20 @@ from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.task_describers import describer_by_name
 from esd_lib.config import SEGMENTATIONS, RunConfig, load_config
 from esd_lib.core.cache import REPO
+from esd_lib.evaluation.methods import IL_METHODS as IL_ROWS
+from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
 from esd_lib.renders.views import build_views
 
-#: checkpoint folder of each learned method under ``run_dir/checkpoints/``
-METHOD_DIRS = {
-    "IL (RGB)": "il_rgb",
-    "IL (Segm.)": "il_segm",
-    "IL (RGB+Segm.)": "il_rgb+segm",
-    "IL (RGB+oracle Segm.)": "il_rgb+oracle_segm",
-    "RL (RGB+Segm.)": "rl_rgb+segm",
-    "IL+RL (RGB+Segm.)": "il+rl_rgb+segm",
-    "IL+RL (RGB+Segm.), entropy + Adam": "il+rl_rgb+segm_tuned",
-}
+#: checkpoint folder of each learned method under ``run_dir/checkpoints/`` (from the methods' registry)
+METHOD_DIRS = {name: REGISTRY[name].folder for name in LEARNED_METHODS}
 #: The imitation-learning rows: (policy input, where its Segm. channels come from).
-IL_METHODS = {"IL (RGB)": ("rgb", "learned"), "IL (Segm.)": ("segm", "learned"),
-              "IL (RGB+Segm.)": ("rgb+segm", "learned"), "IL (RGB+oracle Segm.)": ("rgb+segm", "oracle")}
+IL_METHODS = {name: (REGISTRY[name].variant, REGISTRY[name].segmentation or "learned") for name in IL_ROWS}
 
 
 def segmentation_of(method: str, config: RunConfig) -> str:
     """The Segm. input a method's policy reads: "oracle" for the oracle-segmentation row, else the run's."""
-    return "oracle" if IL_METHODS.get(method, ("", ""))[1] == "oracle" else config.segmentation
+    m = REGISTRY.get(method)
+    return m.segmentation if m is not None and m.segmentation else config.segmentation
 
 
 def run_folder(run_dir: Path | str) -> Path:

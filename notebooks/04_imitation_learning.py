@@ -46,9 +46,10 @@ import torch
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank, load_policy
-from esd_lib.app.plots import best_per_position, method_colour, plot_room_map, use_style
+from esd_lib.app.plots import best_per_position, plot_room_map, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
+from esd_lib.evaluation.methods import method_colour
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import (
     IL_METHODS,

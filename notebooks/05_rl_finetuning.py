@@ -46,9 +46,10 @@ import torch
 
 from esd_lib.agent.episodes import StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import load_policy
-from esd_lib.app.plots import method_colour, plot_room_map, use_style
+from esd_lib.app.plots import plot_room_map, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
+from esd_lib.evaluation.methods import method_colour
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import best_checkpoint, checkpoint_dir, load_worlds, run_folder
 from esd_lib.train.rl import episode_returns, literature_recipe, reinforce_loss, train_rl

@@ -45,10 +45,11 @@ from IPython.display import Markdown, display
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import method_colour, plot_room_map, use_style, wrap
+from esd_lib.app.plots import plot_room_map, use_style, wrap
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
+from esd_lib.evaluation.methods import method_colour
 from esd_lib.evaluation.table import (
     METHODS,
     ORDERINGS,

@@ -14,8 +14,9 @@ from worlds import MeanColourDescriber
 def test_presets_are_run_configurations():
     quick, full = PRESETS["quick"], PRESETS["paper"]
     assert isinstance(quick, RunConfig) and isinstance(full, RunConfig)
-    # the paper preset is the defaults (the paper's recipe) but for the imitation study's two choices
-    assert full == RunConfig(name="paper", demos=DemoConfig(target="nearest"), il=ILConfig(batch_trajectories=16))
+    # the paper preset is the defaults: the paper's protocol (band targets drawn uniformly, K = 100)
+    assert full == RunConfig(name="paper")
+    assert full.demos.target == "random" and full.il.batch_trajectories == 100
     assert len(full.rooms("train")) == 100 and len(full.rooms("valtest")) == 20
     assert len(quick.rooms("train")) == 8 and len(quick.rooms("valtest")) == 4
     assert full.demos.gamma == paper.GAMMA and full.rl.rho == paper.RHO and full.rl.beta == paper.BETA

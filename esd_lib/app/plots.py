@@ -2,7 +2,7 @@
 
 Maps are drawn in world metres with x to the right and z up, as a floor plan seen from above.
 One style for the series (:func:`use_style`): ticks and legends at 8 pt or more, one colour per
-method (:data:`METHOD_COLOURS`), captions wrapped (:func:`wrap`), never cut.
+method (:func:`esd_lib.evaluation.methods.method_colour`), captions wrapped (:func:`wrap`), never cut.
 """
 from __future__ import annotations
 
@@ -19,12 +19,6 @@ from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL, Room, segmentation_pa
 
 _SHELL = {CLASS_ID["Floor"], CLASS_ID["Ceiling"], CLASS_ID["Wall"]}
 
-#: One colour per method, the same in every notebook.
-METHOD_COLOURS = {
-    "Stay": "#8c8c8c", "Random": "#4d4d4d", "Oracle": "#d4a017",
-    "IL (RGB)": "#6baed6", "IL (Segm.)": "#74c476", "IL (RGB+Segm.)": "#2171b5",
-    "IL (RGB+oracle Segm.)": "#9e9ac8", "RL (RGB+Segm.)": "#fd8d3c", "IL+RL (RGB+Segm.)": "#cb181d",
-}
 #: Colours of the parts of a trajectory.
 PATH_COLOUR, HEADING_COLOUR, TARGET_COLOUR = "#d62728", "#1f1f1f", "#ff7f0e"
 
@@ -39,14 +33,6 @@ def use_style() -> None:
 def wrap(text: str, width: int = 28) -> str:
     """``text`` wrapped onto lines of about ``width`` characters, words kept whole (titles are never cut)."""
     return "\n".join(textwrap.wrap(str(text), width, break_long_words=False)) or " "
-
-
-def method_colour(method: str) -> str:
-    """The method's colour (a variant of a method, "X, entropy + Adam", takes X's)."""
-    for name, colour in METHOD_COLOURS.items():
-        if method == name or method.startswith(name + ","):
-            return colour
-    return "#7f7f7f"
 
 
 # --------------------------------------------------------------------------- room maps

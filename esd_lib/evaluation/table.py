@@ -1,4 +1,4 @@
-"""Evaluation: the paper's Table I for any set of policies, beside the trivial baselines and the oracle.
+"""Evaluation: the paper's Table I for any set of policies, beside the yardsticks and the oracle.
 
 episodes -> **metrics** -> table. For each method and each start point of the val and test
 splits (one heading per start position, fixed by the room), the agent runs for at most T
@@ -10,13 +10,18 @@ all viewpoints scoring in [gamma * s_max, s_max]). A row holds
   across rooms; the paper reports raw SoL);
 - ``stop_rate`` (share of test episodes that called STOP within T; the others are scored where
   they were after T steps) and ``SoL/s_max stopped`` (SoL/s_max over the stopped episodes only);
-- ``SoL_se`` and ``SoL/s_max_se``: standard errors of the means over the test starts;
+- behaviour: ``stopped_at_start`` (share that STOP at t = 0), ``in_band`` (share ending in
+  [0.95 s_max, s_max]), ``NoS_median`` and ``NoS_p90``, and ``contrast`` = (SoL - room mean
+  score) / (s_max - room mean score), whose 0 is an average view of the room (SoL/s_max's floor is
+  about 0.65, which hides differences);
+- ``SoL_se`` and ``SoL/s_max_se``: standard errors over the test starts; ``SoL/s_max_se_rooms``:
+  clustered by room (:func:`esd_lib.evaluation.statistics.clustered_se`, the CR1 formula);
 - BLEU-1..4, METEOR, ROUGE_L, CIDEr of the final captions (pycocoevalcap; one corpus per row).
 
 Learned rows trained with several seeds report the mean over seeds and ``<column>_std`` (the
-population std over seeds); their ``*_se`` pool the starts (the seed-mean of each start).
-Baselines: **Stay** stops at once, **Random** samples uniformly among the available actions
-(once per seed), **Oracle** walks the shortest path to the room's best viewpoint.
+sample std over seeds, ddof = 1); their ``*_se`` pool the starts (the seed-mean of each start).
+The rows come from :mod:`esd_lib.evaluation.methods`; "A over B" claims are judged by paired
+differences on the same starts with a room-clustered 95 % interval (:func:`compare`).
 """
 from __future__ import annotations
 
@@ -28,20 +33,23 @@ from pathlib import Path
 
 import numpy as np
 
-from esd_lib.agent.episodes import Episodes, OraclePolicy, RandomPolicy, StayPolicy, run_episodes
+from esd_lib.agent.episodes import Episodes, run_episodes
 from esd_lib.agent.splits import start_split, start_viewpoints
 from esd_lib.agent.world import RoomWorld
 from esd_lib.evaluation.caption_metrics import ALL_METRICS, caption_metrics_many
+from esd_lib.evaluation.methods import PAPER_METHODS, REGISTRY, TABLE_METHODS, UNTRAINED_METHODS
+from esd_lib.evaluation.statistics import PairedDifference, clustered_se, paired_difference
 from esd_lib.paper import GAMMA
 from esd_lib.paper import T as HORIZON
 
-PAPER_METHODS = ("Random", "IL (RGB)", "IL (Segm.)", "IL (RGB+Segm.)", "RL (RGB+Segm.)", "IL+RL (RGB+Segm.)")
-#: Rows of the kit's table, in order (the paper's, the trivial baselines, the oracle-segmentation row).
-METHODS = ("Stay", "Random", "IL (RGB)", "IL (Segm.)", "IL (RGB+Segm.)", "IL (RGB+oracle Segm.)", "RL (RGB+Segm.)",
-           "IL+RL (RGB+Segm.)", "Oracle")
+#: Rows of the kit's table, in order (see :data:`esd_lib.evaluation.methods.REGISTRY`).
+METHODS = TABLE_METHODS
 EPISODE_COLUMNS = ("NoS", "NoS*", "SoL*", "SoL", "SoL/s_max", "stop_rate", "SoL/s_max stopped")
-ERROR_COLUMNS = ("SoL_se", "SoL/s_max_se")
-COLUMNS = EPISODE_COLUMNS + ALL_METRICS
+BEHAVIOUR_COLUMNS = ("stopped_at_start", "in_band", "NoS_median", "NoS_p90", "contrast")
+ERROR_COLUMNS = ("SoL_se", "SoL/s_max_se", "SoL/s_max_se_rooms")
+COLUMNS = EPISODE_COLUMNS + BEHAVIOUR_COLUMNS + ALL_METRICS
+#: Per-start values kept (under a row's ``_starts``) for paired comparisons.
+PAIRED_KEYS = ("SoL/s_max", "contrast")
 
 #: Table I of the paper (test set; SoL* on validation starts).
 PAPER_TABLE = {
@@ -112,33 +120,49 @@ class Run:
     greedy: bool = True
 
 
-def baseline_runs(worlds: list[RoomWorld], seeds=(0,)) -> list[Run]:
-    """Stay and Oracle (deterministic, one run) and Random (one sampled run per seed)."""
-    return ([Run("Stay", StayPolicy(), worlds), Run("Oracle", OraclePolicy(), worlds)]
-            + [Run("Random", RandomPolicy(), worlds, seed=s, greedy=False) for s in seeds])
+def baseline_runs(worlds: list[RoomWorld], seeds=(0,), methods=UNTRAINED_METHODS) -> list[Run]:
+    """Runs of the methods that need no training (Stay, Random, the yardsticks, Oracle): one run
+    each, and one per seed for a sampled one (Random)."""
+    runs = []
+    for name in methods:
+        m = REGISTRY[name]
+        for s in (seeds if m.sampled else (0,)):
+            runs.append(Run(name, m.policy(), worlds, seed=s, greedy=not m.sampled))
+    return runs
 
 
-def episode_figures(test: Episodes, val: Episodes) -> dict:
-    """The episode columns of one run, and its per-start SoL and SoL/s_max (for pooled errors)."""
+def episode_figures(test: Episodes, val: Episodes, worlds: list[RoomWorld], gamma: float = GAMMA) -> dict:
+    """The episode and behaviour columns of one run, and (under ``_per_start``) its per-start
+    SoL, SoL/s_max and contrast with each start's room, for pooled errors and paired comparisons."""
     rel = test.sol / np.maximum(test.s_max, 1e-8)
+    room_mean = np.array([w.score.mean() for w in worlds], dtype=np.float64)[test.world_index]
+    contrast = (test.sol - room_mean) / np.maximum(test.s_max - room_mean, 1e-8)
     stopped = test.stopped
+    rooms = np.array([worlds[i].room_id for i in test.world_index])
     return {"NoS": float(test.nos.mean()), "NoS*": float(val.nos.mean()), "SoL*": float(val.sol.mean()),
             "SoL": float(test.sol.mean()), "SoL/s_max": float(rel.mean()), "stop_rate": float(stopped.mean()),
             "SoL/s_max stopped": float(rel[stopped].mean()) if stopped.any() else float("nan"),
-            "_per_start": (test.sol.astype(np.float64), rel.astype(np.float64))}
+            "stopped_at_start": float((stopped & (test.nos == 0)).mean()),
+            "in_band": float((test.sol >= gamma * test.s_max - 1e-7).mean()),
+            "NoS_median": float(np.median(test.nos)), "NoS_p90": float(np.percentile(test.nos, 90)),
+            "contrast": float(contrast.mean()),
+            "_per_start": {"SoL": test.sol.astype(np.float64), "SoL/s_max": rel.astype(np.float64),
+                           "contrast": contrast.astype(np.float64), "room": rooms}}
 
 
 def evaluate_runs(runs: list[Run], starts: dict | None = None, metrics=ALL_METRICS, T: int = HORIZON) -> dict:
     """Table rows ``{method: row}`` of the runs (several runs of a method: its seeds).
 
-    All runs' caption metrics are computed in one call (one Java start for METEOR, not one per row).
+    Each row keeps ``_starts`` (per-start seed means and rooms, see :func:`aggregate`) for
+    :func:`compare`; :func:`write_results` leaves it out of the files. All runs' caption metrics
+    are computed in one call (one Java start for METEOR, not one per row).
     """
     per_run, corpora = [], {}
     for k, run in enumerate(runs):
         st = starts or {s: evaluation_starts(run.worlds, s) for s in ("val", "test")}
         test = run_episodes(run.policy, run.worlds, st["test"], T=T, greedy=run.greedy, seed=run.seed)
         val = run_episodes(run.policy, run.worlds, st["val"], T=T, greedy=run.greedy, seed=run.seed + 1)
-        per_run.append(episode_figures(test, val))
+        per_run.append(episode_figures(test, val, run.worlds))
         if metrics:
             corpora[k] = final_captions(run.worlds, test)
     scores = caption_metrics_many(corpora, metrics=metrics) if metrics else {}
@@ -149,24 +173,44 @@ def evaluate_runs(runs: list[Run], starts: dict | None = None, metrics=ALL_METRI
     return rows
 
 
-def aggregate(rows: list[dict]) -> dict[str, float]:
-    """Mean of each column over seeds, ``<column>_std`` (population std) when there are several,
-    and the standard errors over starts of the seed-mean of each start."""
+def aggregate(rows: list[dict]) -> dict:
+    """Mean of each column over seeds and ``<column>_std`` (sample std, ddof = 1) when there are
+    several; with per-start values, the standard errors of the seed-mean of each start over starts
+    (``*_se``) and clustered by room (``SoL/s_max_se_rooms``), and ``_starts`` holding those
+    seed-means (PAIRED_KEYS) and the rooms."""
     out = {}
     for k in rows[0]:
         if k.startswith("_"):
             continue
         vals = np.array([r[k] for r in rows], dtype=np.float64)
-        out[k] = float(np.nanmean(vals)) if not np.all(np.isnan(vals)) else float("nan")
+        ok = not np.all(np.isnan(vals))
+        out[k] = float(np.nanmean(vals)) if ok else float("nan")
         if len(rows) > 1:
-            out[f"{k}_std"] = float(np.nanstd(vals)) if not np.all(np.isnan(vals)) else float("nan")
+            out[f"{k}_std"] = float(np.nanstd(vals, ddof=1)) if ok else float("nan")
     if "_per_start" in rows[0]:
-        for name, i in (("SoL_se", 0), ("SoL/s_max_se", 1)):
-            pooled = np.mean([r["_per_start"][i] for r in rows], axis=0)
-            out[name] = float(pooled.std(ddof=1) / np.sqrt(len(pooled))) if len(pooled) > 1 else 0.0
+        pooled = {k: np.mean([r["_per_start"][k] for r in rows], axis=0) for k in ("SoL", *PAIRED_KEYS)}
+        rooms = rows[0]["_per_start"]["room"]
+        n = len(rooms)
+        for name, k in (("SoL_se", "SoL"), ("SoL/s_max_se", "SoL/s_max")):
+            out[name] = float(pooled[k].std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0
+        out["SoL/s_max_se_rooms"] = clustered_se(pooled["SoL/s_max"], rooms)
+        out["_starts"] = {"room": rooms, **{k: pooled[k] for k in PAIRED_KEYS}}
     if len(rows) > 1:
         out["seeds"] = len(rows)
     return out
+
+
+def compare(results: dict[str, dict], better: str, worse: str, key: str = "SoL/s_max") -> PairedDifference:
+    """``better`` over ``worse`` on the same starts: the paired difference of ``key`` with its
+    room-clustered 95 % interval and verdict ("holds", "tie", "broken")."""
+    for m in (better, worse):
+        if "_starts" not in results.get(m, {}):
+            raise ValueError(f"row {m!r} has no per-start values: compare rows of evaluate_runs, "
+                             "not rows read back from results.json")
+    a, b = results[better]["_starts"], results[worse]["_starts"]
+    if not np.array_equal(a["room"], b["room"]):
+        raise ValueError(f"{better!r} and {worse!r} were not run on the same starts")
+    return paired_difference(a[key], b[key], a["room"], better, worse)
 
 
 # ----------------------------------------------------------------------------- the table
@@ -177,18 +221,27 @@ def _fmt(row: dict, k: str) -> str:
     s = f"{row[k]:.{digits}f}"
     if f"{k}_std" in row:
         s += f" ± {row[f'{k}_std']:.{digits}f}"
+    elif f"{k}_se_rooms" in row:
+        s += f" (se {row[f'{k}_se_rooms']:.{digits}f})"
     elif f"{k}_se" in row:
         s += f" (se {row[f'{k}_se']:.{digits}f})"
     return s
 
 
+def row_label(method: str) -> str:
+    """The method's name in a table, with † when it reads scores of views the agent has not seen."""
+    return method + " †" if method in REGISTRY and REGISTRY[method].privileged else method
+
+
 def results_markdown(results: dict[str, dict], with_paper: bool = True) -> str:
-    """The kit's table (and the paper's beside it) as Markdown; ± is the seeds' std, (se ...)
-    the standard error over starts of a single run."""
+    """The kit's table (and the paper's beside it) as Markdown; ± is the seeds' std (ddof = 1),
+    (se ...) the room-clustered standard error of a single run; † marks privileged rows."""
     head = "| method | " + " | ".join(COLUMNS) + " |\n|" + "---|" * (len(COLUMNS) + 1) + "\n"
-    body = "".join(f"| {m} | " + " | ".join(_fmt(results[m], k) for k in COLUMNS) + " |\n"
-                   for m in METHODS if m in results)
-    text = "**This kit**\n\n" + head + body
+    names = [m for m in METHODS if m in results] + [m for m in results if m not in METHODS]
+    body = "".join(f"| {row_label(m)} | " + " | ".join(_fmt(results[m], k) for k in COLUMNS) + " |\n"
+                   for m in names)
+    text = ("**This kit**\n\n" + head + body + "\n† privileged: reads the scores of views the agent has not "
+            "seen (a yardstick, not an agent).\n")
     if with_paper:
         phead = "| method | " + " | ".join(PAPER_COLUMNS) + " |\n|" + "---|" * (len(PAPER_COLUMNS) + 1) + "\n"
         text += "\n**The paper (Table I)**\n\n" + phead + "".join(
@@ -196,15 +249,22 @@ def results_markdown(results: dict[str, dict], with_paper: bool = True) -> str:
     return text
 
 
-def write_results(results: dict[str, dict], out_dir: Path | str, extra: dict | None = None) -> dict[str, Path]:
-    """Write ``results.json``, ``results.csv`` and ``results.md`` into ``out_dir``."""
+def public(row: dict) -> dict:
+    """A row without its per-start values (what the results files hold)."""
+    return {k: v for k, v in row.items() if not k.startswith("_")}
+
+
+def write_results(results: dict[str, dict], out_dir: Path | str, meta: dict | None = None) -> dict[str, Path]:
+    """Write ``results.json`` (the rows), ``results.csv``, ``results.md`` and, with ``meta``,
+    ``results_meta.json`` (how the table was made: preset, seeds, starts, selections,
+    comparisons) into ``out_dir``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     missing = [m for m in METHODS if m not in results]
     if missing:
         raise ValueError(f"results lack the rows {missing}")
     paths = {"json": out_dir / "results.json", "csv": out_dir / "results.csv", "md": out_dir / "results.md"}
-    ordered = {m: results[m] for m in METHODS}
+    ordered = {m: public(results[m]) for m in METHODS}
     paths["json"].write_text(json.dumps(ordered, indent=1) + "\n")
     keys = list(COLUMNS) + list(ERROR_COLUMNS) + sorted({k for r in ordered.values() for k in r
                                                           if k not in COLUMNS and k not in ERROR_COLUMNS})
@@ -213,48 +273,72 @@ def write_results(results: dict[str, dict], out_dir: Path | str, extra: dict | N
         writer.writerow(["method"] + keys)
         for m, r in ordered.items():
             writer.writerow([m] + [r.get(k, "") for k in keys])
-    note = "\n" + "\n".join(f"- {k}: {v}" for k, v in extra.items()) + "\n" if extra else ""
+    note = ""
+    if meta:
+        paths["meta"] = out_dir / "results_meta.json"
+        paths["meta"].write_text(json.dumps(meta, indent=1) + "\n")
+        note = "\n" + "\n".join(f"- {k}: {v}" for k, v in meta.items() if not isinstance(v, (dict, list))
+                                 or k in ("seeds", "metrics")) + "\n"
     paths["md"].write_text(results_markdown(ordered) + note)
     return paths
 
 
+# ----------------------------------------------------------------------------- claims
+_IL_ROWS = ("IL (RGB)", "IL (Segm.)", "IL (RGB+Segm.)")
+#: The paper's orderings, each as the (better, worse) pairs that must all hold.
+ORDERINGS: dict[str, tuple[tuple[str, str], ...]] = {
+    "Random lowest": tuple((m, "Random") for m in PAPER_METHODS if m != "Random"),
+    "RL-only below every IL row": tuple((m, "RL (RGB+Segm.)") for m in _IL_ROWS),
+    "IL (RGB+Segm.) above the single-input rows": (("IL (RGB+Segm.)", "IL (RGB)"), ("IL (RGB+Segm.)", "IL (Segm.)")),
+    "IL+RL above IL (RGB+Segm.)": (("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"),),
+    "Oracle on top": tuple(("Oracle", m) for m in PAPER_METHODS),
+}
+
+
+@dataclass(frozen=True)
+class Ordering:
+    """A claim of the paper's table judged on this table: every pair's paired difference, and the
+    claim's verdict ("broken" if a pair is broken, "holds" if all hold, else "tie")."""
+
+    name: str
+    pairs: tuple[PairedDifference, ...]
+
+    @property
+    def verdict(self) -> str:
+        verdicts = {p.verdict for p in self.pairs}
+        return "broken" if "broken" in verdicts else "holds" if verdicts == {"holds"} else "tie"
+
+
+def judge_orderings(results: dict[str, dict], key: str = "SoL/s_max") -> list[Ordering]:
+    """Each of the paper's :data:`ORDERINGS`, judged by paired room-clustered intervals."""
+    return [Ordering(name, tuple(compare(results, a, b, key) for a, b in pairs)) for name, pairs in ORDERINGS.items()]
+
+
 def check_paper_order(results: dict[str, dict], key: str = "SoL/s_max") -> list[str]:
-    """The orderings of the paper's table that the kit's table breaks (empty when all hold)."""
-    r = {m: results[m][key] for m in PAPER_METHODS + ("Oracle",)}
-    learned = [m for m in PAPER_METHODS if m != "Random"]
-    checks = [
-        ("Random lowest", r["Random"] < min(r[m] for m in learned)),
-        ("RL-only below every IL row", r["RL (RGB+Segm.)"] < min(r["IL (RGB)"], r["IL (Segm.)"], r["IL (RGB+Segm.)"])),
-        ("IL (RGB+Segm.) at least the single-input rows", r["IL (RGB+Segm.)"] >= max(r["IL (RGB)"], r["IL (Segm.)"])),
-        ("IL+RL at least IL (RGB+Segm.)", r["IL+RL (RGB+Segm.)"] >= r["IL (RGB+Segm.)"]),
-        ("Oracle on top", r["Oracle"] >= max(r[m] for m in PAPER_METHODS)),
-    ]
-    return [name for name, ok in checks if not ok]
-
-
-ORDERINGS = ("Random lowest", "RL-only below every IL row", "IL (RGB+Segm.) at least the single-input rows",
-             "IL+RL at least IL (RGB+Segm.)", "Oracle on top")
+    """The paper's orderings that do not hold on this table (broken or tied), by paired intervals."""
+    return [o.name for o in judge_orderings(results, key) if o.verdict != "holds"]
 
 
 def paper_targets(results: dict[str, dict], key: str = "SoL/s_max") -> list[tuple[str, str, bool]]:
-    """The paper preset's targets (issue "3 of 6") on a results table: ``(target, reached, ok)``.
+    """The paper preset's targets on a results table: ``(target, reached, ok)``.
 
-    IL (RGB+Segm.) >= 0.85; IL+RL (RGB+Segm.) >= 0.88; IL+RL's gain over IL >= +0.02 and more
-    than twice either row's seed std (the standard error over starts for a single seed); RL from
-    scratch >= Random + 0.05; IL+RL NoS <= 1.5 x Oracle's; the paper's five orderings.
+    IL (RGB+Segm.) >= 0.85; IL+RL (RGB+Segm.) >= 0.88; IL+RL's gain over IL >= +0.02 with its
+    paired room-clustered interval above 0; RL from scratch >= Random + 0.05; IL+RL NoS <= 1.5 x
+    Oracle's; the paper's five orderings hold (by paired intervals, :func:`judge_orderings`).
     """
     il, both, rl = results["IL (RGB+Segm.)"], results["IL+RL (RGB+Segm.)"], results["RL (RGB+Segm.)"]
-    spread = max(r.get(f"{key}_std", r.get(f"{key}_se", 0.0)) for r in (il, both))
-    gain = both[key] - il[key]
+    gain = compare(results, "IL+RL (RGB+Segm.)", "IL (RGB+Segm.)", key)
     rl_gain = rl[key] - results["Random"][key]
     nos_cap = 1.5 * results["Oracle"]["NoS"]
-    broken = check_paper_order(results, key)
+    orderings = judge_orderings(results, key)
+    not_holding = [f"{o.name} ({o.verdict})" for o in orderings if o.verdict != "holds"]
     return [
         ("IL (RGB+Segm.) >= 0.85", f"{il[key]:.3f}", il[key] >= 0.85),
         ("IL+RL (RGB+Segm.) >= 0.88", f"{both[key]:.3f}", both[key] >= 0.88),
-        ("IL+RL gain over IL >= +0.02 and > 2 x seed std", f"{gain:+.4f} (2 x std {2 * spread:.4f})",
-         gain >= 0.02 and gain > 2 * spread),
+        ("IL+RL gain over IL >= +0.02, interval above 0", f"{gain.diff:+.4f} [{gain.low:+.4f}, {gain.high:+.4f}]",
+         gain.diff >= 0.02 and gain.verdict == "holds"),
         ("RL from scratch >= Random + 0.05", f"{rl_gain:+.3f}", rl_gain >= 0.05),
         ("IL+RL NoS <= 1.5 x Oracle's", f"{both['NoS']:.2f} <= {nos_cap:.2f}", both["NoS"] <= nos_cap),
-        ("the paper's five orderings", "all hold" if not broken else "broken: " + "; ".join(broken), not broken),
+        ("the paper's five orderings hold", "all hold" if not not_holding else "; ".join(not_holding),
+         not not_holding),
     ]

@@ -14,9 +14,9 @@ recipe; ``entropy_coef``, ``optimizer`` and ``episodes_per_update`` are the opti
 suggests when that recipe barely moves a policy (an entropy bonus, Adam, more episodes).
 
 Runs are resumable like IL runs (a stale checkpoint is replaced): ``run_dir/last.pt`` after every
-validation, ``run_dir/best.pt``
-with the best validation SoL / s_max; update u samples its episodes with seed (seed, u), so a resumed run
-draws exactly what an uninterrupted one would.
+validation, ``run_dir/best.pt`` with the best validation SoL / s_max among updates >= 1 (update 0,
+the initial policy, is validated and reported but never chosen); update u samples its episodes
+with seed (seed, u), so a resumed run draws exactly what an uninterrupted one would.
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_trai
 from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
-RL_FORMAT = 1
+RL_FORMAT = 2  # 2: best.pt is chosen among updates >= 1 only
 
 
 def literature_recipe(config: RLConfig) -> RLConfig:
@@ -105,7 +105,7 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
     net.to(device)
     opt = (torch.optim.SGD(net.parameters(), lr=config.lr) if config.optimizer == "sgd"
            else torch.optim.Adam(net.parameters(), lr=config.lr))
-    run_key = {"config": config.run_key(), "init": file_sha256(init)[:16] if init else None,
+    run_key = {"format": RL_FORMAT, "config": config.run_key(), "init": file_sha256(init)[:16] if init else None,
                "worlds": [world_fingerprint(w) for w in train_worlds],
                "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]}),
                "rooms": [w.room_id for w in train_worlds]}
@@ -129,7 +129,7 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
     meta_base = {"format": RL_FORMAT, "run_key": run_key, "rl_config": dataclasses.asdict(config),
                  "policy_config": net.config.to_dict()}
     validate = _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, val_bank)
-    if start == 0:  # the initial policy is a candidate too: fine-tuning may only make it worse
+    if start == 0:  # the initial policy's figure, reported as update 0 but never a candidate for best.pt
         best = validate(0, best, baseline)
     bar = tqdm(range(start, config.updates), desc="REINFORCE", disable=not config.progress)
     for u in bar:
@@ -164,7 +164,8 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
 
 def _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, val_bank):
     """validate(update, best, baseline) -> best: greedy SoL / s_max from the validation starts, best.pt if it
-    improved (selection among the initial policy and every validated update), then last.pt."""
+    improved (selection among the validated updates >= 1: update 0, the initial policy, is recorded in
+    the history but never selected, so a fine-tuned row is always a fine-tuned policy), then last.pt."""
 
     def validate(update: int, best: float, baseline: torch.Tensor) -> float:
         if val_worlds and len(val_starts):
@@ -172,7 +173,7 @@ def _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, va
             for k, x in (("val_update", update), ("val_SoL", s["SoL"]), ("val_SoL/s_max", s["SoL/s_max"]),
                          ("val_NoS", s["NoS"])):
                 history[k].append(x)
-            if s["SoL/s_max"] > best:
+            if update >= 1 and s["SoL/s_max"] > best:
                 best = s["SoL/s_max"]
                 save_training(run_dir / "best.pt", net, {**meta_base, "update": update, "history": history,
                                                          "best": best, "baseline": baseline.tolist()})

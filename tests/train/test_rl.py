@@ -8,6 +8,7 @@ import torch
 from esd_lib.agent.episodes import all_starts, run_episodes
 from esd_lib.agent.policy import NavPolicy, PolicyConfig
 from esd_lib.config import RLConfig
+from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
 
 from worlds import stand_in_world
@@ -74,3 +75,17 @@ def test_resumed_run_equals_uninterrupted(worlds, tmp_path):
         _, fresh = train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, lr=0.5),
                             run_dir=tmp_path / "b")
     assert fresh["update"] == list(range(1, cfg.updates + 1))
+
+
+def test_selection_never_returns_the_initial_policy(worlds, tmp_path):
+    """best.pt is a fine-tuned policy even when every update validates worse than update 0."""
+    starts = all_starts(worlds, "train")
+    # SGD at a huge rate wrecks the policy at once: update 0 validates best, but may not be chosen
+    cfg = RLConfig(image_size=16, updates=4, episodes_per_update=8, lr=50.0, val_every=2, progress=False)
+    _, hist = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl")
+    assert hist["val_update"] == [0, 2, 4]
+    _, meta = load_checkpoint(tmp_path / "rl" / "best.pt")
+    chosen = meta["update"]
+    assert chosen in (2, 4)
+    scores = dict(zip(hist["val_update"], hist["val_SoL/s_max"]))
+    assert meta["best"] == max(scores[2], scores[4])
