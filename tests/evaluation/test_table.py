@@ -133,7 +133,8 @@ def test_write_results_files(worlds, tmp_path):
     assert {"NoS", "SoL*", "SoL", "SoL/s_max", "stop_rate", "SoL/s_max stopped", "SoL_se", "SoL/s_max_se"} <= set(
         data["Oracle"])
     md = paths["md"].read_text()
-    assert "IL+RL (RGB+Segm.)" in md and "Oracle †" in md and "Nearest band (privileged) †" in md and "The paper" in md and f"{PAPER_TABLE['Random'][0]:.2f}" in md
+    assert "IL+RL (RGB+Segm.)" in md and "Oracle †" in md and "Nearest band (privileged) †" in md
+    assert "The paper" in md and f"{PAPER_TABLE['Random'][0]:.2f}" in md
     assert paths["csv"].read_text().splitlines()[0].startswith("method,NoS,NoS*,SoL*,SoL,SoL/s_max,stop_rate")
     broken = check_paper_order(results)
     assert "Oracle on top" not in broken
