@@ -1,12 +1,16 @@
 """Which reading of the score asks for grounded, rich viewpoints? One JSON line per reading.
 
-    .venv/bin/python benchmarks/bench_score_readings.py [--preset paper]
+    .venv/bin/python benchmarks/bench_score_readings.py [--preset paper] [--rooms train]
 
-For each candidate of :func:`esd_lib.evaluation.perception.candidate_readings` (the previous
-default, the default, and the default changed in one setting at a time), on the preset's
-val/test rooms: the band's grounded fraction, its mean number of visible objects against the
-rooms' median, the share of viewpoints that see no object, Stay's and Random's SoL / s_max.
-The captions and detections come from the score cache; only the matching is recomputed.
+For each candidate of :func:`esd_lib.evaluation.perception.candidate_readings` (the default, a
+richness-led reading, and the default changed in one setting at a time), on the preset's train
+rooms (``--rooms train``, the default: where the reading is chosen, Stay and Random from the
+held-out selection starts) or val/test rooms (``--rooms valtest``, reported only, test starts):
+the band's grounded fraction, its mean number of visible objects against the rooms' median, the
+share of viewpoints that see no object, Stay's and Random's SoL / s_max. The captions and
+detections come from the score cache; only the matching is recomputed. The last line names the
+reading chosen (on train rooms only): the default, unless another reading whose band sees more
+objects than the room's median in every room is more grounded by at least MARGIN.
 """
 from __future__ import annotations
 
@@ -19,21 +23,31 @@ from esd_lib.evaluation.perception import candidate_readings, reading_figures, t
 from esd_lib.pipeline import load_worlds
 from esd_lib.renders.views import load_views
 
+MARGIN = 0.01  # grounded fraction a reading must gain over the default to replace it (1 band view in 100)
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="paper")
+    ap.add_argument("--rooms", choices=("train", "valtest"), default="train")
     args = ap.parse_args()
     config = load_config(args.preset)
     start = time.perf_counter()
-    worlds = load_worlds(config, "valtest")
+    worlds = load_worlds(config, args.rooms)
     truths = truths_of(worlds, lambda r: load_views(r, config.render))
+    figures = {}
     for name, reading in candidate_readings(config.score).items():
         t0 = time.perf_counter()
-        figures = reading_figures(worlds, truths, reading)
+        figures[name] = reading_figures(worlds, truths, reading)
         print(json.dumps({"reading": name, "settings": vars(reading) | {}, **{k: round(v, 4) if isinstance(v, float)
-              else v for k, v in figures.items()}, "seconds": round(time.perf_counter() - t0, 1)}), flush=True)
-    print(json.dumps({"preset": config.name, "rooms": len(worlds), "seconds": round(time.perf_counter() - start, 1)}))
+              else v for k, v in figures[name].items()}, "seconds": round(time.perf_counter() - t0, 1)}), flush=True)
+    grounded = {n: f["band_grounded_fraction"] for n, f in figures.items()
+                if f["rooms_with_band_above_median"] == len(worlds)}
+    better = [n for n in grounded if grounded[n] >= figures["default"]["band_grounded_fraction"] + MARGIN]
+    chosen = max(better, key=grounded.get) if better else "default"
+    print(json.dumps({"preset": config.name, "rooms": args.rooms, "num_rooms": len(worlds),
+                      "chosen": chosen if args.rooms == "train" else None,
+                      "seconds": round(time.perf_counter() - start, 1)}))
 
 
 if __name__ == "__main__":

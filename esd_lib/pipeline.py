@@ -18,6 +18,7 @@ from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.task_describers import describer_by_name
 from esd_lib.config import SEGMENTATIONS, RunConfig, load_config
 from esd_lib.core.cache import REPO
+from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.evaluation.methods import IL_METHODS as IL_ROWS
 from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
 from esd_lib.renders.views import build_views
@@ -134,3 +135,14 @@ def make_env(preset: str | RunConfig | None = None, split: str = "train", overri
 
 
 make_env.metadata = ESDEnv.metadata  # gymnasium.make reads the entry point's render modes (wrappers for "human")
+
+
+def rl_selection(run_dir: Path | str, method: str, seed: int) -> dict:
+    """Which update a fine-tuned method's best.pt holds, chosen on the selection starts among updates
+    >= 1, with its selection SoL / s_max and that of update 0 (the initial policy, reported apart)."""
+    _, meta = load_checkpoint(best_checkpoint(run_dir, method, seed))
+    history = meta["history"]
+    curve = dict(zip(history["val_update"], history["val_SoL/s_max"]))
+    return {"method": method, "seed": seed, "chosen_update": int(meta["update"]),
+            "selection_SoL/s_max": float(curve[meta["update"]]),
+            "update_0_selection_SoL/s_max": float(curve[0]) if 0 in curve else None}

@@ -46,6 +46,7 @@ from esd_lib.app.plots import draw_matching, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
 from esd_lib.evaluation.perception import (
     MIN_VISIBLE_PIXELS,
+    RICHNESS_LED,
     candidate_readings,
     reading_figures,
     truths_of,
@@ -143,19 +144,21 @@ print(f"sim = {world.scores.sim[best]:.3f}, richness = {world.scores.richness[be
 # %% [markdown]
 # ## Every reading, measured
 #
-# For each reading of the score, on this run's val/test rooms, from the renderer's ground truth
+# For each reading of the score, on this run's **train rooms** (where a reading is chosen; the
+# val/test rooms are never looked at for it), from the renderer's ground truth
 # (not the detector): **(a)** the share of the target band $[0.95\,s_{max}, s_{max}]$ whose caption
 # nouns all name objects really visible in the view (at least `MIN_VISIBLE_PIXELS` pixels of a
 # class the noun can name; a caption with no object noun does not count), **(b)** the band's mean
 # number of visible objects against the room's median, **(c)** the share of viewpoints that see
 # no object and their mean score, **(d)** what an agent that stops at once (Stay) and the Random
-# baseline reach, as a fraction of $s_{max}$. Only the matching is recomputed: the captions and
-# detections come from the cache.
+# baseline reach from the train rooms' held-out selection starts, as a fraction of $s_{max}$. Only
+# the matching is recomputed: the captions and detections come from the cache.
 
 # %%
-truths = truths_of(worlds, lambda r: load_views(r, config.render))
+train_worlds = load_worlds(config, "train")
+truths = truths_of(train_worlds, lambda r: load_views(r, config.render))
 readings = candidate_readings(config.score)
-figures = {name: reading_figures(worlds, truths, reading) for name, reading in readings.items()}
+figures = {name: reading_figures(train_worlds, truths, reading) for name, reading in readings.items()}
 cols = [("band_grounded_fraction", "grounded", ".2f"), ("band_mean_visible_objects", "band objects", ".2f"),
         ("room_median_visible_objects", "median objects", ".2f"), ("rooms_with_band_above_median", "rooms above", "d"),
         ("band_size", "band size", ".1f"), ("no_object_share", "no object", ".1%"),
@@ -167,28 +170,26 @@ default = figures["default"]
 print(f"\nvisible = at least {MIN_VISIBLE_PIXELS} pixels of the {config.render.size} x {config.render.size} view")
 assert default["band_grounded_fraction"] >= 0.85, default
 if config.describer == "captioner":  # the default reading was chosen for captions (see above)
-    assert default["rooms_with_band_above_median"] == len(worlds), default
+    assert default["rooms_with_band_above_median"] == len(train_worlds), default
 else:  # dense captions (k = IoU * C) and paragraphs score views differently: notebook 08 compares the tasks
     print(f"describer={config.describer}: the band sees more objects than the room's median in "
-          f"{default['rooms_with_band_above_median']} of {len(worlds)} rooms (checked for the captioner only)")
+          f"{default['rooms_with_band_above_median']} of {len(train_worlds)} rooms (checked for the captioner only)")
 path = write_perception(run_dir, "score", {
-    "reading": dataclasses.asdict(config.score), **default,
+    "reading": dataclasses.asdict(config.score), "rooms": "train", **default,
     "candidates": [{"name": n, **dataclasses.asdict(readings[n]), **f} for n, f in figures.items()]})
 print(f"wrote the score section of {path}")
 
 # %% [markdown]
-# ## The band of the previous default and of the new one
+# ## The band of a richness-led reading and of the default
 #
-# The kit's previous reading (sim divided by $\max(n, m)$, label words as terms, $\lambda = 5$)
-# against the default: the best views of the same room under each. Under the previous reading a
-# caption naming two of twelve objects has sim 2/12, so the band was decided by richness almost
-# alone; dividing by the caption's nouns asks for captions that are right, and $\lambda = 1$ keeps
-# both terms on the same [0, 1] scale.
+# A reading that divides sim by $\max(n, m)$, counts label words as terms and weighs richness by
+# $\lambda = 5$, against the default: the best views of the same room under each. Under the
+# richness-led reading a caption naming two of twelve objects has sim 2/12, so the band is decided
+# by richness almost alone; dividing by the caption's nouns asks for captions that are right.
 
 # %%
-previous = readings["previous default (max, words, lam 5)"]
 fig_rows = []
-for name, reading in (("previous default", previous), ("default", config.score)):
+for name, reading in (("richness-led", readings[RICHNESS_LED]), ("default", config.score)):
     s = rescore(world.scores, reading)["score"]
     top = np.argsort(-s, kind="stable")[:5]
     fig_rows.append((name, top, s))
@@ -223,7 +224,6 @@ fig.tight_layout()
 # %%
 from collections import defaultdict
 
-train_worlds = load_worlds(config, "train")
 by_cat = defaultdict(list)
 for w in train_worlds + worlds:
     by_cat[w.room.category].append((w.s_max, len(w.targets()) / w.num_viewpoints, float(np.median(w.score)) / w.s_max))

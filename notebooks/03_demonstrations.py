@@ -16,10 +16,13 @@
 #
 # $$(x^*, z^*, \phi^*) = \arg\max_{(x, z, \phi) \in \mathcal S_D} \mathrm{score}(x, z, \phi), \qquad s_{max} = \mathrm{score}(x^*, z^*, \phi^*).$$
 #
-# A target is sampled among the viewpoints whose score lies in $[\gamma\, s_{max}, s_{max}]$ with
-# $\gamma = 0.95$ (several near-best targets prevent over-fitting to one view), a start is
-# sampled at random, and the demonstration is the shortest path between them, computed for all
-# pairs of grid points at once by Floyd–Warshall. An action moves first (one of 8 directions
+# In the paper a target is sampled among the viewpoints whose score lies in
+# $[\gamma\, s_{max}, s_{max}]$ with $\gamma = 0.95$ (several near-best targets prevent
+# over-fitting to one view), a start is sampled at random, and the demonstration is the shortest
+# path between them (`demos.target=random`, the paper preset's draw). The kit also offers a second
+# draw, `demos.target=nearest`: a random start, then the band viewpoint nearest to it; the quick
+# preset uses it because it wins on the train rooms' selection starts (notebook 04's study). Either
+# way the path is a shortest one, computed for all pairs of grid points at once by Floyd–Warshall. An action moves first (one of 8 directions
 # relative to the heading, or not at all) and then turns by $k \cdot 45^\circ$: one step can both move
 # and turn, so reaching a viewpoint costs the position distance $d$ (plus one step when $d = 0$ and the
 # heading is wrong), and every demonstration ends with STOP (no move, no turn).
@@ -31,6 +34,8 @@ overrides = []
 run_dir = "runs/quick"
 
 # %%
+import dataclasses
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -131,7 +136,7 @@ print(f"band size per train room: min {min(sizes)}, median {int(np.median(sizes)
 # Shortest paths tie: many position paths have the same length, and a move can be taken at any
 # heading. The kit's default expert (`face-motion`) turns toward its next move as it walks, so
 # every view it records shows where it goes next, and turns to the target's heading on its last
-# move; the previous expert (`keep-heading`) kept its start heading and walked sideways or
+# move; the other expert (`keep-heading`) keeps its start heading and walks sideways or
 # backwards until the last move. Red arrows follow the motion, the short dark ticks the heading.
 
 # %%
@@ -155,7 +160,7 @@ fig.tight_layout()
 # ## Sampled demonstrations
 #
 # Demonstrations are seeded per room and cached, so every run of the series trains on the same
-# ones. A start is any viewpoint but the held-out selection positions (notebook 04 selects
+# ones (here with this run's draw, `demos.target` above). A start is any viewpoint but the held-out selection positions (notebook 04 selects
 # checkpoints there). Each demonstration is checked step by step: every action is available, and
 # it stops at a target (the ringed cross).
 
@@ -184,9 +189,33 @@ plt.xlabel("steps (STOP included)")
 plt.ylabel("demonstrations");
 
 # %% [markdown]
+# ## The two target draws
+#
+# The paper's draw picks the target first, so a start is anywhere within reach of it: its
+# demonstrations are long. The nearest-band draw picks the start first and walks to the closest
+# band viewpoint: its demonstrations are short, and so are the episodes of a policy that imitates
+# them. Both are drawn here for the same train rooms (and cached), the one this run uses marked.
+
+# %%
+draws = {target: load_demonstrations(train_worlds, dataclasses.replace(config.demos, target=target))
+         for target in ("random", "nearest")}
+fig, ax = plt.subplots(figsize=(6, 3))
+bins = np.arange(max(d.lengths.max() for d in draws.values()) + 2) - 0.5
+for (target, d), colour in zip(draws.items(), ("#cb181d", "#2171b5")):
+    used = " (this run)" if target == config.demos.target else ""
+    moves = d.lengths - 1
+    print(f"target={target:7s}{used}: {len(d)} demonstrations, mean {moves.mean():.2f} moves before STOP "
+          f"(median {np.median(moves):.0f}, max {moves.max()}), {d.lengths.sum()} steps in all")
+    ax.hist(d.lengths, bins=bins, histtype="step", lw=2, color=colour, label=f"target={target}{used}")
+ax.set_xlabel("steps per demonstration (STOP included)")
+ax.set_ylabel("demonstrations")
+ax.legend()
+assert draws["random"].lengths.mean() > draws["nearest"].lengths.mean()  # the paper's draw walks farther
+
+# %% [markdown]
 # ## Takeaway
 #
-# A demonstration is a shortest path from a random start to a viewpoint of the target band; the
+# A demonstration is a shortest path from a start to a viewpoint of the target band; the
 # all-pairs table makes every one of them a lookup. Which of the tied shortest paths the expert
 # walks decides what its views show, and so what a policy can learn from them.
 #

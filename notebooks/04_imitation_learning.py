@@ -178,39 +178,42 @@ fig.tight_layout()
 # ## What limits imitation learning: a measured study
 #
 # `benchmarks/bench_il_study.py` trains IL (RGB+Segm.) once per setting, changing one at a time
-# from the quick preset, and measures SoL / s_max on the val/test rooms' test starts (beside it,
-# the selection score on the train rooms' held-out starts: the gap between the two is what the
-# policy fails to carry over to unseen rooms). Its committed result
-# (`benchmarks/results/il_study.json`) is below, with one standard error; the quick preset's
-# defaults were chosen from it (see the README's "What limits imitation learning").
+# from the quick preset. Each variant gets two numbers: the **selection** score, greedy SoL / s_max
+# on the train rooms' held-out starts (what choices are made by), and the **test** score on the
+# val/test rooms' test starts (reported, never used to choose; the gap between the two is what the
+# policy fails to carry over to unseen rooms). Its committed result is
+# `benchmarks/results/il_study.json`.
 
 # %%
 study = json.loads((REPO / "benchmarks" / "results" / "il_study.json").read_text())
 rows = {name: row for name, row in study["rows"].items() if "SoL/s_max" in row}
 print(f"preset {study['preset']} {' '.join(study['overrides'])}, {study['test_starts']} test starts")
-print(f"{'variant':40s} {'SoL/s_max':>9s} {'± se':>6s} {'select':>7s} {'NoS':>5s} {'train s':>8s}")
+print(f"{'variant':40s} {'select':>7s} {'test':>7s} {'± se':>6s} {'NoS':>5s} {'train s':>8s}")
 for name, row in rows.items():
-    print(f"{name:40s} {row['SoL/s_max']:9.3f} {row['SoL/s_max_se']:6.3f} {row.get('select_SoL/s_max', np.nan):7.3f} "
+    print(f"{name:40s} {row.get('select_SoL/s_max', np.nan):7.3f} {row['SoL/s_max']:7.3f} {row['SoL/s_max_se']:6.3f} "
           f"{row['NoS']:5.1f} {row.get('train_seconds', np.nan):8.1f}")
-names = list(rows)
-fig, ax = plt.subplots(figsize=(8, 0.32 * len(names) + 1))
+names = [n for n in rows if "select_SoL/s_max" in rows[n]]
+fig, ax = plt.subplots(figsize=(8, 0.36 * len(names) + 1.2))
 y = np.arange(len(names))[::-1]
-ax.barh(y, [rows[n]["SoL/s_max"] for n in names], xerr=[rows[n]["SoL/s_max_se"] for n in names],
-        color=[method_colour(n) if n in ("Stay", "Random") else method_colour("IL (RGB+Segm.)") for n in names])
+ax.barh(y + 0.2, [rows[n]["select_SoL/s_max"] for n in names], 0.4, color="#2171b5",
+        label="selection (train rooms' held-out starts): chooses")
+ax.barh(y - 0.2, [rows[n]["SoL/s_max"] for n in names], 0.4, xerr=[rows[n]["SoL/s_max_se"] for n in names],
+        color="#bdbdbd", label="test (val/test rooms): reported only")
+for base in ("Stay", "Random"):
+    ax.axvline(rows[base]["SoL/s_max"], color=method_colour(base), ls="--", lw=1, label=f"{base}, test")
 ax.set_yticks(y, names)
-lo = min(r["SoL/s_max"] for r in rows.values())
-ax.set(xlim=(lo - 0.05, 1.0), xlabel="SoL / s_max on the test starts (± 1 se)", title="IL (RGB+Segm.), one change at a time")
-ax.axvline(rows["preset"]["SoL/s_max"], color="k", lw=0.8, ls=":")
+ax.set(xlim=(0.6, 0.9), xlabel="SoL / s_max", title="IL (RGB+Segm.), one change at a time")
+ax.legend(loc="lower right", fontsize=8)
 fig.tight_layout()
 assert rows["preset"]["SoL/s_max"] > max(rows["Stay"]["SoL/s_max"], rows["Random"]["SoL/s_max"])
 
 # %% [markdown]
-# What the study says, checked on its numbers below: on the quick preset's 8 train rooms the
-# policy is starved of **optimiser steps and data** more than of pixels. With the paper's $K = 100$
-# trajectories per step, the quick preset's few hundred demonstrations make only a handful of
-# optimiser steps per epoch (printed below) and the policy learns little beyond stopping; fewer
-# trajectories per step give many more. More demonstrations or epochs help further, at a
-# proportional cost in time.
+# The quick preset departs from the paper's protocol in two settings, each chosen by its
+# selection score: band targets nearest to the start (`demos.target=nearest`, against the paper's
+# uniform draw) and $K = 16$ trajectories per optimiser step (against the paper's 100: on 8 train
+# rooms' few hundred demonstrations $K = 100$ leaves a handful of optimiser steps per epoch,
+# printed below). The paper preset keeps the paper's protocol. More demonstrations or epochs help
+# further on the selection starts, at a proportional cost in time.
 
 # %%
 study_config = load_config(study["preset"], study["overrides"])  # the settings the study started from
@@ -219,21 +222,23 @@ for name in ("preset", "100 trajectories per step (paper's K)"):
                                                                 study_config.il.batch_trajectories)
     print(f"{name}: {rows[name]['demonstrations']} demonstrations, {int(k)} per step: "
           f"{-(-rows[name]['demonstrations'] // int(k))} steps per epoch")
-gain = {name: rows[name]["SoL/s_max"] - rows["preset"]["SoL/s_max"] for name in rows}
-two_se = {name: 2 * np.hypot(rows[name]["SoL/s_max_se"], rows["preset"]["SoL/s_max_se"]) for name in rows}
-for name in ("100 trajectories per step (paper's K)",):
-    print(f"{name}: {gain[name]:+.3f} (2 se {two_se[name]:.3f})")
-    assert gain[name] < -two_se[name], "the paper's batch size should cost SoL on the quick preset"
+for alternative in ("paper's band target (random)", "100 trajectories per step (paper's K)"):
+    sel = {n: rows[n]["select_SoL/s_max"] for n in ("preset", alternative)}
+    chosen = max(sel, key=sel.get)
+    print(f"preset {sel['preset']:.3f} vs {alternative} {sel[alternative]:.3f} on selection: {chosen} chosen "
+          f"(test, not used: {rows['preset']['SoL/s_max']:.3f} vs {rows[alternative]['SoL/s_max']:.3f})")
+    assert chosen == "preset", f"the selection starts favour {alternative}: the quick preset should use it"
 for name in ("twice the demonstrations", "twice the epochs"):
-    print(f"{name}: {gain[name]:+.3f} (2 se {two_se[name]:.3f})")
-    assert gain[name] > 0, f"{name} should help"
+    gain = rows[name]["select_SoL/s_max"] - rows["preset"]["select_SoL/s_max"]
+    print(f"{name}: {gain:+.3f} on selection, {rows[name]['train_seconds'] / rows['preset']['train_seconds']:.1f}x "
+          "the training time")
 
 # %% [markdown]
 # ## Takeaway
 #
 # Imitation is supervised learning on the expert's actions: what the policy can learn depends on
 # whether the expert's actions follow from what it sees, and on how many gradient steps it gets
-# from how many demonstrations. The checkpoint is chosen on starts no table reports.
+# from how many demonstrations. Checkpoints and settings are chosen on starts no table reports.
 #
 # ## Exercises
 #

@@ -11,23 +11,31 @@
 #
 # room → viewpoints → renders → descriptions and detections → scores → demonstrations → policy → episodes → **metrics → table**
 #
-# The paper's Table I, reproduced on the kit's rooms, with the trivial baselines beside it. For
-# every method and every start point of the val/test rooms (one heading per start position, fixed
-# by the room), the agent runs greedily for at most $T = 40$ steps; its last caption is compared
-# with the room's ground-truth annotation, the captions of all viewpoints scoring in
+# The paper's Table I, reproduced on the kit's rooms, beside the yardsticks a careful reader asks
+# for first. For every method and every start point of the val/test rooms (one heading per start
+# position, fixed by the room), the agent runs greedily for at most $T = 40$ steps; its last caption
+# is compared with the room's ground-truth annotation, the captions of all viewpoints scoring in
 # $[0.95\, s_{max}, s_{max}]$.
 #
 # - **NoS** steps before STOP, **SoL** the score where it stopped (test starts), **SoL\*** and
 #   **NoS\*** the same on validation starts, **SoL/s_max** SoL relative to the room's best (the kit's
 #   score scale is its own, so compare rows on SoL/s_max);
-# - **stop_rate** the share of episodes that called STOP within $T$ (the others are scored where
-#   they stood after $T$ steps), **SoL/s_max stopped** the same over the stopped episodes only;
+# - **stop_rate** the share of episodes that called STOP within $T$, **SoL/s_max stopped** the same
+#   over the stopped episodes only;
+# - behaviour: **stopped_at_start** (STOP at $t = 0$), **in_band** (ending in
+#   $[0.95\, s_{max}, s_{max}]$), **NoS_median**, **NoS_p90**, and
+#   **contrast** $= (\mathrm{SoL} - \bar s_{room}) / (s_{max} - \bar s_{room})$, which is 0 for an
+#   average view of the room and 1 at its best (SoL/s_max starts near 0.65 for doing nothing);
 # - **BLEU-1..4, METEOR, ROUGE_L, CIDEr** of the final captions against the annotation.
 #
-# **Stay** stops at once, **Random** picks uniformly among the available actions, **Oracle** walks
-# the shortest path to the best viewpoint. Learned rows are the mean ± std over the run's seeds; a
-# single run shows its standard error over starts. No checkpoint was chosen on these starts
-# (notebooks 04 and 05 select on the train rooms' held-out starts).
+# The rows (one registry, `esd_lib.evaluation.methods`): **Stay** stops at once, **Random** picks
+# uniformly among the available actions; **Look around** turns through its 8 headings and keeps the
+# best view, **Look around + climb** also steps toward the best view while that finds better ones —
+# both use only the scores of views they have seen, as an agent can; **Best within one move**,
+# **Nearest band** and **Oracle** read the score table of views the agent has not seen (privileged,
+# marked †). Learned rows are the mean ± std (ddof = 1) over the run's seeds; a single run shows its
+# standard error clustered by room. Checkpoints were chosen on the train rooms' held-out starts
+# (notebooks 04 and 05), never on these.
 
 # %% tags=["parameters"]
 preset = "quick"
@@ -45,28 +53,40 @@ from IPython.display import Markdown, display
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import plot_room_map, use_style, wrap
+from esd_lib.app.plots import plot_room_map, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
-from esd_lib.evaluation.methods import method_colour
+from esd_lib.evaluation.methods import REGISTRY, method_colour
 from esd_lib.evaluation.table import (
     METHODS,
-    ORDERINGS,
     PAPER_ROWS,
     Run,
     baseline_runs,
-    check_paper_order,
+    compare,
     evaluate_runs,
     evaluation_starts,
     ground_truth,
+    judge_orderings,
     paper_targets,
+    public,
     results_markdown,
+    row_label,
     write_results,
 )
-from esd_lib.pipeline import METHOD_DIRS, best_checkpoint, load_worlds_by_segmentation, run_folder, segmentation_of
+from esd_lib.pipeline import (
+    METHOD_DIRS,
+    best_checkpoint,
+    load_worlds_by_segmentation,
+    rl_selection,
+    run_folder,
+    segmentation_of,
+)
 
 use_style()
+#: what each learned row is measured against, weakest first
+YARDSTICKS = ("Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
+              "Nearest band (privileged)")
 config = load_config(preset, overrides)
 seeds = config.seeds
 run_dir = run_folder(run_dir)
@@ -91,12 +111,26 @@ for method in METHOD_DIRS:
         runs.append(Run(method, load_policy(best_checkpoint(run_dir, method, seed)),
                         worlds[segmentation_of(method, config)], seed))
 results = evaluate_runs(runs, starts, metrics=metrics)
-ep = run_episodes(runs[2].policy, test_worlds, starts["test"], greedy=False, seed=runs[2].seed)
+random_run = next(r for r in runs if r.method == "Random")
+ep = run_episodes(random_run.policy, test_worlds, starts["test"], greedy=False, seed=random_run.seed)
 nos, sol = ep.nos.mean(), ep.sol.mean()
-print(f"Random seed {runs[2].seed}: NoS = mean steps = {nos:.2f}, SoL = mean final score = {sol:.4f}, "
+print(f"Random seed {random_run.seed}: NoS = mean steps = {nos:.2f}, SoL = mean final score = {sol:.4f}, "
       f"stopped {ep.stopped.mean():.0%}")
 if len(seeds) == 1:
     assert abs(results["Random"]["NoS"] - nos) < 1e-9 and abs(results["Random"]["SoL"] - sol) < 1e-9
+
+# %% [markdown]
+# ## Look around, computed by hand
+#
+# Look around ends at the best of the 8 views of its start position, so its SoL/s_max is a direct
+# computation from the worlds' scores: $\frac{1}{N}\sum_i \max_h s(p_i, h) / s_{max}$. The table's
+# row must equal it.
+
+# %%
+direct = np.mean([test_worlds[w].score[v // 8 * 8:v // 8 * 8 + 8].max() / test_worlds[w].s_max
+                  for w, v in starts["test"]])
+print(f"Look around SoL/s_max: table {results['Look around']['SoL/s_max']:.4f}, by hand {direct:.4f}")
+assert abs(results["Look around"]["SoL/s_max"] - direct) < 1e-6
 
 # %% [markdown]
 # ## How the references are built
@@ -115,40 +149,81 @@ for r in refs[:6]:
 # ## The table
 
 # %%
+fine_tuned = [m for m in METHOD_DIRS if REGISTRY[m].training in ("rl", "il+rl")]
+selections = [rl_selection(run_dir, m, seed) for m in fine_tuned for seed in seeds]
+for sel in selections:
+    print(f"{sel['method']}, seed {sel['seed']}: best.pt is update {sel['chosen_update']} (selection SoL/s_max "
+          f"{sel['selection_SoL/s_max']:.4f}); update 0, the initial policy, {sel['update_0_selection_SoL/s_max']}")
+    assert sel["chosen_update"] >= 1
+
+# %%
 main = {m: results[m] for m in METHODS}
-extra = {m: r for m, r in results.items() if m not in METHODS}
-paths = write_results(main, run_dir, extra={"preset": config.name, "seeds": list(seeds),
-                                            "test starts": len(starts["test"]), "val starts": len(starts["val"]),
-                                            "metrics": list(metrics)})
+extra = {m: public(r) for m, r in results.items() if m not in METHODS}
+comparisons = [compare(results, m, y) for m in METHOD_DIRS for y in YARDSTICKS]
+orderings = judge_orderings(results)
+paths = write_results(main, run_dir, meta={
+    "preset": config.name, "seeds": list(seeds), "test starts": len(starts["test"]),
+    "val starts": len(starts["val"]), "rooms": len(test_worlds), "metrics": list(metrics),
+    "protocol": f"demos.target={config.demos.target}, K={config.il.batch_trajectories}",
+    "rl_selection": selections, "comparisons": [c.to_dict() for c in comparisons],
+    "orderings": {o.name: {"verdict": o.verdict, "pairs": [p.to_dict() for p in o.pairs]} for o in orderings}})
 (run_dir / "results_extra.json").write_text(json.dumps(extra, indent=1) + "\n")
 display(Markdown(results_markdown(results)))
 
 # %% [markdown]
-# ## SoL / s_max per method, this run beside the committed paper-preset run
+# ## SoL / s_max and contrast per method, this run beside the committed paper-preset run
 #
-# SoL / s_max is comparable across rooms and presets; the paper's own SoL is on another scale and
-# is not drawn. Error bars: the seeds' std where there are several seeds, else the standard error
-# over starts.
+# Both are comparable across rooms and presets; the paper's own SoL is on another scale and is not
+# drawn. Bars: this run, with the seeds' std where there are several seeds, else the standard error
+# clustered by room; diamonds: the committed paper-preset table (`data/results/paper/`). The dotted
+# line is Look around: a learned row left of it has learned less than turning on the spot gives.
 
 # %%
 committed_path = REPO / "data" / "results" / "paper" / "results.json"
 committed = json.loads(committed_path.read_text()) if committed_path.exists() else {}
 names = [m for m in METHODS if m in results]
-fig, axes = plt.subplots(1, 2, figsize=(15, 4.6))
-for ax, key, label in ((axes[0], "SoL/s_max", "SoL / s_max (test starts)"), (axes[1], "NoS", "NoS (test starts)")):
-    x = np.arange(len(names))
-    for offset, table, name in ((-0.2, results, f"this run ({config.name})"), (0.2, committed, "committed paper preset")):
-        if not table:
-            continue
-        vals = [table.get(m, {}).get(key, np.nan) for m in names]
-        errs = [table.get(m, {}).get(f"{key}_std", table.get(m, {}).get(f"{key}_se", 0.0)) for m in names]
-        ax.bar(x + offset, vals, 0.4, yerr=errs, color=[method_colour(m) for m in names],
-               alpha=1.0 if offset < 0 else 0.45, edgecolor="k", label=name)
-    ax.set_xticks(x)
-    ax.set_xticklabels([wrap(m, 9) for m in names], fontsize=8)  # about 9 characters fit under a bar
-    ax.set_ylabel(label)
-    ax.legend()
+fig, axes = plt.subplots(1, 2, figsize=(8.5, 5.2), sharey=True)
+y = np.arange(len(names))[::-1]
+for ax, key in ((axes[0], "SoL/s_max"), (axes[1], "contrast")):
+    vals = [results[m][key] for m in names]
+    errs = [results[m].get(f"{key}_std", results[m].get(f"{key}_se_rooms", 0.0)) for m in names]
+    ax.barh(y, vals, xerr=errs, color=[method_colour(m) for m in names], edgecolor="k", lw=0.5,
+            label=f"this run ({config.name})")
+    old = [committed.get(m, {}).get(key, np.nan) for m in names]
+    if np.isfinite(old).any():
+        ax.plot(old, y, "D", color="k", mfc="none", ms=5, label="committed paper preset")
+    ax.axvline(results["Look around"][key], color=method_colour("Look around"), ls=":", lw=1.5)
+    ax.set_xlabel(f"{key} (test starts)")
+    ax.set_xlim(0 if key == "contrast" else 0.5, 1.02)
+axes[0].set_yticks(y)
+axes[0].set_yticklabels([row_label(m) for m in names], fontsize=8)
+axes[1].legend(loc="lower right")
 fig.tight_layout()
+
+# %% [markdown]
+# ## Where each learned row stands
+#
+# Every "A over B" below is a paired difference on the same test starts, with a 95 % interval
+# clustered by room (`esd_lib.evaluation.statistics`): it **holds** when the interval lies above 0,
+# is a **tie** when it contains 0, and is **broken** when it lies below.
+
+# %%
+for c in comparisons:
+    print(c)
+around = {m: compare(results, m, "Look around") for m in METHOD_DIRS}
+stands = []
+for m in METHOD_DIRS:
+    r = results[m]["SoL/s_max"]
+    above = [y for y in YARDSTICKS if compare(results, m, y).verdict == "holds"]
+    below = [y for y in YARDSTICKS if compare(results, m, y).verdict == "broken"]
+    tied = [y for y in YARDSTICKS if y not in above and y not in below]
+    stands.append(f"- **{m}** ({r:.3f}): above {', '.join(above) or 'none'}; "
+                  f"tied with {', '.join(tied) or 'none'}; below {', '.join(below) or 'none'}.")
+best_learned = max(METHOD_DIRS, key=lambda m: results[m]["SoL/s_max"])
+display(Markdown("\n".join(stands) + f"\n\nThe best learned row, {best_learned}, reaches "
+                 f"{results[best_learned]['SoL/s_max']:.3f} against Look around's {results['Look around']['SoL/s_max']:.3f} "
+                 f"({around[best_learned].diff:+.3f}, interval [{around[best_learned].low:+.3f}, "
+                 f"{around[best_learned].high:+.3f}]: {around[best_learned].verdict})."))
 
 # %% [markdown]
 # ## Where the agent goes, and what it would say
@@ -176,13 +251,14 @@ for i, ax in enumerate(axes[0]):
 fig.tight_layout()
 
 # %% [markdown]
-# ## The checks this table must pass, and how it compares with the paper's
+# ## The checks this table must pass, and the paper's orderings
 #
-# On every preset the oracle must be on top, and the learned agents must end clearly above an agent
-# that stops at once and above Random (SoL / s_max, test starts): by 0.05 with the captioner and the
+# On every preset the oracle must be on top, and the learned agents must end above an agent that
+# stops at once and above Random (SoL / s_max, test starts): by 0.05 with the captioner and the
 # paragraph describer, and at all with dense captions (`describer=dense`), whose score favours views
-# of one large, well-boxed object (notebook 08 measures it and compares the three tasks). The
-# paper's orderings are then checked on the same column, with the gaps beside the paper's.
+# of one large, well-boxed object (notebook 08 measures it). These are asserted. The paper's
+# orderings are then judged by their paired intervals — each statement printed below is the
+# verdict of its intervals, not of the means — with the gaps beside the paper's.
 
 # %%
 r = {m: results[m]["SoL/s_max"] for m in METHODS}
@@ -191,27 +267,24 @@ for m in ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)"):
     print(f"{m:18s} SoL/s_max {r[m]:.3f}: {r[m] - r['Random']:+.3f} over Random, {r[m] - r['Stay']:+.3f} over Stay")
     assert r[m] >= max(r["Random"], r["Stay"]) + margin, f"{m} is not {margin} above Random and Stay"
 assert r["Oracle"] >= max(r.values()), "the oracle must be on top"
-broken = check_paper_order(results)
-for name in ORDERINGS:
-    print(("BROKEN " if name in broken else "holds  ") + name)
-for better, worse in [("IL (RGB+Segm.)", "IL (Segm.)"), ("IL (RGB+Segm.)", "IL (RGB)"),
-                      ("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"), ("RL (RGB+Segm.)", "Random")]:
-    gap = results[better]["SoL/s_max"] - results[worse]["SoL/s_max"]
-    spread = results[better].get("SoL/s_max_std", results[better]["SoL/s_max_se"]) + \
-        results[worse].get("SoL/s_max_std", results[worse]["SoL/s_max_se"])
-    paper_gap = PAPER_ROWS[better]["SoL"] / PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"] - \
-        PAPER_ROWS[worse]["SoL"] / PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"]
-    print(f"{better:18s} - {worse:15s} kit {gap:+.4f} (spread {spread:.4f}); "
-          f"paper {paper_gap:+.4f} in units of its best row's SoL")
-seg_cost = results["IL (RGB+oracle Segm.)"]["SoL/s_max"] - results["IL (RGB+Segm.)"]["SoL/s_max"]
-print(f"exact instead of learned segmentation: {seg_cost:+.4f} SoL/s_max")
+best_il = PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"]
+for o in orderings:
+    print(f"{o.verdict.upper():6s} {o.name}")
+    for p in o.pairs:
+        paper_gap = (PAPER_ROWS[p.better]["SoL"] - PAPER_ROWS[p.worse]["SoL"]) / best_il \
+            if p.better in PAPER_ROWS and p.worse in PAPER_ROWS else float("nan")
+        print(f"       {p}; paper {paper_gap:+.4f} in units of its best row's SoL")
+    assert o.verdict == ("broken" if any(p.high < 0 for p in o.pairs) else
+                         "holds" if all(p.low > 0 for p in o.pairs) else "tie")
+seg = compare(results, "IL (RGB+oracle Segm.)", "IL (RGB+Segm.)")
+print(f"exact instead of learned segmentation: {seg}")
 
 # %% [markdown]
-# On the paper preset the kit sets itself targets beyond those checks (issue "3 of 6"): IL (RGB+Segm.)
-# at least 0.85, IL+RL at least 0.88 with a gain over IL of +0.02 and more than twice either row's
-# seed std, RL from scratch 0.05 above Random, IL+RL's NoS at most 1.5 times the oracle's, and the
-# paper's orderings. They are printed, not asserted: a missed target is reported with the study that
-# explains it (README, "Results table, paper preset"), never hidden by a softer check.
+# On the paper preset the kit sets itself targets beyond those checks: IL (RGB+Segm.) at least 0.85,
+# IL+RL at least 0.88 with a gain over IL of +0.02 whose paired interval lies above 0, RL from
+# scratch 0.05 above Random, IL+RL's NoS at most 1.5 times the oracle's, and the paper's orderings
+# holding by their intervals. They are printed, not asserted: a missed target is reported with the
+# study that explains it (README, "Results table, paper preset"), never hidden by a softer check.
 
 # %%
 if config.name == "paper":
@@ -220,14 +293,25 @@ if config.name == "paper":
 
 # %% [markdown]
 # ## Takeaway
-#
-# A table is honest when it stands beside what doing nothing (Stay) and chance (Random) reach, with
-# its errors, and when nothing in it was tuned on its own starts. The assertions above fail the
-# series when the learned agents stop beating those baselines.
-#
+
+# %%
+climb = compare(results, best_learned, "Look around + climb")
+display(Markdown(
+    f"On these {len(starts['test'])} test starts in {len(test_worlds)} rooms, doing nothing (Stay) reaches "
+    f"{r['Stay']:.3f} of s_max and chance (Random) {r['Random']:.3f}. Turning on the spot and keeping the best "
+    f"view (Look around, no learning) reaches {r['Look around']:.3f}, and also climbing toward better views "
+    f"{r['Look around + climb']:.3f}. The best learned row, {best_learned}, reaches {r[best_learned]:.3f}: "
+    f"{around[best_learned].verdict} against Look around ({around[best_learned].diff:+.3f}) and "
+    f"{climb.verdict} against Look around + climb ({climb.diff:+.3f}). Knowing the score table "
+    f"(privileged) gives {r['Best within one move (privileged)']:.3f} within one move and "
+    f"{r['Nearest band (privileged)']:.3f} at the nearest band viewpoint. Checkpoints were chosen on the "
+    "train rooms' selection starts; the protocol's choices for this preset are set out in notebooks 03 and 04."))
+
+# %% [markdown]
 # ## Exercises
 #
 # 1. Evaluate with `overrides = ["meteor=false"]` (no Java needed): which columns change?
 # 2. Pick a test episode that ends below 0.8 s_max above and explain, from its instructions and its
 #    last caption, what went wrong.
 # 3. Compare the oracle-segmentation row with IL (RGB+Segm.): what do the segmenter's errors cost?
+# 4. Write Look around yourself from `w.transitions` and `w.score` and check it against the row.

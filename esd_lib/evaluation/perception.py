@@ -1,7 +1,8 @@
 """What the score asks the agent to find, measured: the target band of each reading of the score.
 
 scores -> **perception figures** -> ``DIR/perception.json`` and notebook 02. For a reading of the
-score (a :class:`~esd_lib.config.ScoreConfig`) and the val/test rooms of a run:
+score (a :class:`~esd_lib.config.ScoreConfig`) and the rooms of a run (train rooms, where a
+reading is chosen, or val/test rooms):
 
 (a) ``band_grounded_fraction``: the share of the target band [gamma s_max, s_max] whose caption
     nouns all name objects really visible in the view (from the renderer's class segmentation:
@@ -12,7 +13,7 @@ score (a :class:`~esd_lib.config.ScoreConfig`) and the val/test rooms of a run:
 (c) ``no_object_share`` and ``no_object_mean_score`` (relative to s_max): viewpoints that see no
     object at all;
 (d) ``stay_sol_over_smax`` and ``random_sol_over_smax``: SoL / s_max of an agent that stops at
-    once and of the Random baseline from the test starts.
+    once and of the Random baseline from the selection starts (train rooms) or test starts.
 
 Each figure is a mean over the rooms (each room weighs the same).
 """
@@ -44,11 +45,15 @@ from esd_lib.renders.stats import view_stats
 from esd_lib.renders.views import RoomViews, load_views
 from esd_lib.scoring.matching import label_term, object_classes
 from esd_lib.scoring.scored_views import rescore
-from esd_lib.sim import CLASS_ID, NUM_CLASSES
+from esd_lib.sim import CLASS_ID, NUM_CLASSES, room_split
 
 #: An object (or a class, for grounding) is visible when it covers at least this many pixels of a
 #: 64 x 64 render (0.5 % of the image).
 MIN_VISIBLE_PIXELS = 20
+
+
+#: A reading decided by richness almost alone: sim divided by max(n, m) of label words, lambda = 5.
+RICHNESS_LED = "max(n, m), words, lam=5"
 
 
 @lru_cache(maxsize=1)
@@ -97,7 +102,9 @@ def is_grounded(caption: str, visible: frozenset[int], config: ScoreConfig) -> b
 
 def reading_figures(worlds: list[RoomWorld], truths: list[RoomTruth], config: ScoreConfig, vectors=None,
                     gamma: float = 0.95, seed: int = 0) -> dict:
-    """Figures (a)-(d) of the module docstring for one reading of the score, on val/test worlds."""
+    """Figures (a)-(d) of the module docstring for one reading of the score. On train rooms (where
+    readings are chosen) Stay and Random start from the held-out selection starts, on val/test
+    rooms from the test starts."""
     rescored = [dataclasses.replace(w, score=rescore(w.scores, config, vectors)["score"]) for w in worlds]
     rows = []
     for world, truth in zip(rescored, truths):
@@ -117,7 +124,7 @@ def reading_figures(worlds: list[RoomWorld], truths: list[RoomTruth], config: Sc
     out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     out["rooms_with_band_above_median"] = int(sum(r["band_mean_visible_objects"] > r["room_median_visible_objects"]
                                                   for r in rows))
-    starts = evaluation_starts(rescored, "test")
+    starts = evaluation_starts(rescored, "select" if room_split(rescored[0].room_id) == "train" else "test")
     s_max = np.array([w.s_max for w in rescored])[starts[:, 0]]
     stay = np.array([rescored[w].score[v] for w, v in starts]) / s_max
     rand = random_baseline(rescored, starts, seed=seed)
@@ -127,11 +134,11 @@ def reading_figures(worlds: list[RoomWorld], truths: list[RoomTruth], config: Sc
 
 
 def candidate_readings(default: ScoreConfig) -> dict[str, ScoreConfig]:
-    """The readings notebook 02 and ``benchmarks/bench_score_readings.py`` compare: the kit's
-    previous default, the default, and the default changed in one setting at a time."""
+    """The readings notebook 02 and ``benchmarks/bench_score_readings.py`` compare: the default, a
+    richness-led reading (sim over max(n, m) of label words, lambda = 5), and the default changed in
+    one setting at a time."""
     replace = dataclasses.replace
-    out = {"previous default (max, words, lam 5)": ScoreConfig(lam=5.0, normalise="max", units="words"),
-           "default": default}
+    out = {"default": default, RICHNESS_LED: ScoreConfig(lam=5.0, normalise="max", units="words")}
     for norm in ("objects", "max", "min", "mean"):
         out[f"normalise={norm}"] = replace(default, normalise=norm)
     out["units=words"] = replace(default, units="words")
