@@ -1,6 +1,6 @@
 """Which reading of the score asks for grounded, rich viewpoints? One JSON line per reading.
 
-    .venv/bin/python benchmarks/bench_score_readings.py [--preset paper] [--rooms train]
+    .venv/bin/python benchmarks/bench_score_readings.py [--preset paper] [--rooms train] [--set describer=dense]
 
 For each candidate of :func:`esd_lib.evaluation.perception.candidate_readings` (the default, a
 richness-led reading, and the default changed in one setting at a time), on the preset's train
@@ -30,8 +30,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="paper")
     ap.add_argument("--rooms", choices=("train", "valtest"), default="train")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], help="e.g. describer=dense")
     args = ap.parse_args()
-    config = load_config(args.preset)
+    config = load_config(args.preset, args.overrides)
     start = time.perf_counter()
     worlds = load_worlds(config, args.rooms)
     truths = truths_of(worlds, lambda r: load_views(r, config.render))
@@ -45,7 +46,7 @@ def main() -> None:
                 if f["rooms_with_band_above_median"] == len(worlds)}
     better = [n for n in grounded if grounded[n] >= figures["default"]["band_grounded_fraction"] + MARGIN]
     chosen = max(better, key=grounded.get) if better else "default"
-    print(json.dumps({"preset": config.name, "rooms": args.rooms, "num_rooms": len(worlds),
+    print(json.dumps({"preset": config.name, "describer": config.describer, "rooms": args.rooms, "num_rooms": len(worlds),
                       "chosen": chosen if args.rooms == "train" else None,
                       "seconds": round(time.perf_counter() - start, 1)}))
 

@@ -153,7 +153,8 @@ fine_tuned = [m for m in METHOD_DIRS if REGISTRY[m].training in ("rl", "il+rl")]
 selections = [rl_selection(run_dir, m, seed) for m in fine_tuned for seed in seeds]
 for sel in selections:
     print(f"{sel['method']}, seed {sel['seed']}: best.pt is update {sel['chosen_update']} (selection SoL/s_max "
-          f"{sel['selection_SoL/s_max']:.4f}); update 0, the initial policy, {sel['update_0_selection_SoL/s_max']}")
+          f"{sel['selection_SoL/s_max']:.4f}); update 0, the initial policy (never chosen): "
+          f"{sel['update_0_selection_SoL/s_max']:.4f}")
     assert sel["chosen_update"] >= 1
 
 # %%
@@ -271,9 +272,11 @@ best_il = PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"]
 for o in orderings:
     print(f"{o.verdict.upper():6s} {o.name}")
     for p in o.pairs:
-        paper_gap = (PAPER_ROWS[p.better]["SoL"] - PAPER_ROWS[p.worse]["SoL"]) / best_il \
-            if p.better in PAPER_ROWS and p.worse in PAPER_ROWS else float("nan")
-        print(f"       {p}; paper {paper_gap:+.4f} in units of its best row's SoL")
+        paper = ""
+        if p.better in PAPER_ROWS and p.worse in PAPER_ROWS:
+            gap = (PAPER_ROWS[p.better]["SoL"] - PAPER_ROWS[p.worse]["SoL"]) / best_il
+            paper = f"; paper {gap:+.4f} in units of its best row's SoL"
+        print(f"       {p}{paper}")
     assert o.verdict == ("broken" if any(p.high < 0 for p in o.pairs) else
                          "holds" if all(p.low > 0 for p in o.pairs) else "tie")
 seg = compare(results, "IL (RGB+oracle Segm.)", "IL (RGB+Segm.)")
