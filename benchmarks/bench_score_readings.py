@@ -46,8 +46,8 @@ def main() -> None:
                 if f["rooms_with_band_above_median"] == len(worlds)}
     better = [n for n in grounded if grounded[n] >= figures["default"]["band_grounded_fraction"] + MARGIN]
     chosen = max(better, key=grounded.get) if better else "default"
-    print(json.dumps({"preset": config.name, "describer": config.describer, "rooms": args.rooms, "num_rooms": len(worlds),
-                      "chosen": chosen if args.rooms == "train" else None,
+    print(json.dumps({"preset": config.name, "describer": config.describer, "rooms": args.rooms,
+                      "num_rooms": len(worlds), "chosen": chosen if args.rooms == "train" else None,
                       "seconds": round(time.perf_counter() - start, 1)}))
 
 
