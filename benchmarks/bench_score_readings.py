@@ -9,8 +9,9 @@ held-out selection starts) or val/test rooms (``--rooms valtest``, reported only
 the band's grounded fraction, its mean number of visible objects against the rooms' median, the
 share of viewpoints that see no object, Stay's and Random's SoL / s_max. The captions and
 detections come from the score cache; only the matching is recomputed. The last line names the
-reading chosen (on train rooms only): the default, unless another reading whose band sees more
-objects than the room's median in every room is more grounded by at least MARGIN.
+reading chosen (on train rooms only) by :func:`esd_lib.evaluation.perception.choose_reading`: among
+the readings whose band sees more objects than the room's median in the most rooms, the default,
+unless another is more grounded by at least 0.01.
 """
 from __future__ import annotations
 
@@ -19,11 +20,9 @@ import json
 import time
 
 from esd_lib.config import load_config
-from esd_lib.evaluation.perception import candidate_readings, reading_figures, truths_of
+from esd_lib.evaluation.perception import candidate_readings, choose_reading, reading_figures, truths_of
 from esd_lib.pipeline import load_worlds
 from esd_lib.renders.views import load_views
-
-MARGIN = 0.01  # grounded fraction a reading must gain over the default to replace it (1 band view in 100)
 
 
 def main() -> None:
@@ -37,15 +36,13 @@ def main() -> None:
     worlds = load_worlds(config, args.rooms)
     truths = truths_of(worlds, lambda r: load_views(r, config.render))
     figures = {}
-    for name, reading in candidate_readings(config.score).items():
+    readings = candidate_readings(config.score_reading)
+    for name, reading in readings.items():
         t0 = time.perf_counter()
         figures[name] = reading_figures(worlds, truths, reading)
         print(json.dumps({"reading": name, "settings": vars(reading) | {}, **{k: round(v, 4) if isinstance(v, float)
               else v for k, v in figures[name].items()}, "seconds": round(time.perf_counter() - t0, 1)}), flush=True)
-    grounded = {n: f["band_grounded_fraction"] for n, f in figures.items()
-                if f["rooms_with_band_above_median"] == len(worlds)}
-    better = [n for n in grounded if grounded[n] >= figures["default"]["band_grounded_fraction"] + MARGIN]
-    chosen = max(better, key=grounded.get) if better else "default"
+    chosen = choose_reading(figures, readings)
     print(json.dumps({"preset": config.name, "describer": config.describer, "rooms": args.rooms,
                       "num_rooms": len(worlds), "chosen": chosen if args.rooms == "train" else None,
                       "seconds": round(time.perf_counter() - start, 1)}))

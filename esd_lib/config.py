@@ -5,7 +5,7 @@
     RunConfig
     ├── render: RenderSpec        how viewpoints are rendered (size, camera, backend)
     ├── detector: DetectorConfig  the simulated detector O(I): misses, confusions
-    ├── score: ScoreConfig        score(I) = sim + lambda |O| / N
+    ├── score: ScoreConfig        score(I) = sim + lambda |O| / N (dense_score for dense captions)
     ├── demos: DemoConfig         shortest-path demonstrations
     ├── il: ILConfig              imitation learning
     └── rl: RLConfig              REINFORCE fine-tuning
@@ -367,6 +367,12 @@ class RunConfig:
     render: RenderSpec = field(default_factory=RenderSpec)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     score: ScoreConfig = field(default_factory=ScoreConfig)
+    """The score reading for captions and paragraphs (k = 1)."""
+    dense_score: ScoreConfig = field(default_factory=lambda: ScoreConfig(lam=5.0))
+    """The score reading for dense captions (k = IoU * C, ``describer=dense``). Dividing by the
+    phrases makes one big well-boxed object beat a rich view; lambda = 5 is the reading whose band
+    sees more objects than the room's median in the most train rooms (8 of 8 on the quick preset,
+    against 0 for lambda = 1), chosen by ``benchmarks/bench_score_readings.py --set describer=dense``."""
     demos: DemoConfig = field(default_factory=DemoConfig)
     il: ILConfig = field(default_factory=ILConfig)
     rl: RLConfig = field(default_factory=RLConfig)
@@ -385,6 +391,11 @@ class RunConfig:
                  f"seeds must be non-negative integers, got {self.seeds!r}")
         _require(len(set(seeds)) == len(seeds), f"seeds must be distinct, got {self.seeds!r}")
         object.__setattr__(self, "seeds", seeds)
+
+    @property
+    def score_reading(self) -> ScoreConfig:
+        """The score reading of this run's describer: ``dense_score`` for dense captions, else ``score``."""
+        return self.dense_score if self.describer == "dense" else self.score
 
     def rooms(self, split: str) -> tuple[str, ...]:
         """Room ids of ``split`` ("train" or "valtest"), category by category."""

@@ -59,7 +59,7 @@ def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str
     room_ids = config.rooms(split)
     build_views(room_ids, config.render)
     seg = config.segmentation if segmentation is None else segmentation
-    return [load_world(r, describer, config.render, config.detector, config.score, seg) for r in room_ids]
+    return [load_world(r, describer, config.render, config.detector, config.score_reading, seg) for r in room_ids]
 
 
 def load_worlds_by_segmentation(config: RunConfig, split: str, segmentations) -> dict[str, list[RoomWorld]]:

@@ -64,7 +64,7 @@ from esd_lib.renders.views import load_spec_room, load_views
 from esd_lib.scoring import vectors
 from esd_lib.scoring.detector import Detection
 from esd_lib.scoring.matching import box_iou, dense_weights, noun_terms
-from esd_lib.scoring.scored_views import score_description
+from esd_lib.scoring.scored_views import rescore, score_description
 from esd_lib.sim import CLASS_ID
 
 use_style()
@@ -94,7 +94,9 @@ for name, d in describers.items():
 # (`esd_lib/scoring/matching.py`), then a hand-checked example: a sofa detected at
 # $[0, 10] \times [0, 10]$ px and the region "a sofa" at $[5, 15] \times [0, 10]$ with $C = 0.8$:
 # IoU = 50 / 150 = 1/3, $\cos = 1$, so $R = 0.8/3 = 0.267$ and, with one noun, sim = 0.267 (a caption
-# "a sofa" gets sim = 1). The richness term $\lambda |\mathcal{O}| / N$ is the same for every task.
+# "a sofa" gets sim = 1). The richness term $\lambda |\mathcal{O}| / N$ has the same form for every
+# task; its weight is $\lambda = 1$ for captions and paragraphs (`config.score`, used in this example
+# for both) and $\lambda = 5$ for dense captions (`config.dense_score`: section 3 shows why).
 
 # %%
 print(inspect.getsource(dense_weights))
@@ -241,6 +243,26 @@ print("  said:", outputs["paragraph"][i].caption, "\n  reference:", join_sentenc
 # measure of the dense task is the mean AP of the dense captioner's regions at the views where the
 # episodes ended (against those views' true regions): does walking to the best viewpoint give views
 # the dense captioner describes better?
+#
+# **The dense score's reading.** With $k = \mathrm{IoU} \cdot C$ divided by the number of phrases, one
+# big, well-boxed object makes sim close to 1 while a rich view of small, partly hidden objects
+# scores low, so with $\lambda = 1$ the band holds views of one object. The dense reading is chosen
+# like the captioner's, on the train rooms (`benchmarks/bench_score_readings.py --preset quick --set
+# describer=dense`, committed as `benchmarks/results/score_readings_quick_dense.jsonl`): a grounded
+# band that sees more objects than the room's median in the most rooms. Below, the committed study,
+# then both readings' bands on this run's val/test rooms.
+
+# %%
+study = [json.loads(line) for line in (REPO / "benchmarks" / "results" / "score_readings_quick_dense.jsonl")
+         .read_text().splitlines()]
+chosen = study[-1]["chosen"]
+by_name = {row["reading"]: row for row in study if "reading" in row}
+for name_ in dict.fromkeys(("lam=1", "lam=3", "default", chosen)):
+    row = by_name[name_]
+    print(f"{name_:10s} lambda {row['settings']['lam']:g}: grounded {row['band_grounded_fraction']:.3f}, band richer than "
+          f"the median in {row['rooms_with_band_above_median']} of {study[-1]['num_rooms']} train rooms, "
+          f"{row['band_size']:.1f} band viewpoints per room")
+assert by_name[chosen]["settings"]["lam"] == config.dense_score.lam, "the dense reading is the one the study chose"
 
 # %%
 def true_regions_at(views_of_rooms):
@@ -255,16 +277,22 @@ def true_regions_at(views_of_rooms):
     return [out[p] for p in views_of_rooms]
 
 
-ended_ap, all_runs = {}, []
+ended_ap, all_runs, dense_bands = {}, [], {}
 for name in TASKS:
     worlds = load_worlds(config.replace(describer=name), "valtest", describer=describers[name])
-    runs = baseline_runs(worlds, config.seeds[:1])
+    runs = baseline_runs(worlds, config.seeds[:1], methods=("Stay", "Random", "Look around", "Oracle"))
     all_runs += [dataclasses.replace(r, method=f"{name}|{r.method}") for r in runs]
     if name == "dense":
         per_view = np.array([len(r) for w in worlds for r in w.scores.regions])
-        at_best = np.array([len(w.scores.regions[v]) for w in worlds for v in w.targets()])
-        print(f"dense: {per_view.mean():.2f} regions per viewpoint, {at_best.mean():.2f} in the target bands "
-              f"({np.mean(at_best <= 1):.0%} of the band's views have at most one region)")
+        for reading_name, reading in (("lambda = 1, as for captions", config.score),
+                                      (f"lambda = {config.dense_score.lam:g}, the dense reading", config.dense_score)):
+            bands = [(w, np.flatnonzero(s >= 0.95 * s.max())) for w in worlds
+                     for s in [rescore(w.scores, reading, V)["score"]]]
+            at_best = np.array([len(w.scores.regions[v]) for w, band in bands for v in band])
+            dense_bands[reading_name] = at_best
+            print(f"dense, {reading_name}: {at_best.mean():.2f} regions per band viewpoint against "
+                  f"{per_view.mean():.2f} per viewpoint ({np.mean(at_best <= 1):.0%} of the band's views "
+                  f"have at most one region)")
         starts = {s: evaluation_starts(worlds, s) for s in ("val", "test")}
         for run in runs:
             ep = run_episodes(run.policy, worlds, starts["test"], greedy=run.greedy, seed=run.seed)
@@ -276,7 +304,7 @@ live = {name: {m.split("|")[1]: r for m, r in rows_all.items() if m.startswith(n
 cols = ("SoL/s_max", "NoS", "stop_rate", "BLEU-4", "CIDEr")
 lines = ["| describer | method | " + " | ".join(cols) + " | region mAP at the end |", "|---" * (len(cols) + 3) + "|"]
 for name, rows in live.items():
-    for method in ("Stay", "Random", "Oracle"):
+    for method in ("Stay", "Random", "Look around", "Oracle"):
         extra = f"{ended_ap[method]:.3f}" if name == "dense" else ""
         lines.append(f"| {name} | {method} | " + " | ".join(f"{rows[method][c]:.3f}" for c in cols) + f" | {extra} |")
 display(Markdown("\n".join(lines)))
@@ -328,16 +356,29 @@ for name, (table, _) in tables.items():
 #
 # The navigation problem does not care which description task defines the score: the same pipeline
 # runs with a caption, dense regions or a paragraph. What changes is what a viewpoint is worth. A
-# paragraph names more objects than a caption but its nouns are read the same way (k = 1), and its
-# scores, bands and baselines stay close to the captioner's. Dense captions only earn what their
-# boxes cover and their confidence allows (k = IoU · C, divided by the number of phrases): one big,
-# well-boxed object scores more than a rich view of small, partly hidden ones, so the dense score's
-# best viewpoints show few regions (printed in section 3; their phrase lists are so short that the
-# Oracle's BLEU-4 falls to pycocoevalcap's floor of about 0.03 when no final description has four
-# words) and the bands are small. That score is harder to learn from the quick preset's 8 train
-# rooms: the learned agents end barely above Random with it (section 4), while the same
-# agents gain clearly with the captioner's score.
-#
+# paragraph names more objects than a caption but its nouns are read the same way (k = 1). Dense
+# captions only earn what their boxes cover and their confidence allows (k = IoU · C), which is why
+# their reading weighs richness more. The numbers, from this notebook's own runs:
+
+# %%
+lines = []
+for name, rows in live.items():
+    lines.append(f"- **{name}**: Stay {rows['Stay']['SoL/s_max']:.3f}, Random {rows['Random']['SoL/s_max']:.3f}, "
+                 f"Look around {rows['Look around']['SoL/s_max']:.3f} of s_max (val/test rooms, section 3).")
+for name, (table, src) in tables.items():
+    rows = table.get("rows", table)
+    learned = [m for m in ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)") if m in rows]
+    if learned:
+        best = max(learned, key=lambda m: rows[m]["SoL/s_max"])
+        lines.append(f"- {name}, full series ({src}): best learned row {best} {rows[best]['SoL/s_max']:.3f}, "
+                     f"{rows[best]['SoL/s_max'] - max(rows['Stay']['SoL/s_max'], rows['Random']['SoL/s_max']):+.3f} "
+                     "over the better of Stay and Random.")
+names = list(dense_bands)
+lines.append(f"- dense bands: {dense_bands[names[0]].mean():.2f} regions per band viewpoint with {names[0]}, "
+             f"{dense_bands[names[1]].mean():.2f} with {names[1]}.")
+display(Markdown("\n".join(lines)))
+
+# %% [markdown]
 # ## Exercises
 #
 # 1. Raise the dense describer's `min_confidence` (`DenseDescriber(min_confidence=0.6)`): which
