@@ -1,6 +1,7 @@
 """Command line of the kit.
 
     python -m esd_lib reproduce --preset quick [--out DIR] [--only 00 01] [--seeds 0 1] [--set KEY=VALUE ...]
+                                [--workers N | --scheduler tcp://HOST:8786]
     python -m esd_lib build-views --preset paper [--set render.size=32] [--dask | --scheduler tcp://HOST:8786]
 
 ``--set`` changes any setting of the run configuration (:mod:`esd_lib.config`) for the whole
@@ -20,8 +21,8 @@ from pathlib import Path
 
 from esd_lib.config import PRESETS, ConfigError, load_config
 from esd_lib.core.cache import cache_root, remove_stale_temporaries
+from esd_lib.core.cluster import dask_client, dask_executor
 from esd_lib.evaluation.caption_metrics import require_java
-from esd_lib.renders.distributed import dask_executor
 from esd_lib.renders.views import build_views
 from esd_lib.reproduce import NotebookFailed, reproduce, run_dir_of, select_notebooks
 
@@ -42,12 +43,44 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: the preset's)")
     rep.add_argument("--no-meteor", action="store_true",
                      help="leave METEOR out of the results table (it needs Java); same as --set meteor=false")
+    rep.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                     help="training jobs of notebooks 04-05 on a local dask cluster of N single-threaded worker "
+                          "processes (default: one per core; 1: one after the other in the notebook)")
+    rep.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                     help="run the training jobs on the workers of a running dask scheduler (they must share the "
+                          "cache and run folders)")
     engine = build.add_mutually_exclusive_group()
     engine.add_argument("--dask", action="store_true",
                         help="render on a local dask.distributed cluster (2 worker processes, 1 thread each)")
     engine.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                         help="render on the workers of a running dask scheduler (they must share the cache folder)")
     return parser
+
+
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (``--workers``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def check_workers(workers: int | None, scheduler: str | None) -> int:
+    """The worker count (default: the cores); a one-line warning for more workers than cores, a
+    RuntimeError for an unreachable scheduler, both before any work."""
+    cores = os.cpu_count() or 1
+    if scheduler is not None:
+        with dask_client(scheduler, connect_timeout=10.0):
+            pass  # reachable, and has workers
+        return workers or 1
+    workers = cores if workers is None else workers
+    if workers > cores:
+        print(f"[reproduce] warning: --workers {workers} is more than this machine's {cores} cores; "
+              "the jobs will share them", file=sys.stderr)
+    return workers
 
 
 def _terminate(signum, frame):
@@ -97,11 +130,12 @@ def _run(args) -> int:
         out_dir = writable_folder(run_dir_of(config, args.out), "the run folder (--out)")
         if config.meteor:
             require_java("METEOR in the results table (or run with --no-meteor)")
+        workers = check_workers(args.workers, args.scheduler)
         removed = remove_stale_temporaries(cache, out_dir)
         if removed:
             print(f"[reproduce] removed {removed} temporary files a killed run left behind")
         try:
-            out = reproduce(args.preset, out_dir, args.only, overrides)
+            out = reproduce(args.preset, out_dir, args.only, overrides, workers=workers, scheduler=args.scheduler)
         except NotebookFailed as err:
             print(f"[reproduce] FAILED: {err}", file=sys.stderr)
             return 1

@@ -11,17 +11,25 @@ and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:
 from __future__ import annotations
 
 import dataclasses
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
+from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.env import ESDEnv
+from esd_lib.agent.episodes import all_starts
 from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.task_describers import describer_by_name
-from esd_lib.config import SEGMENTATIONS, RunConfig, load_config
+from esd_lib.config import SEGMENTATIONS, RLConfig, RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.core.cluster import dask_client, require_distributed
 from esd_lib.evaluation.methods import IL_METHODS as IL_ROWS
 from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
+from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.renders.views import build_views
+from esd_lib.train.il import train_il
+from esd_lib.train.rl import literature_recipe, train_rl
 
 #: checkpoint folder of each learned method under ``run_dir/checkpoints/`` (from the methods' registry)
 METHOD_DIRS = {name: REGISTRY[name].folder for name in LEARNED_METHODS}
@@ -146,3 +154,92 @@ def rl_selection(run_dir: Path | str, method: str, seed: int) -> dict:
     return {"method": method, "seed": seed, "chosen_update": int(meta["update"]),
             "selection_SoL/s_max": float(curve[meta["update"]]),
             "update_0_selection_SoL/s_max": float(curve[0]) if 0 in curve else None}
+
+
+# ----------------------------------------------------------------------------- training jobs
+@dataclass(frozen=True)
+class TrainingJob:
+    """One training run of a notebook, independent of the others: an IL variant (notebook 04) or a
+    REINFORCE run (notebook 05) of one method and seed. A job rebuilds its worlds from the caches,
+    so it runs the same in the notebook's kernel or in a dask worker process."""
+
+    method: str
+    """The method (a learned row of :data:`esd_lib.evaluation.methods.REGISTRY`)."""
+    seed: int
+    config: RunConfig
+    run_dir: str
+    """The run folder; the checkpoints go to :func:`checkpoint_dir` of it."""
+    rl: RLConfig | None = None
+    """REINFORCE settings of an RL job (its seed is the job's)."""
+    init: str | None = None
+    """The IL checkpoint an IL+RL job starts from."""
+
+    @property
+    def folder(self) -> Path:
+        return checkpoint_dir(self.run_dir, self.method, self.seed)
+
+
+def il_jobs(config: RunConfig, run_dir: Path | str) -> list[TrainingJob]:
+    """Notebook 04's jobs: every IL row for every seed of the run."""
+    return [TrainingJob(m, s, config, str(run_dir)) for m in IL_METHODS for s in config.seeds]
+
+
+def rl_jobs(config: RunConfig, run_dir: Path | str) -> list[TrainingJob]:
+    """Notebook 05's jobs for every seed: IL+RL and RL from scratch with the run's REINFORCE settings,
+    and IL+RL with the literature's recipe (an extra row); the IL+RL ones start from IL (RGB+Segm.)."""
+    jobs = []
+    for s in config.seeds:
+        il = str(best_checkpoint(run_dir, "IL (RGB+Segm.)", s))
+        jobs += [TrainingJob("IL+RL (RGB+Segm.)", s, config, str(run_dir), config.rl, il),
+                 TrainingJob("RL (RGB+Segm.)", s, config, str(run_dir), config.rl),
+                 TrainingJob("IL+RL (RGB+Segm.), entropy + Adam", s, config, str(run_dir),
+                             literature_recipe(config.rl), il)]
+    return jobs
+
+
+def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, progress: bool = True) -> dict:
+    """Train one job (or resume it, or load it when finished): ``{"method", "seed", "history",
+    "seconds"}``. ``worlds``: the job's train worlds when the caller has them (else built from the
+    caches, with the Segm. input the method reads)."""
+    t0 = time.perf_counter()
+    m = REGISTRY[job.method]
+    if worlds is None:
+        worlds = load_worlds(job.config, "train", segmentation=segmentation_of(job.method, job.config))
+    select = evaluation_starts(worlds, "select")
+    if m.training == "il":
+        demos = load_demonstrations(worlds, job.config.demos)
+        il = dataclasses.replace(job.config.il, variant=m.variant, seed=job.seed, progress=progress)
+        _, history = train_il(worlds, demos, worlds, select, il, run_dir=job.folder)
+    else:
+        rl = dataclasses.replace(job.rl or job.config.rl, seed=job.seed, progress=progress)
+        _, history = train_rl(worlds, all_starts(worlds, "train"), worlds, select, rl, run_dir=job.folder,
+                              init=job.init)
+    return {"method": job.method, "seed": job.seed, "history": history, "seconds": time.perf_counter() - t0}
+
+
+def run_training_jobs(jobs: list[TrainingJob], workers: int = 1, scheduler: str | None = None,
+                      worlds_of=None) -> list[dict]:
+    """Run independent training jobs; results in the jobs' order.
+
+    ``workers=1`` without a ``scheduler`` runs them here one after the other, each with its
+    progress bar (``worlds_of(job)`` may hand a job worlds the caller already holds). Otherwise they
+    are tasks of a dask.distributed cluster: a local one of ``workers`` single-threaded worker
+    processes, or the running scheduler at ``scheduler`` (its workers must see the same cache and
+    run folders). Each job trains on one torch thread with its own seed, so its weights are those
+    of the serial order; one line is printed per finished job.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if workers == 1 and scheduler is None:
+        return [run_training_job(j, worlds_of(j) if worlds_of else None) for j in jobs]
+    distributed = require_distributed()
+    with dask_client(scheduler, workers) as client:
+        futures = client.map(run_training_job, jobs, progress=False, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[dict | None] = [None] * len(jobs)
+        for future in distributed.as_completed(futures):
+            out = future.result()
+            results[index[future.key]] = out
+            print(f"[jobs] {out['method']} seed {out['seed']} done in {out['seconds']:.0f} s "
+                  f"({sum(r is not None for r in results)}/{len(jobs)})", flush=True)
+    return results

@@ -95,13 +95,15 @@ def run_dir_of(config: RunConfig, out_dir: str | Path | None) -> Path:
 
 
 def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: list[str] | None = None,
-              overrides: list[str] | tuple = ()) -> Path:
+              overrides: list[str] | tuple = (), workers: int = 1, scheduler: str | None = None) -> Path:
     """Run the whole series (or the notebooks whose names start with ``only``) for a configuration.
 
     ``overrides`` are dotted settings (``"score.lam=1"``) applied to the preset in every
-    notebook. After a full run the results table is in ``DIR/results.json``, ``results.csv``
-    and ``results.md`` (notebook 06), the segmentation and score figures in ``DIR/perception.json``
-    (notebooks 00 and 02), and ``DIR/config.json`` holds the resolved configuration.
+    notebook; ``workers`` / ``scheduler`` say where the training jobs of notebooks 04 and 05 run
+    (:func:`esd_lib.pipeline.run_training_jobs`). After a full run the results table is in
+    ``DIR/results.json``, ``results.csv`` and ``results.md`` (notebook 06), the segmentation and
+    score figures in ``DIR/perception.json`` (notebooks 00 and 02), and ``DIR/config.json`` holds
+    the resolved configuration.
     """
     config = load_config(preset, overrides)  # ConfigError before any work
     series = select_notebooks(only)
@@ -110,7 +112,8 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     (out_dir / "config.json").write_text(json.dumps(
         {"preset": preset, "overrides": list(overrides), "config": config.to_dict()}, indent=1) + "\n")
     kernel = ensure_kernel()
-    params = {"preset": preset, "overrides": list(overrides), "run_dir": str(out_dir)}
+    params = {"preset": preset, "overrides": list(overrides), "run_dir": str(out_dir), "workers": workers,
+              "scheduler": scheduler}
     started = time.perf_counter()
     for path in series:
         start = time.perf_counter()

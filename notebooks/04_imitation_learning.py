@@ -34,9 +34,12 @@ preset = "quick"
 # settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
 overrides = []
 run_dir = "runs/quick"
+# where the training jobs run: 1 = one after the other in this kernel, with progress bars; N = a local
+# dask cluster of N single-threaded worker processes; scheduler = a running dask scheduler's address
+workers = 1
+scheduler = None
 
 # %%
-import dataclasses
 import json
 
 import matplotlib.pyplot as plt
@@ -54,12 +57,14 @@ from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import (
     IL_METHODS,
     best_checkpoint,
-    checkpoint_dir,
+    il_jobs,
     load_worlds,
     load_worlds_by_segmentation,
     run_folder,
+    run_training_jobs,
+    segmentation_of,
 )
-from esd_lib.train.il import IGNORE, assert_loss_fell, batch_logits, batch_loss, make_batch, policy_config, train_il
+from esd_lib.train.il import IGNORE, assert_loss_fell, batch_logits, batch_loss, make_batch, policy_config
 
 use_style()
 config = load_config(preset, overrides)
@@ -108,17 +113,16 @@ del bank, batch  # train_il builds its own bank; on the paper preset this one wo
 # demonstration loss and the selection SoL / s_max after each epoch.
 
 # %%
+jobs = il_jobs(config, run_dir)  # every IL row x seed, each an independent training job
+done = run_training_jobs(jobs, workers, scheduler, worlds_of=lambda job: worlds[segmentation_of(job.method, config)])
 histories = {}
-for method, (variant, segmentation) in IL_METHODS.items():
-    for seed in seeds:
-        il_config = dataclasses.replace(config.il, variant=variant, seed=seed)
-        _, history = train_il(worlds[segmentation], demos, worlds[segmentation], select, il_config,
-                              run_dir=checkpoint_dir(run_dir, method, seed))
-        assert_loss_fell(history)
-        histories[(method, seed)] = history
-        best = int(np.nanargmax([x if x is not None else np.nan for x in history["val_SoL/s_max"]]))
-        print(f"{method:22s} seed {seed}: loss {history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}, "
-              f"best selection SoL/s_max {history['val_SoL/s_max'][best]:.3f} at epoch {best + 1}")
+for job, out in zip(jobs, done):
+    history = out["history"]
+    assert_loss_fell(history)
+    histories[(job.method, job.seed)] = history
+    best = int(np.nanargmax([x if x is not None else np.nan for x in history["val_SoL/s_max"]]))
+    print(f"{job.method:22s} seed {job.seed}: loss {history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}, "
+          f"best selection SoL/s_max {history['val_SoL/s_max'][best]:.3f} at epoch {best + 1} ({out['seconds']:.0f} s)")
 
 # %%
 stay = run_episodes(StayPolicy(), train_worlds, select).summary()

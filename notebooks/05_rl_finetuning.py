@@ -35,6 +35,10 @@ preset = "quick"
 # settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
 overrides = []
 run_dir = "runs/quick"
+# where the training jobs run: 1 = one after the other in this kernel, with progress bars; N = a local
+# dask cluster of N single-threaded worker processes; scheduler = a running dask scheduler's address
+workers = 1
+scheduler = None
 
 # %%
 import dataclasses
@@ -51,8 +55,8 @@ from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
 from esd_lib.evaluation.table import evaluation_starts
-from esd_lib.pipeline import best_checkpoint, checkpoint_dir, load_worlds, run_folder
-from esd_lib.train.rl import episode_returns, literature_recipe, reinforce_loss, train_rl
+from esd_lib.pipeline import best_checkpoint, load_worlds, rl_jobs, run_folder, run_training_jobs
+from esd_lib.train.rl import episode_returns, literature_recipe, reinforce_loss
 
 use_style()
 config = load_config(preset, overrides)
@@ -64,6 +68,7 @@ select = evaluation_starts(train_worlds, "select")
 paper = config.rl
 tuned = literature_recipe(paper)
 print("paper recipe:", paper)
+print("literature recipe (the extra row):", tuned)
 
 # %% [markdown]
 # ## Returns, baseline and loss, written out
@@ -116,19 +121,17 @@ assert torch.allclose(reinforce(lp, G, b, mask), reinforce_loss(three, G, b, ent
 # ## Three REINFORCE runs
 
 # %%
+jobs = rl_jobs(config, run_dir)  # IL+RL, RL from scratch, IL+RL with the literature's recipe, per seed
+done = run_training_jobs(jobs, workers, scheduler, worlds_of=lambda job: train_worlds)
 runs = {}
-for seed in seeds:
-    il_ckpt = best_checkpoint(run_dir, "IL (RGB+Segm.)", seed)
-    for method, rl_config, init in [("IL+RL (RGB+Segm.)", paper, il_ckpt),
-                                    ("RL (RGB+Segm.)", paper, None),
-                                    ("IL+RL (RGB+Segm.), entropy + Adam", tuned, il_ckpt)]:
-        _, history = train_rl(train_worlds, train_starts, train_worlds, select, dataclasses.replace(rl_config, seed=seed),
-                              run_dir=checkpoint_dir(run_dir, method, seed), init=init)
-        runs[(method, seed)] = history
-        v = history["val_SoL/s_max"]
-        print(f"{method:36s} seed {seed}: mean return {np.mean(history['mean_return'][:5]):+.3f} -> "
-              f"{np.mean(history['mean_return'][-5:]):+.3f}; selection SoL/s_max {v[0]:.3f} at update "
-              f"{history['val_update'][0]} -> {v[-1]:.3f} at update {history['val_update'][-1]} (best {max(v):.3f})")
+for job, out in zip(jobs, done):
+    history = out["history"]
+    runs[(job.method, job.seed)] = history
+    v = history["val_SoL/s_max"]
+    print(f"{job.method:36s} seed {job.seed}: mean return {np.mean(history['mean_return'][:5]):+.3f} -> "
+          f"{np.mean(history['mean_return'][-5:]):+.3f}; selection SoL/s_max {v[0]:.3f} at update "
+          f"{history['val_update'][0]} (the initial policy) -> {v[-1]:.3f} at update {history['val_update'][-1]} "
+          f"(best of updates >= 1: {max(v[1:]):.3f}; {out['seconds']:.0f} s)")
 
 # %% [markdown]
 # ## Learning curves

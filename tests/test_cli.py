@@ -99,3 +99,24 @@ def test_a_killed_build_leaves_no_workers(tmp_path, sig):
     assert not alive, f"workers still running after {sig.name}: {[p.pid for p in alive]}"
     if sig == signal.SIGTERM:
         assert proc.returncode == 130 and b"interrupted" in proc.stderr.read()
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "1.5", "two"])
+def test_workers_must_be_a_positive_integer(bad, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["reproduce", "--workers", bad, "--only", "06"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--workers: must be an integer >= 1" in err and "Traceback" not in err
+
+
+def test_more_workers_than_cores_warns_and_an_unreachable_scheduler_fails_first(tmp_path, capsys, monkeypatch):
+    from esd_lib import __main__ as cli
+
+    assert cli.check_workers(os.cpu_count() + 3, None) == os.cpu_count() + 3
+    assert "more than this machine's" in capsys.readouterr().err
+    assert cli.check_workers(None, None) == os.cpu_count()
+    calls = []
+    monkeypatch.setattr(cli, "reproduce", lambda *a, **k: calls.append(a))
+    assert main(["reproduce", "--no-meteor", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "r")]) == 1
+    assert "cannot reach the dask scheduler" in one_line_error(capsys) and not calls

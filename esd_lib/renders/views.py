@@ -149,7 +149,7 @@ def build_views(
 
     Rooms already cached (readable, same key) are skipped, so a killed build resumes. A corrupt
     or stale file is reported and rebuilt. ``executor`` may be any ``concurrent.futures``
-    Executor (e.g. a dask.distributed Client's executor, :mod:`esd_lib.renders.distributed`);
+    Executor (e.g. a dask.distributed Client's executor, :mod:`esd_lib.core.cluster`);
     by default a process pool with one worker per CPU core, each torch-single-threaded. Workers
     of an outside executor write the files themselves, under ``root`` as this process sees it, so
     they must share that folder (a file they wrote that is not visible here is a RuntimeError).

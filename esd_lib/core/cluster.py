@@ -1,16 +1,17 @@
-"""The view cache on a dask.distributed cluster: an Executor for :func:`esd_lib.renders.views.build_views`.
+"""The kit's work on a dask.distributed cluster: the view cache and the training jobs.
 
 ::
 
     with dask_executor() as executor:                          # a local cluster: 2 worker processes
         build_views(config.all_rooms(), config.render, executor=executor)
-    with dask_executor("tcp://HOST:8786") as executor:         # a running scheduler and its workers
-        ...
+    with dask_client("tcp://HOST:8786") as client:             # a running scheduler and its workers
+        client.map(run_training_job, jobs)                     # (esd_lib.pipeline.run_training_jobs)
 
-The workers render rooms and write the cache files themselves, so every worker must have the kit
-installed (it imports :mod:`esd_lib`) and see the cache folder under the same path as the client
-(``ESD_CACHE`` on a shared filesystem). dask is an optional extra (``pip install -e .[dask]``): it is
-imported inside the functions here, and a missing one is a one-line :class:`DaskMissing`.
+The workers write the cache files and checkpoints themselves, so every worker must have the kit
+installed (it imports :mod:`esd_lib`) and see the cache and run folders under the same paths as the
+client (``ESD_CACHE`` on a shared filesystem). dask is an optional extra (``pip install -e .[dask]``,
+also in requirements.txt): it is imported inside the functions here, and a missing one is a
+one-line :class:`DaskMissing`.
 """
 from __future__ import annotations
 
@@ -45,16 +46,16 @@ def set_torch_threads(n: int) -> int:
 
 
 @contextmanager
-def dask_executor(scheduler: str | None = None, n_workers: int = 2, threads_per_worker: int = 1,
-                  connect_timeout: float = 30.0) -> Iterator[Executor]:
-    """A ``concurrent.futures.Executor`` running on dask.distributed; the cluster is closed on exit.
+def dask_client(scheduler: str | None = None, n_workers: int = 2, threads_per_worker: int = 1,
+                connect_timeout: float = 30.0, torch_threads: int | None = None):
+    """A dask.distributed ``Client``; a local cluster it started is closed on exit (its workers end).
 
     Args:
         scheduler: address of a running scheduler ("tcp://HOST:8786"); None starts a
             ``LocalCluster`` of ``n_workers`` processes with ``threads_per_worker`` threads each
-            on this machine (localhost only, no dashboard), whose workers each get an equal share
-            of the CPU cores for torch.
+            on this machine (localhost only, no dashboard).
         connect_timeout: seconds to wait for the scheduler; a RuntimeError names it after that.
+        torch_threads: torch CPU threads on each local worker (None: an equal share of the cores).
     """
     distributed = require_distributed()
     cluster = None
@@ -62,9 +63,10 @@ def dask_executor(scheduler: str | None = None, n_workers: int = 2, threads_per_
         if n_workers < 1 or threads_per_worker < 1:
             raise ValueError(f"n_workers and threads_per_worker must be >= 1, got {n_workers}, {threads_per_worker}")
         cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
-                                           processes=True, dashboard_address=None)
+                                           processes=True, dashboard_address=None, host="127.0.0.1")
         client = distributed.Client(cluster)
-        client.run(set_torch_threads, max(1, (os.cpu_count() or 1) // (n_workers * threads_per_worker)))
+        share = max(1, (os.cpu_count() or 1) // (n_workers * threads_per_worker))
+        client.run(set_torch_threads, torch_threads or share)
     else:
         try:
             client = distributed.Client(scheduler, timeout=connect_timeout)
@@ -77,8 +79,16 @@ def dask_executor(scheduler: str | None = None, n_workers: int = 2, threads_per_
             raise RuntimeError(f"the dask scheduler at {scheduler!r} has no workers after {connect_timeout:g} s: "
                                f"start some with `dask worker {scheduler} --nthreads 1`") from None
     try:
-        yield client.get_executor(pure=False)  # rendering writes files: never deduplicate calls
+        yield client
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+@contextmanager
+def dask_executor(scheduler: str | None = None, n_workers: int = 2, threads_per_worker: int = 1,
+                  connect_timeout: float = 30.0) -> Iterator[Executor]:
+    """A ``concurrent.futures.Executor`` on :func:`dask_client`'s cluster (the view cache's build)."""
+    with dask_client(scheduler, n_workers, threads_per_worker, connect_timeout) as client:
+        yield client.get_executor(pure=False)  # rendering writes files: never deduplicate calls

@@ -6,7 +6,7 @@ import pytest
 
 from esd_lib.config import RenderSpec
 from esd_lib.core.cache import load_npz
-from esd_lib.renders.distributed import DaskMissing, dask_executor, require_distributed
+from esd_lib.core.cluster import DaskMissing, dask_executor, require_distributed
 from esd_lib.renders.views import build_views, views_key
 
 ROOMS = ("FloorPlan401", "FloorPlan426")  # two small bathrooms

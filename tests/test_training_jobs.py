@@ -1,0 +1,51 @@
+"""Training jobs: the serial order and a dask cluster of worker processes give the same weights."""
+import pytest
+import torch
+
+from esd_lib.config import load_config
+from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.pipeline import TrainingJob, il_jobs, run_training_jobs
+
+TINY = ["train_per_category=1", "valtest_per_category=1", "render.size=16", "segmentation=oracle", "seeds=0",
+        "demos.per_room=6", "il.epochs=2", "il.image_size=16", "il.hidden=16", "il.batch_trajectories=4",
+        "il.progress=false"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("cache")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("ESD_CACHE", str(cache))  # worker processes inherit it
+    yield load_config("quick", TINY)
+    mp.undo()
+
+
+def weights(job):
+    state, meta = load_checkpoint(job.folder / "best.pt")
+    return state["model"], meta["history"]
+
+
+def test_parallel_jobs_give_the_weights_of_the_serial_order(tiny, tmp_path):
+    serial = [TrainingJob(m, 0, tiny, str(tmp_path / "serial")) for m in ("IL (RGB)", "IL (Segm.)")]
+    parallel = [TrainingJob(m, 0, tiny, str(tmp_path / "parallel")) for m in ("IL (RGB)", "IL (Segm.)")]
+    out_serial = run_training_jobs(serial, workers=1)
+    out_parallel = run_training_jobs(parallel, workers=2)
+    assert [o["method"] for o in out_parallel] == ["IL (RGB)", "IL (Segm.)"]  # in the jobs' order
+    for a, b in zip(serial, parallel):
+        wa, ha = weights(a)
+        wb, hb = weights(b)
+        assert wa.keys() == wb.keys()
+        for k in wa:
+            assert torch.equal(wa[k], wb[k]), f"{a.method}: {k} differs between serial and parallel training"
+        assert ha["train_loss"] == hb["train_loss"]
+    # a finished job is resumed (loaded), not retrained: same history, seconds spent only loading
+    again = run_training_jobs(serial[:1], workers=1)
+    assert again[0]["history"]["train_loss"] == out_serial[0]["history"]["train_loss"]
+
+
+def test_jobs_of_notebook_04_and_bad_worker_counts(tiny, tmp_path):
+    jobs = il_jobs(tiny, tmp_path)
+    assert [j.method for j in jobs] == ["IL (RGB)", "IL (Segm.)", "IL (RGB+Segm.)", "IL (RGB+oracle Segm.)"]
+    assert jobs[0].folder == tmp_path / "checkpoints" / "il_rgb" / "seed0"
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        run_training_jobs(jobs, workers=0)
