@@ -95,24 +95,31 @@ def il_loss(logits, targets):
 
 torch.manual_seed(0)
 net = NavPolicy(policy_config(config.il))
-bank = ObservationBank(train_worlds, config.il.variant, config.il.image_size)
-table = bank.transitions  # every transition table, stacked in the order of the bank's rows
-batch = make_batch(demos, np.arange(8), bank, table)
+first_room = train_worlds[:1]  # 8 demonstrations of the first room need only its images
+bank = ObservationBank(first_room, config.il.variant, config.il.image_size)
+table = bank.transitions  # the transition table, stacked in the order of the bank's rows
+batch = make_batch(demos.subset(np.flatnonzero(demos.world_index == 0)[:8]), np.arange(8), bank, table)
 with torch.no_grad():
     mine = il_loss(batch_logits(net, bank, batch), torch.as_tensor(batch["targets"]))
     kit = batch_loss(net, bank, batch)
 print(f"8 demonstrations, {int(batch['valid'].sum())} steps: loss {mine:.4f} (library {kit:.4f}); "
       f"an untrained policy is near log of the available actions, {np.log(batch['mask'][batch['valid']].sum(1)).mean():.2f}")
 assert abs(float(mine) - float(kit)) < 1e-5
-del bank, batch  # train_il builds its own bank; on the paper preset this one would hold 0.8 GB more
+del bank, batch  # train_il builds its own bank
 
 # %% [markdown]
 # ## Training the variants
 #
-# One model class, parameterised by its input. The curves show the training and held-out
-# demonstration loss and the selection SoL / s_max after each epoch.
+# One model class, parameterised by its input. Each IL row and seed is an independent training
+# job (`esd_lib.pipeline.TrainingJob`): with `workers = 1` they run here one after the other, with
+# `workers = N` as tasks of a local dask cluster of N single-threaded processes (each job trains on
+# one torch thread with its own seed, so the weights are the same either way). The learned
+# segmenter's predictions are built first, once, so the jobs share them. The curves show the
+# training and held-out demonstration loss and the selection SoL / s_max after each epoch.
 
 # %%
+for w in worlds.get("learned", []):
+    w.prepare_images()  # build the segmenter's predictions into the cache (not into memory)
 jobs = il_jobs(config, run_dir)  # every IL row x seed, each an independent training job
 done = run_training_jobs(jobs, workers, scheduler, worlds_of=lambda job: worlds[segmentation_of(job.method, config)])
 histories = {}
