@@ -11,7 +11,7 @@ share of viewpoints that see no object, Stay's and Random's SoL / s_max. The cap
 detections come from the score cache; only the matching is recomputed. The last line names the
 reading chosen (on train rooms only) by :func:`esd_lib.evaluation.perception.choose_reading`: among
 the readings whose band sees more objects than the room's median in the most rooms, the default,
-unless another is more grounded by at least 0.01.
+unless another grounds at least one more band viewpoint per room.
 """
 from __future__ import annotations
 

@@ -150,24 +150,28 @@ def candidate_readings(default: ScoreConfig) -> dict[str, ScoreConfig]:
     return out
 
 
-#: Grounded fraction a reading must gain over the default to replace it (one band view in 100).
-CHOICE_MARGIN = 0.01
-
-
 def choose_reading(figures: dict[str, dict], readings: dict[str, ScoreConfig] | None = None,
-                   default: str = "default", margin: float = CHOICE_MARGIN) -> str:
-    """The reading chosen from :func:`reading_figures` of each candidate (on train rooms): among the
-    readings whose band sees more objects than the room's median in the most rooms, the default,
-    unless another is more grounded by at least ``margin`` (then the most grounded of those). When
-    the default is not among them: the most grounded, readings within ``margin`` of it counting as
-    tied and the one changing the fewest settings of the default (``readings``) winning a tie."""
+                   default: str = "default") -> str:
+    """The reading chosen from :func:`reading_figures` of each candidate (on train rooms).
+
+    Among the readings whose band sees more objects than the room's median in the most rooms: the
+    default, unless another grounds at least one more band viewpoint per room (its grounded
+    fraction higher by 1 / the default's mean band size), then the most grounded of those. When the
+    default is not among them: the most grounded, readings within one band viewpoint per room of it
+    counting as tied, and of tied ones the one changing the fewest settings of the default
+    (``readings``) wins.
+    """
     most = max(f["rooms_with_band_above_median"] for f in figures.values())
     rich = {n: f["band_grounded_fraction"] for n, f in figures.items() if f["rooms_with_band_above_median"] == most}
+
+    def one_view(name: str) -> float:  # one band viewpoint per room, as a grounded fraction
+        return 1.0 / max(figures[name]["band_size"], 1.0)
+
     if default in rich:
-        better = [n for n in rich if rich[n] >= rich[default] + margin]
+        better = [n for n in rich if rich[n] >= rich[default] + one_view(default)]
         return max(better, key=rich.get) if better else default
-    top = max(rich.values())
-    tied = [n for n in rich if rich[n] > top - margin]  # within the margin of the most grounded
+    top = max(rich, key=rich.get)
+    tied = [n for n in rich if rich[n] > rich[top] - one_view(top)]
     changes = {n: sum(a != b for a, b in zip(dataclasses.astuple(readings[n]), dataclasses.astuple(readings[default])))
                for n in tied} if readings else dict.fromkeys(tied, 0)
     return min(tied, key=lambda n: (changes[n], -rich[n]))
