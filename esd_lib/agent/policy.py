@@ -33,11 +33,14 @@ import torch.nn.functional as F
 
 from esd_lib.agent.actions import NUM_ACTIONS
 from esd_lib.agent.world import RoomWorld, default_bow_vocabulary
+from esd_lib.core.cache import arrays_sha256, content_key, key_hash
 from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.core.mapped import get_or_build_mapped
 from esd_lib.core.runtime import default_device, release_free_memory
 from esd_lib.sim.classes import segmentation_palette
 
 VARIANT_CHANNELS = {"rgb": 3, "segm": 3, "rgb+segm": 6}
+BANK_FORMAT = 1  # of an observation bank's cache file
 START_ACTION = NUM_ACTIONS  # the "previous action" fed at t = 0 (an extra embedding row)
 
 
@@ -157,35 +160,48 @@ def observation(world: RoomWorld, v: int, variant: str, size: int | None = None)
 class ObservationBank:
     """Every viewpoint of a list of worlds, precomputed once at the policy's image size.
 
-    Images of all worlds sit in one uint8 tensor (sum V, C, S, S) on ``device``, so a batch is a
-    single gather. At 32 px and 6 channels a viewpoint is 6 KiB: the paper's 100 train rooms
-    (about 135k viewpoints) take about 0.8 GB.
+    Images of all worlds sit in one uint8 array (sum V, C, S, S), so a batch is a single gather. At
+    32 px and 6 channels a viewpoint is 6 KiB: the paper's 100 train rooms (about 135k viewpoints)
+    take about 0.8 GB. Worlds read from the cache (``views_key`` set) keep the bank there too, as an
+    uncompressed ``.npy`` memory-mapped on CPU: built once, then every process (each training job,
+    each dask worker) reads the same pages of the page cache instead of holding its own copy.
     """
 
     def __init__(self, worlds, variant: str, size: int | None, device=None):
         self.variant, self.size, self.worlds = variant, size, list(worlds)
+        if not self.worlds:
+            raise ValueError("ObservationBank needs at least one world")
         self.device = torch.device("cpu") if device is None else torch.device(device)
-        sizes = [w.num_viewpoints for w in worlds]
+        sizes = [w.num_viewpoints for w in self.worlds]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        self.images = None
-        if variant != "rgb":  # missing segmenter predictions first, while the bank holds nothing:
-            for w in self.worlds:  # the segmenter's ~1 GB working set never meets a nearly full bank
+        side = size or self.worlds[0].rgb.shape[1]
+        shape = (int(self.offsets[-1]), VARIANT_CHANNELS[variant], side, side)
+        key = bank_key(self.worlds, variant, size)
+        self.path = None  # the memory-mapped cache file, if any
+        if key is None:  # worlds built in memory: the bank lives in memory too
+            images = np.empty(shape, dtype=np.uint8)
+            for i, part in enumerate(self._parts()):  # filled in place: a cat would hold the bank twice
+                images[self.offsets[i]:self.offsets[i + 1]] = part
+        else:
+            self.path = Path(self.worlds[0].cache_dir) / "banks" / f"bank-{key_hash(key)}.npy"
+            images = get_or_build_mapped(self.path, key, shape, self._parts, what="an observation bank")
+        self.images = torch.from_numpy(images).to(self.device)
+        self.bow = torch.cat([torch.from_numpy(w.bow) for w in self.worlds]).to(self.device)
+
+    def _parts(self):
+        """Each world's images in turn, read, resized and dropped again (missing segmenter
+        predictions first, while nothing is held: the segmenter's working set is ~1 GB)."""
+        if self.variant != "rgb":
+            for w in self.worlds:
                 w.prepare_images()
-        for i, w in enumerate(worlds):  # one room's renders at a time: read, resized, dropped again
+        for w in self.worlds:
             was_loaded = w.images_loaded
-            part = torch.from_numpy(world_images(w, variant, size))
-            if self.images is None:  # filled in place: a cat of the parts would hold the bank twice
-                self.images = torch.empty((int(self.offsets[-1]), *part.shape[1:]), dtype=part.dtype)
-            self.images[self.offsets[i]:self.offsets[i + 1]] = part
+            yield world_images(w, self.variant, self.size)
             if not was_loaded:
                 w.release_images()
             # the room's reads and resizes are freed, but glibc would keep them resident, and
             # 100 rooms of such fragments cost as much as the bank itself
             release_free_memory(collect=False)
-        if self.images is None:
-            raise ValueError("ObservationBank needs at least one world")
-        self.images = self.images.to(self.device)
-        self.bow = torch.cat([torch.from_numpy(w.bow) for w in worlds]).to(self.device)
 
     def built_from(self, worlds) -> bool:
         """Whether ``worlds`` are the very worlds (same objects, same order) the bank holds."""
@@ -217,6 +233,16 @@ def shared_bank(bank: ObservationBank, worlds, variant: str, size: int | None, d
             and torch.device("cpu" if device is None else device) == bank.device:
         return bank
     return ObservationBank(worlds, variant, size, device)
+
+
+def bank_key(worlds, variant: str, size: int | None) -> str | None:
+    """Cache key of a bank of ``worlds``: their render caches and Segm. sources, the variant and
+    size (None when a world was built in memory)."""
+    if any(getattr(w, "views_key", None) is None or getattr(w, "cache_dir", None) is None for w in worlds):
+        return None
+    return content_key(kind="bank", format=BANK_FORMAT, variant=variant, size=size,
+                       palette=arrays_sha256(segmentation_palette())[:16],
+                       rooms=[[w.views_key, w.segmentation_source if variant != "rgb" else None] for w in worlds])
 
 
 # --------------------------------------------------------------------------- the network

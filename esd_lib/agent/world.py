@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -17,7 +18,7 @@ from esd_lib.agent.navigation import nav_graph, transition_table
 from esd_lib.captions.references import COCO_NAMES, SCENE_WORDS
 from esd_lib.captions.words import bag_of_words, singularize
 from esd_lib.config import SEGMENTATIONS, DetectorConfig, RenderSpec, ScoreConfig
-from esd_lib.core.cache import LazyArray, load_npz_member
+from esd_lib.core.cache import LazyArray, cache_root, load_npz_member
 from esd_lib.renders.segmentation import ensure_predicted_classes, load_predicted_classes, segmenter_sha256
 from esd_lib.renders.views import build_views, load_spec_room, views_key
 from esd_lib.scoring.scored_views import RoomScores, ScoreBand, load_scores
@@ -85,6 +86,11 @@ class RoomWorld(ScoreBand):
     scores: RoomScores
     segmentation_source: str = "oracle"
     """Where ``segmentation`` comes from: "oracle", or "segmenter:<sha256 prefix>" of its weights."""
+    views_key: str | None = None
+    """The key of the render cache the images come from (None for worlds built in memory): with the
+    segmentation source it keys the images' derived caches (:class:`~esd_lib.agent.policy.ObservationBank`)."""
+    cache_dir: Path | None = None
+    """The cache folder the world was read from, where its derived caches go too (None: in memory)."""
 
     @property
     def room_id(self) -> str:
@@ -157,4 +163,4 @@ def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detecto
         source = "segmenter:" + segmenter_sha256()[:16]
     return RoomWorld(room=room, rgb=rgb, class_ids=class_ids, segmentation=seen, bow=bow,
                      score=scores.score.astype(np.float32), transitions=transition_table(room), scores=scores,
-                     segmentation_source=source)
+                     segmentation_source=source, views_key=key, cache_dir=cache_root() if root is None else Path(root))

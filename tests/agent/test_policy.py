@@ -162,3 +162,23 @@ def test_a_bank_prepares_every_lazy_input_before_it_fills(world):
     worlds[0].segmentation.get()
     worlds[0].prepare_images()  # already in memory: nothing to build
     assert events == [("load", "a")]
+
+
+def test_a_bank_of_cached_worlds_is_written_once_and_memory_mapped(small_worlds, world_root):
+    """Worlds read from the cache keep their bank there: a second bank (another process, a
+    worker) maps the same file instead of building and holding its own copy."""
+    train = small_worlds[:1]
+    first = ObservationBank(train, "rgb+segm", 8)
+    files = sorted((world_root / "banks").glob("bank-*.npy"))
+    assert len(files) == 1
+    written = files[0].stat().st_mtime_ns
+    again = ObservationBank(train, "rgb+segm", 8)
+    assert first.path == again.path == files[0] and files[0].stat().st_mtime_ns == written  # mapped, not rebuilt
+    np.testing.assert_array_equal(again.images.numpy(), world_images(train[0], "rgb+segm", 8))
+    np.testing.assert_array_equal(first.images.numpy(), again.images.numpy())
+    ObservationBank(train, "rgb", 8)  # another variant, another file
+    assert len(sorted((world_root / "banks").glob("bank-*.npy"))) == 2
+    in_memory = ObservationBank([dataclasses.replace(train[0], views_key=None)], "rgb+segm", 8)
+    assert in_memory.path is None
+    np.testing.assert_array_equal(in_memory.images.numpy(), first.images.numpy())
+    assert len(sorted((world_root / "banks").glob("bank-*.npy"))) == 2  # no key: nothing written
