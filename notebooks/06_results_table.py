@@ -63,6 +63,7 @@ from esd_lib.evaluation.table import (
     PAPER_ROWS,
     Run,
     baseline_runs,
+    compact_markdown,
     compare,
     evaluate_runs,
     evaluation_starts,
@@ -169,6 +170,9 @@ paths = write_results(main, run_dir, meta={
     "rl_selection": selections, "comparisons": [c.to_dict() for c in comparisons],
     "orderings": {o.name: {"verdict": o.verdict, "pairs": [p.to_dict() for p in o.pairs]} for o in orderings}})
 (run_dir / "results_extra.json").write_text(json.dumps(extra, indent=1) + "\n")
+display(Markdown(compact_markdown(results)))  # the columns compared first; every column below
+
+# %%
 display(Markdown(results_markdown(results)))
 
 # %% [markdown]

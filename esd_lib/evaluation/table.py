@@ -249,6 +249,20 @@ def results_markdown(results: dict[str, dict], with_paper: bool = True) -> str:
     return text
 
 
+#: The columns of the compact table (notebook 06, the README): what a reader compares first.
+COMPACT_COLUMNS = ("SoL/s_max", "contrast", "in_band", "stopped_at_start", "NoS", "NoS_median", "NoS_p90", "METEOR",
+                   "CIDEr")
+
+
+def compact_markdown(results: dict[str, dict], columns=COMPACT_COLUMNS) -> str:
+    """The main rows and a few columns as Markdown: SoL/s_max with the seeds' std (ddof = 1) or,
+    for a single run, its room-clustered standard error; † marks privileged rows."""
+    head = "| method | " + " | ".join(columns) + " |\n|" + "---|" * (len(columns) + 1) + "\n"
+    names = [m for m in METHODS if m in results]
+    return head + "".join(f"| {row_label(m)} | " + " | ".join(_fmt(results[m], k) for k in columns) + " |\n"
+                          for m in names)
+
+
 def public(row: dict) -> dict:
     """A row without its per-start values (what the results files hold)."""
     return {k: v for k, v in row.items() if not k.startswith("_")}
