@@ -56,7 +56,7 @@ from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import best_checkpoint, load_worlds, rl_jobs, run_folder, run_training_jobs
-from esd_lib.train.rl import episode_returns, literature_recipe, reinforce_loss
+from esd_lib.train.rl import episode_returns, literature_recipe, policy_shift, reinforce_loss
 
 use_style()
 config = load_config(preset, overrides)
@@ -132,6 +132,25 @@ for job, out in zip(jobs, done):
           f"{np.mean(history['mean_return'][-5:]):+.3f}; selection SoL/s_max {v[0]:.3f} at update "
           f"{history['val_update'][0]} (the initial policy) -> {v[-1]:.3f} at update {history['val_update'][-1]} "
           f"(best of updates >= 1: {max(v[1:]):.3f}; {out['seconds']:.0f} s)")
+
+# %% [markdown]
+# ## How far did fine-tuning move the policy?
+#
+# A selection curve that stays flat can mean that REINFORCE found nothing better, or that it did
+# not move the policy at all. Measured at the first step from every selection start: the mean
+# $\mathrm{KL}(\pi_{IL} \,\|\, \pi_{RL})$ of the first action's distribution, and the share of starts
+# whose greedy first action changed.
+
+# %%
+shifts = {}
+for job in jobs:
+    if job.init is None:
+        continue
+    shifts[(job.method, job.seed)] = policy_shift(load_policy(job.init), load_policy(job.folder / "best.pt"),
+                                                  train_worlds, select)
+    s = shifts[(job.method, job.seed)]
+    print(f"{job.method:36s} seed {job.seed}: KL(IL || fine-tuned) at t = 0 {s['kl_first_action']:.2e} nats; "
+          f"greedy first action changed at {s['greedy_first_action_changed']:.1%} of {s['starts']} selection starts")
 
 # %% [markdown]
 # ## Learning curves

@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from esd_lib.agent.demonstrations import world_fingerprint
 from esd_lib.agent.episodes import Episodes, run_episodes
-from esd_lib.agent.policy import NavPolicy, ObservationBank, PolicyConfig, shared_bank
+from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig, shared_bank
 from esd_lib.config import RLConfig
 from esd_lib.core.cache import file_sha256
 from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
@@ -76,6 +76,43 @@ def reinforce_loss(ep: Episodes, returns: torch.Tensor, baseline: torch.Tensor, 
     if entropy_coef:
         loss = loss - entropy_coef * (ep.entropies * mask).sum() / n
     return loss
+
+
+def first_action_log_probs(net: NavPolicy, worlds, starts, observations: ObservationBank | None = None,
+                           batch: int = 512) -> torch.Tensor:
+    """log pi(a_0 | s_0), float32 (N, 72), of ``net`` at the first step from each start (N, 2)
+    (world index, viewpoint); unavailable actions get log-probability -inf."""
+    starts = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
+    bank = observations or ObservationBank(worlds, net.config.variant, net.config.image_size, net.device)
+    table = bank.transitions
+    out = []
+    was_training = net.training
+    net.eval()
+    try:
+        with torch.no_grad():
+            for lo in range(0, len(starts), batch):
+                wi, v = starts[lo:lo + batch, 0], starts[lo:lo + batch, 1]
+                mask = torch.from_numpy(table[bank.keys(wi, v)] >= 0).to(net.device)
+                prev = torch.full((len(wi),), START_ACTION, dtype=torch.long, device=net.device)
+                logits, _ = net.step(bank(wi, v), mask, prev)
+                out.append(torch.log_softmax(logits.masked_fill(~mask, -float("inf")), -1).float().cpu())
+    finally:
+        net.train(was_training)
+    return torch.cat(out)
+
+
+def policy_shift(before: NavPolicy, after: NavPolicy, worlds, starts) -> dict[str, float]:
+    """How far fine-tuning moved a policy at t = 0 over ``starts``: the mean KL(before || after)
+    of the first action's distribution (nats) and the share of starts whose greedy first action
+    changed, so that "REINFORCE changed nothing" is a measured statement."""
+    bank = ObservationBank(worlds, before.config.variant, before.config.image_size, before.device)
+    p = first_action_log_probs(before, worlds, starts, bank)
+    q = first_action_log_probs(after, worlds, starts, bank if after.config.variant == before.config.variant
+                               and after.config.image_size == before.config.image_size else None)
+    avail = torch.isfinite(p)
+    kl = torch.where(avail, p.exp() * (p - q), torch.zeros_like(p)).sum(-1)
+    return {"kl_first_action": float(kl.mean()), "greedy_first_action_changed": float(
+        (p.argmax(-1) != q.argmax(-1)).float().mean()), "starts": len(p)}
 
 
 def train_rl(train_worlds, train_starts, val_worlds, val_starts, config: RLConfig = RLConfig(),

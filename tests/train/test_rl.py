@@ -89,3 +89,20 @@ def test_selection_never_returns_the_initial_policy(worlds, tmp_path):
     assert chosen in (2, 4)
     scores = dict(zip(hist["val_update"], hist["val_SoL/s_max"]))
     assert meta["best"] == max(scores[2], scores[4])
+
+
+def test_policy_shift_is_zero_for_the_same_policy_and_positive_after_training(worlds, tmp_path):
+    from esd_lib.core.runtime import seed_everything
+    from esd_lib.train.rl import policy_shift
+
+    starts = all_starts(worlds, "train")
+    cfg = RLConfig(image_size=16, updates=4, episodes_per_update=16, lr=3e-3, optimizer="adam", val_every=2,
+                   progress=False, seed=0)
+    seed_everything(cfg.seed)  # what train_rl does before it builds a policy from scratch
+    initial = NavPolicy(PolicyConfig(variant=cfg.variant, image_size=cfg.image_size))
+    same = policy_shift(initial, initial, worlds, starts[::50])
+    assert same["kl_first_action"] == pytest.approx(0.0, abs=1e-7) and same["greedy_first_action_changed"] == 0.0
+    trained, _ = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl")
+    moved = policy_shift(initial, trained, worlds, starts[::50])
+    assert moved["kl_first_action"] > 1e-4 and moved["starts"] == len(starts[::50])
+    assert 0.0 <= moved["greedy_first_action_changed"] <= 1.0
