@@ -12,13 +12,13 @@
 # room → viewpoints → renders → **descriptions** and detections → scores → demonstrations → policy → episodes → metrics → table
 #
 # The paper uses an off-the-shelf image captioner $\mathcal{U}$ and judges each viewpoint by how well
-# its caption $\mathcal{U}(\bm I)$ agrees with what a detector finds in $\bm I$. The method only makes
+# its caption $\mathcal{U}(\boldsymbol I)$ agrees with what a detector finds in $\boldsymbol I$. The method only makes
 # sense when the captioner is *imperfect in realistic ways*: it repeats "a white wall", names a couch
 # that is not there, misses small things. So the kit's $\mathcal{U}$ is a real learned model, a small
 # Show-and-Tell network (Vinyals et al. 2015): a CNN encodes the image, its embedding is the first
 # input of an LSTM that then emits one word per step,
 #
-# $$p(w_{t+1} \mid \bm I, w_{1..t}) = \mathrm{softmax}(W_o\, h_{t+1}),\qquad h_{t+1} = \mathrm{LSTM}(E\,w_t, h_t),\quad h_0 = \mathrm{LSTM}(\mathrm{CNN}(\bm I)).$$
+# $$p(w_{t+1} \mid \boldsymbol I, w_{1..t}) = \mathrm{softmax}(W_o\, h_{t+1}),\qquad h_{t+1} = \mathrm{LSTM}(E\,w_t, h_t),\quad h_0 = \mathrm{LSTM}(\mathrm{CNN}(\boldsymbol I)).$$
 #
 # It is trained on renders of the **train rooms only**, against reference captions generated from
 # what each view really shows, in COCO-style words (couch, tv, refrigerator, dining table), so the
@@ -117,7 +117,7 @@ assert table["shipped weights"]["CIDEr"] > table["small run (this notebook)"]["C
 # %% [markdown]
 # ## The equation in code
 #
-# Greedy decoding is the equation above read left to right: the image embedding $\mathrm{CNN}(\bm I)$ is
+# Greedy decoding is the equation above read left to right: the image embedding $\mathrm{CNN}(\boldsymbol I)$ is
 # the LSTM's first input, then each step feeds the previous word $E\,w_t$ and takes the most likely
 # next word of $\mathrm{softmax}(W_o h_{t+1})$ until `<eos>`. Written out with the model's own layers
 # (`cnn` + `image_proj`, `embed` = $E$, `lstm`, `out` = $W_o$), it must give the library's captions.

@@ -13,15 +13,15 @@
 #
 # The paper wants the viewpoint that is "good for both the image itself and the semantic
 # description": rich in objects, with a caption whose nouns are really there. Let
-# $\mathcal{O}(\bm I) = \{o_1..o_n\}$ be the objects a detector finds in the view and
-# $\mathcal{W}(\mathcal{U}(\bm I)) = \{w_1..w_m\}$ the nouns of its caption. Each pair gets a weight
+# $\mathcal{O}(\boldsymbol I) = \{o_1..o_n\}$ be the objects a detector finds in the view and
+# $\mathcal{W}(\mathcal{U}(\boldsymbol I)) = \{w_1..w_m\}$ the nouns of its caption. Each pair gets a weight
 #
 # $$R(o_i, w_j) = k(o_i, w_j)\,\cos\langle o_i, w_j\rangle,$$
 #
-# with $k = 1$ for captions, and $\mathrm{sim}(\bm I, \mathcal U(\bm I))$ is the maximum one-to-one
+# with $k = 1$ for captions, and $\mathrm{sim}(\boldsymbol I, \mathcal U(\boldsymbol I))$ is the maximum one-to-one
 # matching of the two sets (Hungarian algorithm) "normalized to [0, 1]". The score adds richness:
 #
-# $$\mathrm{score}(\bm I) = \mathrm{sim}(\bm I, \mathcal{U}(\bm I)) + \lambda \frac{|\mathcal{O}(\bm I)|}{N}.$$
+# $$\mathrm{score}(\boldsymbol I) = \mathrm{sim}(\boldsymbol I, \mathcal{U}(\boldsymbol I)) + \lambda \frac{|\mathcal{O}(\boldsymbol I)|}{N}.$$
 #
 # The paper leaves open how sim is normalised, what one "object" is (a class, or each word of its
 # label), whether walls, floors, doors and windows count, and the values of $\lambda$ and $N$.

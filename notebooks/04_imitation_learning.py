@@ -16,10 +16,10 @@
 # segmentation, colourised) or 6 (both); the caption's bag of words $L_t$ goes through a trainable
 # embedding $W_L$; the state is
 #
-# $$s_t = [\mathrm{ResNet}(\bm I_t, \tilde{\bm I}_t);\ W_L L_t],$$
+# $$s_t = [\mathrm{ResNet}(\boldsymbol I_t, \tilde{\boldsymbol I}_t);\ W_L L_t],$$
 #
 # and an LSTM over the episode outputs the 72 action logits, unavailable actions masked. The
-# segmentation $\tilde{\bm I}_t$ is the learned segmenter's prediction (notebook 00), as the paper's
+# segmentation $\tilde{\boldsymbol I}_t$ is the learned segmenter's prediction (notebook 00), as the paper's
 # comes from PSPNet; one extra row trains on the exact class map ("oracle Segm.") to show what the
 # segmenter's errors cost. Imitation learning minimises, over batches of $K$ demonstrations,
 #

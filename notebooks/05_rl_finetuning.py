@@ -15,7 +15,7 @@
 # reaches with REINFORCE. The progress at step $t$ is the score of the current view minus a time
 # penalty, and the reward is its change:
 #
-# $$p_t = \mathrm{score}(\bm I_t) - \rho\, t, \qquad r_t = p_t - p_{t-1}, \qquad \rho = 0.01,$$
+# $$p_t = \mathrm{score}(\boldsymbol I_t) - \rho\, t, \qquad r_t = p_t - p_{t-1}, \qquad \rho = 0.01,$$
 #
 # so an episode's undiscounted return telescopes to "final score minus start score minus $\rho$
 # times the steps". With discounted returns $G_t = \sum_{k \ge t} \beta^{k-t} r_k$ ($\beta = 0.99$,

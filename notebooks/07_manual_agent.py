@@ -36,13 +36,13 @@
 #   for the policy's steps.
 # * **room** switches to another val/test room of the preset (each labelled with its category).
 #
-# **The panels**: the agent's view $\bm I_t$ as the policy reads it (small, shown enlarged with its
+# **The panels**: the agent's view $\boldsymbol I_t$ as the policy reads it (small, shown enlarged with its
 # pixels), a larger *human view* of the same viewpoint rendered by the same renderer and camera,
-# and the class segmentation $\tilde{\bm I}_t$ with a legend of the classes in view. Below: the
-# caption $\mathcal{U}(\bm I_t)$, the detections $\mathcal{O}(\bm I_t)$ with their confidences,
+# and the class segmentation $\tilde{\boldsymbol I}_t$ with a legend of the classes in view. Below: the
+# caption $\mathcal{U}(\boldsymbol I_t)$, the detections $\mathcal{O}(\boldsymbol I_t)$ with their confidences,
 # and the score the agent is judged by,
 #
-# $$\mathrm{score}(\bm I) = \mathrm{sim}(\bm I, \mathcal{U}(\bm I)) + \lambda \frac{|\mathcal{O}(\bm I)|}{N},$$
+# $$\mathrm{score}(\boldsymbol I) = \mathrm{sim}(\boldsymbol I, \mathcal{U}(\boldsymbol I)) + \lambda \frac{|\mathcal{O}(\boldsymbol I)|}{N},$$
 #
 # split into its two terms and given as a share of the room's best score $s_{\max}$. The
 # mini-map colours every reachable position by the score you would get there **facing the heading

@@ -11,7 +11,7 @@
 #
 # room → viewpoints → renders → **descriptions** and detections → **scores** → demonstrations → policy → episodes → **metrics**
 #
-# The paper's description operator $\mathcal{U}(\bm I)$ "can be easily implemented by existing work,
+# The paper's description operator $\mathcal{U}(\boldsymbol I)$ "can be easily implemented by existing work,
 # such as *Image Captioning*, *Dense Captioning*, *Image Paragraphing*" (Problem Formulation). The
 # rest of the series uses a captioner; this notebook runs the other two, each a model the kit
 # trains on the **train rooms only** (weights in `data/dense_captioner/` and `data/paragraph/`,
@@ -81,7 +81,7 @@ for name, d in describers.items():
 # ## 1 · What changes in the score
 #
 # $$R(o_i, w_j) = k(o_i, w_j)\,\cos\langle o_i, w_j\rangle,\qquad
-#   \mathrm{score}(\bm I) = \mathrm{sim}(\bm I, \mathcal{U}(\bm I)) + \lambda\frac{|\mathcal{O}(\bm I)|}{N}$$
+#   \mathrm{score}(\boldsymbol I) = \mathrm{sim}(\boldsymbol I, \mathcal{U}(\boldsymbol I)) + \lambda\frac{|\mathcal{O}(\boldsymbol I)|}{N}$$
 #
 # For a caption and for a paragraph $k = 1$: the nouns of the whole text are matched with the
 # detected objects, a paragraph simply has more of them. For dense captions every noun $w$ comes

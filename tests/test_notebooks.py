@@ -52,3 +52,10 @@ def test_parameters_cell_for_papermill(script):
     assert len(tagged) == 1, f"{script.stem} needs exactly one cell tagged 'parameters'"
     params = pm.inspect_notebook(str(script.with_suffix(".ipynb")))
     assert {"preset", "overrides", "run_dir"} <= set(params), f"{script.stem} parameters: {sorted(params)}"
+
+
+@pytest.mark.parametrize("script", PAIRS, ids=lambda p: p.stem)
+def test_markdown_uses_only_mathjax_safe_macros(script):
+    """JupyterLab's MathJax has no \\bm (it renders as a red error): bold symbols are \\boldsymbol."""
+    text = script.read_text()
+    assert "\\bm " not in text and "\\bm{" not in text, f"{script.stem}: use \\boldsymbol instead of \\bm"
