@@ -49,11 +49,13 @@ import json
 import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import plot_room_map, use_style
+from esd_lib.app.plots import plot_room_map, use_style, wrap
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
@@ -192,18 +194,20 @@ y = np.arange(len(names))[::-1]
 for ax, key in ((axes[0], "SoL/s_max"), (axes[1], "contrast")):
     vals = [results[m][key] for m in names]
     errs = [results[m].get(f"{key}_std", results[m].get(f"{key}_se_rooms", 0.0)) for m in names]
-    ax.barh(y, vals, xerr=errs, color=[method_colour(m) for m in names], edgecolor="k", lw=0.5,
-            label=f"this run ({config.name})")
+    ax.barh(y, vals, xerr=errs, color=[method_colour(m) for m in names], edgecolor="k", lw=0.5)
     old = [committed.get(m, {}).get(key, np.nan) for m in names]
     if np.isfinite(old).any():
-        ax.plot(old, y, "D", color="k", mfc="none", ms=5, label="committed paper preset")
+        ax.plot(old, y, "D", color="k", mfc="none", ms=5)
     ax.axvline(results["Look around"][key], color=method_colour("Look around"), ls=":", lw=1.5)
     ax.set_xlabel(f"{key} (test starts)")
     ax.set_xlim(0 if key == "contrast" else 0.5, 1.02)
 axes[0].set_yticks(y)
 axes[0].set_yticklabels([row_label(m) for m in names], fontsize=8)
-axes[1].legend(loc="lower right")
-fig.tight_layout()
+fig.legend(handles=[Patch(facecolor="white", edgecolor="k", label=f"bar: this run ({config.name}), coloured by method"),
+                    Line2D([], [], marker="D", ls="", color="k", mfc="none", label="committed paper-preset run"),
+                    Line2D([], [], ls=":", color=method_colour("Look around"), label="Look around, this run")],
+           loc="lower center", ncol=3, fontsize=8, bbox_to_anchor=(0.5, -0.02))
+fig.tight_layout(rect=(0, 0.06, 1, 1))
 
 # %% [markdown]
 # ## Where each learned row stands
@@ -233,25 +237,32 @@ display(Markdown("\n".join(stands) + f"\n\nThe best learned row, {best_learned},
 # %% [markdown]
 # ## Where the agent goes, and what it would say
 #
-# Greedy episodes of IL+RL (RGB+Segm.) from test starts of one room, with the instruction a person
-# holding the phone would hear at each step.
+# Greedy episodes of the best learned row from the test starts, with the instruction a person
+# holding the phone would hear at each step: its best success (ends in the band, after the most
+# steps), a failure (ends lowest) and its longest walk. Beside each, where Look around ends from the
+# same start: a learned step earns something only where it reaches a view the start's 8 headings
+# do not show.
 
 # %%
-n_shown = 3
-policy = load_policy(best_checkpoint(run_dir, "IL+RL (RGB+Segm.)", seeds[0]))
-w_idx = len(test_worlds) - 1
-w = test_worlds[w_idx]
-sel = starts["test"][starts["test"][:, 0] == w_idx][::40][:n_shown]
-ep = run_episodes(policy, test_worlds, sel)
-print(f"{len(sel)} test starts of {w.room_id}:")
-fig, axes = plt.subplots(1, len(sel), figsize=(5 * len(sel), 5.8), squeeze=False)
-for i, ax in enumerate(axes[0]):
+policy = load_policy(best_checkpoint(run_dir, best_learned, seeds[0]))
+test_starts = starts["test"]
+ep = run_episodes(policy, worlds[segmentation_of(best_learned, config)], test_starts)
+around_ep = run_episodes(REGISTRY["Look around"].policy(), test_worlds, test_starts)
+rel = ep.sol / ep.s_max
+success = np.flatnonzero(rel >= 0.95)
+picks = {"success": success[np.argmax(ep.nos[success])] if len(success) else int(np.argmax(rel)),
+         "failure": int(np.argmin(rel)), "longest walk": int(np.argmax(ep.nos))}
+fig, axes = plt.subplots(1, len(picks), figsize=(8.5, 3.6), squeeze=False)
+for ax, (kind, i) in zip(axes[0], picks.items()):
+    w = test_worlds[int(ep.world_index[i])]
     traj = ep.trajectory(i)
     plot_room_map(w.room, ax=ax, values=(w.score / w.s_max).reshape(-1, 8).max(1), vmin=0, vmax=1,
-                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False, legend=i == 0)
-    ax.set_title(f"SoL {ep.sol[i] / w.s_max:.2f} s_max, NoS {ep.nos[i]}")
+                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False, legend=False,
+                  colorbar_label="best heading's score / s_max")
+    ax.set_title(wrap(f"{kind}: {w.room_id}, SoL {rel[i]:.2f} s_max, NoS {ep.nos[i]} "
+                      f"(Look around {around_ep.sol[i] / w.s_max:.2f})", 30), fontsize=8)
     steps = [describe_action(int(a)) for a in ep.actions[i][ep.step_mask[i]]]
-    print(f"episode {i}: " + "; ".join(steps))
+    print(f"{kind}: " + ("; ".join(steps) or "stop at once"))
     print(f"   first view: {str(w.scores.captions[traj[0]])!r} -> last view: {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()
 
