@@ -98,7 +98,7 @@ print(f"{history['num_parameters']} parameters, {np.mean(history['images_per_s']
 #
 # Trained on the paper preset's 100 train rooms. Its report was written by the training command;
 # below we re-measure it on this preset's val/test views (rooms it never saw), against the small
-# model just trained. BLEU and CIDEr are computed by `esd_lib.metrics.caption_metrics`
+# model just trained. BLEU and CIDEr are computed by `esd_lib.evaluation.caption_metrics`
 # (pycocoevalcap), the whole corpus in one call.
 
 # %%

@@ -70,11 +70,6 @@ def split_action(action: int) -> Action:
     return Action(Move(int(action) // NUM_ROTATIONS), int(action) % NUM_ROTATIONS)
 
 
-def world_direction(heading_index: int, move: int) -> int:
-    """World direction 0..7 of relative move 1..8 taken at heading index 0..7."""
-    return (heading_index + move - 1) % NUM_HEADINGS
-
-
 def relative_move(heading_index: int, direction: int) -> Move:
     """Relative move 1..8 that steps in world direction ``direction`` at ``heading_index``."""
     return Move((direction - heading_index) % NUM_HEADINGS + 1)

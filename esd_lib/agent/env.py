@@ -58,9 +58,9 @@ class ESDEnv(gym.Env):
     out of range or not an integer, is a ValueError.
 
     Args:
-        worlds: the rooms (:class:`esd_lib.world.RoomWorld`) to draw episodes from.
+        worlds: the rooms (:class:`esd_lib.agent.world.RoomWorld`) to draw episodes from.
         starts: which start viewpoints ``reset`` draws from: "any" (every viewpoint), or
-            "train" / "val" / "test" (the paper's split of start points, see ``esd_lib.splits``).
+            "train" / "val" / "test" (the paper's split of start points, see ``esd_lib.agent.splits``).
         max_steps, rho: T (an integer >= 1) and rho (a finite number) of the paper.
         invalid_action: "noop" (default) or "raise".
         render_mode: None or "rgb_array" (``metadata["render_modes"]``).

@@ -40,8 +40,3 @@ def describe_action(action: int) -> str:
     move, rotation = split_action(action)
     parts = [p for p in (describe_move(move), describe_rotation(rotation)) if p]
     return ", then ".join(parts)
-
-
-def describe_actions(actions) -> list[str]:
-    """:func:`describe_action` of every action of a sequence."""
-    return [describe_action(int(a)) for a in actions]

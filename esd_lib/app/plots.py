@@ -14,7 +14,6 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from esd_lib.paper import ROTATION_STEP
 from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL, Room, segmentation_palette
 
 _SHELL = {CLASS_ID["Floor"], CLASS_ID["Ceiling"], CLASS_ID["Wall"]}
@@ -185,11 +184,6 @@ def show_views(rgb, class_ids=None, titles=None, ncols=8, size=1.8, wrap_at=24, 
                    bbox_to_anchor=(0.5, -0.02 - 0.03 * (len(handles) // 6)))
     fig.tight_layout()
     return fig
-
-
-def heading_label(heading: float) -> str:
-    names = ["+z", "+x+z", "+x", "+x-z", "-z", "-x-z", "-x", "-x+z"]
-    return f"{int(heading)}° ({names[int(round(heading / ROTATION_STEP)) % 8]})"
 
 
 # --------------------------------------------------------------------------- the matching, curves

@@ -1,7 +1,7 @@
 """The captioner's data and its shipped weights: renders paired with reference captions.
 
 renders -> reference captions -> (train) the Show-and-Tell captioner U. The references come
-from what each view really shows (``esd_lib.references``), in COCO-style words, several per
+from what each view really shows (``esd_lib.captions.references``), in COCO-style words, several per
 view. The captioner is trained on *train* rooms only; its report measures it on val/test rooms.
 """
 from __future__ import annotations

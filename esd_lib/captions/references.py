@@ -13,7 +13,7 @@ between a real detector and a real captioner. Three kinds of view get three kind
 * **close-ups** of one object: "a close up of a refrigerator".
 
 Captions are lower case without a final period, and keep to nouns of the lexicon of
-:mod:`esd_lib.text`, so :func:`esd_lib.text.caption_nouns` parses them.
+:mod:`esd_lib.captions.words`, so :func:`esd_lib.captions.words.caption_nouns` parses them.
 """
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ non-negative coordinates, ``position_index(x, z)``, ``all_viewpoints()`` (P * 8,
 subclasses do. ``render`` returns the dict of :func:`esd_lib.sim.render`: ``rgb`` uint8
 (V, S, S, 3), ``class_ids`` and ``instance_ids`` int16 (V, S, S), ``depth`` float32 (V, S, S).
 
-:class:`esd_lib.dataset.RenderSpec` names the backend (``backend="procedural"`` by default) and
+:class:`esd_lib.config.RenderSpec` names the backend (``backend="procedural"`` by default) and
 the name is part of the cache key, so caches of different backends never mix.
 """
 from __future__ import annotations

@@ -15,7 +15,6 @@ import numpy as np
 
 # Texture ids understood by the renderer.
 PLAIN, WOOD, TILES, FABRIC, GLASS, METAL, PLASTER = range(7)
-TEXTURE_NAMES = ("plain", "wood", "tiles", "fabric", "glass", "metal", "plaster")
 
 # (AI2-THOR type name, base colour RGB 0..1, texture id)
 _CLASS_TABLE: tuple[tuple[str, tuple[float, float, float], int], ...] = (

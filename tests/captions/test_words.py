@@ -1,4 +1,4 @@
-"""Tests of esd_lib.text: tokens, bag of words, lexicon nouns."""
+"""Tests of esd_lib.captions.words: tokens, bag of words, lexicon nouns."""
 import pytest
 
 from esd_lib.captions.words import STOP_WORDS, bag_of_words, caption_noun_words, caption_nouns, singularize, tokenize

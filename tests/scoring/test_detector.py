@@ -1,4 +1,4 @@
-"""Tests of the simulated object detector (esd_lib.detector)."""
+"""Tests of the simulated object detector (esd_lib.scoring.detector)."""
 from __future__ import annotations
 
 import io

@@ -1,4 +1,4 @@
-"""Tests of esd_lib.vectors: the shipped GloVe subset, user files, OOV handling."""
+"""Tests of esd_lib.scoring.vectors: the shipped GloVe subset, user files, OOV handling."""
 import hashlib
 
 import numpy as np
