@@ -19,7 +19,11 @@ Two read the score table of views the agent has not seen (**privileged**, like t
   [gamma * s_max, s_max] (the best-scoring one among the nearest) and STOPs.
 
 Each plans its whole episode at ``reset`` and replays it action by action (the plan depends only
-on what the episode will see), behind the :class:`~esd_lib.agent.episodes.Agent` interface.
+on what the episode will see), behind the :class:`~esd_lib.agent.episodes.Agent` interface; in
+ESD-v0 the plan functions step the environment directly::
+
+    for action in look_around(env.world, env.v):
+        obs, reward, terminated, truncated, info = env.step(action)
 """
 from __future__ import annotations
 

@@ -109,3 +109,21 @@ def test_walk_refuses_an_unavailable_action(worlds):
     a = int(np.flatnonzero(w.transitions[v] < 0)[0])
     with pytest.raises(ValueError, match="not available"):
         Walk(w, v).take(a)
+
+
+def test_yardsticks_run_in_esd_v0(worlds):
+    from esd_lib.agent.env import ESDEnv
+
+    env = ESDEnv(worlds)
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        start = env.v
+        for plan in (look_around, look_around_climb):
+            _, info = env.reset(options={"room": info["room_id"], "viewpoint": start})
+            terminated = False
+            for a in plan(env.world, env.v):
+                _, _, terminated, truncated, info = env.step(a)
+                assert not info["invalid_action"]
+            assert terminated
+            heading_best = env.world.score[start // 8 * 8:start // 8 * 8 + 8].max()
+            assert info["score"] >= heading_best - 1e-6
