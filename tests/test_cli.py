@@ -9,6 +9,7 @@ import psutil
 import pytest
 
 from esd_lib.__main__ import main
+from esd_lib.core import cache
 from esd_lib.core.cache import remove_stale_temporaries
 from esd_lib.evaluation import caption_metrics
 
@@ -72,7 +73,9 @@ def test_only_and_seeds_are_checked(capsys):
 
 def test_stale_temporaries_are_removed(tmp_path):
     (tmp_path / "views").mkdir()
-    stale = tmp_path / "views" / "FloorPlan1-64px-abc.npzq1w2e3.tmp"
+    writer = subprocess.Popen([sys.executable, "-c", "pass"])  # a killed run's process: it has ended
+    writer.wait()
+    stale = tmp_path / "views" / f"FloorPlan1-64px-abc.npz.~{cache._HOST}~{writer.pid}~q1w2e3.tmp"
     stale.write_bytes(b"half a file")
     keep = tmp_path / "views" / "FloorPlan1-64px-abc.npz"
     keep.write_bytes(b"x")

@@ -10,7 +10,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
+import socket
 import tempfile
+import time
 import warnings
 import zipfile
 import zlib
@@ -36,25 +39,86 @@ def cache_root() -> Path:
     env = os.environ.get(CACHE_ENV)
     root = Path(env).expanduser() if env else REPO / "cache"
     root = root if root.is_absolute() else REPO / root
+    named = f"{CACHE_ENV}={env!r}" if env else "the cache folder"
     if root.exists() and not root.is_dir():
-        raise CacheError(f"{CACHE_ENV}={env!r}: {root} is a file, not a folder")
-    root.mkdir(parents=True, exist_ok=True)
+        raise CacheError(f"{named}: {root} is a file, not a folder (set {CACHE_ENV} to a writable folder)")
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise CacheError(f"{named}: {root} cannot be created ({err.strerror}; set {CACHE_ENV} to a writable "
+                         "folder)") from None
     if not os.access(root, os.W_OK):
-        raise CacheError(f"the cache folder {root} is not writable (set {CACHE_ENV} to a writable folder)")
+        raise CacheError(f"{named}: {root} is not writable (set {CACHE_ENV} to a writable folder)")
     return root
 
 
-def remove_stale_temporaries(*folders) -> int:
+def writable_subfolder(root: Path, name: str) -> Path:
+    """``root / name`` created if missing; CacheError naming it (and ESD_CACHE) when it is a file or
+    cannot be written, so a build fails before its work rather than at its first write."""
+    folder = Path(root) / name
+    if folder.exists() and not folder.is_dir():
+        raise CacheError(f"{folder} is a file, not a folder (remove it, or set {CACHE_ENV} to another folder)")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise CacheError(f"{folder} cannot be created ({err.strerror}; set {CACHE_ENV} to a writable folder)") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise CacheError(f"{folder} is not writable (make it writable, or set {CACHE_ENV} to a writable folder)")
+    return folder
+
+
+#: A temporary file older than this (seconds) is removed even when its writer's process cannot be
+#: checked (another host, a reused process id, a name without a writer): no write takes a day.
+TEMPORARY_MAX_AGE = 24 * 3600.0
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname()) or "host"
+_WRITER = re.compile(r"\.~(?P<host>[A-Za-z0-9-]+)~(?P<pid>\d+)~[^.]*\.tmp$")
+
+
+def _writer_prefix(path: Path) -> str:
+    """Prefix of a temporary file beside ``path``: the name, this host and this process id, so that
+    :func:`remove_stale_temporaries` can tell a live writer's file from a killed one's."""
+    return f"{path.name}.~{_HOST}~{os.getpid()}~"
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def is_stale_temporary(tmp: Path, max_age: float = TEMPORARY_MAX_AGE) -> bool:
+    """Whether the ``*.tmp`` file ``tmp`` is left over by a killed write: its writer (named in the
+    file name) is a process of this host that no longer runs, or the file is older than ``max_age``."""
+    try:
+        age = time.time() - tmp.stat().st_mtime
+    except FileNotFoundError:
+        return False
+    if age > max_age:
+        return True
+    writer = _WRITER.search(tmp.name)
+    if writer is None or writer["host"] != _HOST:
+        return False  # a writer we cannot check: only the age removes it
+    pid = int(writer["pid"])
+    return pid != os.getpid() and not _process_alive(pid)
+
+
+def remove_stale_temporaries(*folders, max_age: float = TEMPORARY_MAX_AGE) -> int:
     """Delete the ``*.tmp`` files a killed write left under ``folders``; returns how many.
 
-    Call it at the start of a run, never while another run writes to the same folders.
+    Only temporaries whose writing process has ended (or older than ``max_age`` seconds) go, so a
+    run may start while another run writes to the same cache (:func:`is_stale_temporary`).
     """
     removed = 0
     for folder in folders:
         if Path(folder).is_dir():
             for tmp in Path(folder).rglob("*.tmp"):
-                tmp.unlink(missing_ok=True)
-                removed += 1
+                if is_stale_temporary(tmp, max_age):
+                    tmp.unlink(missing_ok=True)
+                    removed += 1
     return removed
 
 
@@ -108,13 +172,14 @@ def _umask() -> int:
 def atomic_write(path: Path, write) -> Path:
     """Call ``write(file)`` on a temporary file beside ``path``, fsync it, then ``os.replace`` it.
 
-    A run killed mid-write leaves at most a stray ``*.tmp`` file (:func:`remove_stale_temporaries`),
+    A run killed mid-write leaves at most a stray ``*.tmp`` file named after its process
+    (:func:`remove_stale_temporaries`),
     never a half-written file under the real name. The file gets the permissions the umask allows
     (a temporary file is created private). Every cache file and checkpoint is written through here.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_writer_prefix(path), suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -193,8 +258,9 @@ class LazyArray:
     def get(self) -> np.ndarray:
         if self._array is None:
             array = self._load()
-            if tuple(array.shape) != self.shape:
-                raise CacheError(f"expected an array of shape {self.shape}, read {tuple(array.shape)}")
+            if tuple(array.shape) != self.shape or array.dtype != self.dtype:
+                raise CacheError(f"expected an array of shape {self.shape} and dtype {self.dtype}, read "
+                                 f"{tuple(array.shape)} {array.dtype}")
             self._array = array
         return self._array
 
@@ -215,9 +281,39 @@ class LazyArray:
         return int(np.prod(self.shape)) * self.dtype.itemsize
 
 
-def check_npz(path: Path, key: str, required=()) -> None:
+def member_layouts(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """(shape, dtype) of every array of an ``.npz`` file, read from the members' headers only."""
+    layouts = {}
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            with archive.open(info) as member:
+                version = np.lib.format.read_magic(member)
+                if version not in ((1, 0), (2, 0)):
+                    raise ValueError(f"member {info.filename} has .npy format {version}, not 1.0 or 2.0")
+                read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                shape, _, dtype = read(member)
+            layouts[info.filename.removesuffix(".npy")] = (tuple(shape), np.dtype(dtype))
+    return layouts
+
+
+def check_layout(path: Path, layouts: dict, expected: dict) -> None:
+    """CacheError naming ``path`` and the member unless each ``expected`` name -> (shape, dtype) matches
+    ``layouts`` (a None in an expected shape matches any length)."""
+    for name, (shape, dtype) in expected.items():
+        if name not in layouts:
+            raise CacheError(f"cache file {path} lacks {name}")
+        found_shape, found_dtype = layouts[name]
+        fits = len(found_shape) == len(shape) and all(e is None or e == f for e, f in zip(shape, found_shape))
+        if not fits or found_dtype != np.dtype(dtype):
+            want = tuple("*" if e is None else e for e in shape)
+            raise CacheError(f"cache file {path} has {name} of shape {found_shape} and dtype {found_dtype}, "
+                             f"expected {want} {np.dtype(dtype)}")
+
+
+def check_npz(path: Path, key: str, required=(), layout: dict | None = None) -> None:
     """Validity check without keeping the arrays: every member's CRC (a damaged member or deflate
-    stream fails here, not at a later load), the stored key, and the ``required`` members;
+    stream fails here, not at a later load), the stored key, the ``required`` members and, with
+    ``layout`` (name -> (shape, dtype), see :func:`check_layout`), their shapes and dtypes;
     CacheError naming the file otherwise."""
     path = Path(path)
     if not path.exists():
@@ -230,23 +326,33 @@ def check_npz(path: Path, key: str, required=()) -> None:
         with np.load(path, allow_pickle=False) as data:
             stored = str(data["_key"])
             names = set(data.files)
+        layouts = member_layouts(path) if layout else {}
     except (zipfile.BadZipFile, zlib.error, OSError, ValueError, KeyError, EOFError) as err:
         raise CacheError(f"cache file {path} is damaged ({type(err).__name__}: {err})") from err
     if stored != key:
         raise CacheError(f"{path} is stale")
     if not set(required) <= names:
         raise CacheError(f"{path} lacks {sorted(set(required) - names)}")
+    if layout:
+        check_layout(path, layouts, layout)
 
 
 def get_or_build(path: Path, key: str, build: Callable[[], dict[str, np.ndarray]],
-                 what: str = "") -> dict[str, np.ndarray]:
+                 what: str = "", layout: dict | None = None) -> dict[str, np.ndarray]:
     """The arrays cached at ``path`` under ``key``; built with ``build()`` and written first when
-    the file is missing, damaged or stale (a damaged or stale file is named in a warning)."""
+    the file is missing, damaged, stale or, with ``layout`` (name -> (shape, dtype), see
+    :func:`check_layout`), has members of other shapes or dtypes (such a file is named in a warning)."""
     try:
-        return load_npz(path, key)
+        arrays = load_npz(path, key)
+        if layout:
+            check_layout(path, {n: (a.shape, a.dtype) for n, a in arrays.items()}, layout)
+        return arrays
     except CacheError as err:
         if Path(path).exists():
             warnings.warn(f"rebuilding {what or Path(path).name}: {err}", stacklevel=2)
     arrays = build()
     atomic_savez(path, key, arrays)
-    return load_npz(path, key)
+    arrays = load_npz(path, key)
+    if layout:  # what build() made must fit too: a wrong layout is a bug, not a cache fault
+        check_layout(path, {n: (a.shape, a.dtype) for n, a in arrays.items()}, layout)
+    return arrays

@@ -32,8 +32,10 @@ from esd_lib.core.cache import (
     check_npz,
     content_key,
     get_or_build,
+    check_layout,
     key_hash,
     load_npz,
+    writable_subfolder,
 )
 from esd_lib.sim import DEFAULT_BACKEND, get_backend
 
@@ -83,6 +85,13 @@ def views_path(room_id: str, spec: RenderSpec, root: Path | None = None) -> Path
     return root / "views" / f"{room_id}{tag}-{spec.size}px-{key_hash(views_key(room_id, spec))}.npz"
 
 
+def views_layout(room_id: str, spec: RenderSpec) -> dict:
+    """name -> (shape, dtype) of each array of a room's cache file: its viewpoints and the spec's size."""
+    v, s = len(load_spec_room(room_id, spec).all_viewpoints()), spec.size
+    return {"viewpoints": ((v, 3), np.float32), "rgb": ((v, s, s, 3), np.uint8), "class_ids": ((v, s, s), np.uint8),
+            "instance_ids": ((v, s, s), np.uint16), "depth": ((v, s, s), np.float16)}
+
+
 def load_spec_room(room_id: str, spec: RenderSpec = RenderSpec()):
     """The room of ``room_id`` in the spec's backend (a :class:`esd_lib.sim.Room` or Room-like)."""
     return get_backend(spec.backend).load_room(room_id)
@@ -126,7 +135,7 @@ def _build_one(room_id: str, spec: RenderSpec, root: str, threads: int | None) -
 def is_cached(room_id: str, spec: RenderSpec, root: Path | None = None) -> bool:
     """True when a readable, up-to-date cache file exists for the room."""
     try:
-        check_npz(views_path(room_id, spec, root), views_key(room_id, spec), VIEW_ARRAYS)
+        check_npz(views_path(room_id, spec, root), views_key(room_id, spec), VIEW_ARRAYS, views_layout(room_id, spec))
         return True
     except CacheError:
         return False
@@ -165,12 +174,13 @@ def build_views(
     for rid in room_ids:
         path = views_path(rid, spec, root)
         try:
-            check_npz(path, views_key(rid, spec), VIEW_ARRAYS)
+            check_npz(path, views_key(rid, spec), VIEW_ARRAYS, views_layout(rid, spec))
         except CacheError as err:
             if path.exists():
                 warnings.warn(f"rebuilding {rid}: {err}", stacklevel=2)
             todo.append(rid)
     if todo:
+        writable_subfolder(root, "views")  # a read-only views/ fails here, not after the first room's rendering
         if executor is not None and not backend.parallel:
             warnings.warn(f"backend {spec.backend!r} holds one simulator process: rendering in this "
                           "process, the executor is not used", stacklevel=2)
@@ -203,9 +213,14 @@ def load_views(room_id: str, spec: RenderSpec = RenderSpec(), root: Path | None 
                build: bool = True) -> RoomViews:
     """The cached renders of one room; renders it first when missing or stale and ``build``."""
     path = views_path(room_id, spec, root)
-    key = views_key(room_id, spec)
+    key, layout = views_key(room_id, spec), views_layout(room_id, spec)
     if build:
-        arrays = get_or_build(path, key, lambda: render_room(room_id, spec), what=f"the renders of {room_id}")
+        def render() -> dict[str, np.ndarray]:
+            writable_subfolder(path.parents[1], "views")  # before rendering, not at the write
+            return render_room(room_id, spec)
+
+        arrays = get_or_build(path, key, render, what=f"the renders of {room_id}", layout=layout)
     else:
         arrays = load_npz(path, key)
+        check_layout(path, {n: (a.shape, a.dtype) for n, a in arrays.items()}, layout)
     return RoomViews(room_id=room_id, backend=spec.backend, **arrays)

@@ -121,3 +121,57 @@ def test_cache_files_follow_the_umask(tmp_path):
     finally:
         os.umask(old)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644  # group and others may read, as the umask allows
+
+
+@pytest.mark.parametrize("member, change", [
+    ("depth", lambda a: a.astype(np.float32)),  # CRC-valid, right key, wrong dtype
+    ("rgb", lambda a: a[:, :8, :8]),  # wrong shape: renders of another size
+    ("viewpoints", lambda a: a[:-8]),  # fewer viewpoints than the room has
+])
+def test_members_of_the_wrong_shape_or_dtype_are_named_and_rebuilt(tmp_path, member, change):
+    from esd_lib.core.cache import atomic_savez
+    from esd_lib.renders.views import views_key
+
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    good = load_views(ROOM, SPEC, root=tmp_path, build=False)
+    arrays = {name: getattr(good, name) for name in ("viewpoints", "rgb", "class_ids", "instance_ids", "depth")}
+    arrays[member] = change(arrays[member])
+    atomic_savez(path, views_key(ROOM, SPEC), arrays)
+    assert not is_cached(ROOM, SPEC, root=tmp_path)
+    with pytest.raises(CacheError, match=f"{path.name} has {member} of shape"):
+        load_views(ROOM, SPEC, root=tmp_path, build=False)
+    with pytest.warns(UserWarning, match=f"rebuilding the renders of {ROOM}: .*{member}"):
+        rebuilt = load_views(ROOM, SPEC, root=tmp_path)
+    np.testing.assert_array_equal(rebuilt.rgb, good.rgb)
+    assert rebuilt.depth.dtype == np.float16 and is_cached(ROOM, SPEC, root=tmp_path)
+    atomic_savez(path, views_key(ROOM, SPEC), {**arrays})
+    with pytest.warns(UserWarning, match=f"rebuilding {ROOM}: .*{member}"):
+        build_views([ROOM], SPEC, root=tmp_path, progress=False)
+    assert is_cached(ROOM, SPEC, root=tmp_path)
+
+
+def test_a_read_only_or_file_views_fails_before_rendering(tmp_path, monkeypatch):
+    import os
+
+    import esd_lib.renders.views as V
+
+    rendered = []
+    monkeypatch.setattr(V, "render_room", lambda *a, **k: rendered.append(a))
+    (tmp_path / "file").mkdir()
+    (tmp_path / "file" / "views").write_text("not a folder")
+    with pytest.raises(CacheError, match="views is a file, not a folder .*ESD_CACHE"):
+        build_views([ROOM], SPEC, root=tmp_path / "file", progress=False)
+    with pytest.raises(CacheError, match="views is a file"):
+        load_views(ROOM, SPEC, root=tmp_path / "file")
+    (tmp_path / "views").mkdir()
+    (tmp_path / "views").chmod(0o500)
+    try:
+        if os.access(tmp_path / "views", os.W_OK):
+            pytest.skip("running as a user who can write anywhere (root)")
+        with pytest.raises(CacheError, match="views is not writable .*ESD_CACHE"):
+            build_views([ROOM], SPEC, root=tmp_path, progress=False)
+        with pytest.raises(CacheError, match="views is not writable"):
+            load_views(ROOM, SPEC, root=tmp_path)
+    finally:
+        (tmp_path / "views").chmod(0o700)
+        assert not rendered
