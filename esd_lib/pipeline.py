@@ -11,6 +11,7 @@ and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,11 +103,19 @@ def checkpoint_dir(run_dir: Path | str, method: str, seed: int) -> Path:
 
 
 def best_checkpoint(run_dir: Path | str, method: str, seed: int) -> Path:
-    """The best.pt of a trained method (last.pt when no validation ran); FileNotFoundError otherwise."""
+    """The best.pt of a trained method, or its last.pt when the run never validated (its last.pt records
+    no best score); FileNotFoundError naming the file otherwise, never a silent fall-back to last.pt."""
     folder = checkpoint_dir(run_dir, method, seed)
-    for name in ("best.pt", "last.pt"):
-        if (folder / name).exists():
-            return folder / name
+    best, last = folder / "best.pt", folder / "last.pt"
+    if best.exists():
+        return best
+    if last.exists():
+        score = load_checkpoint(last)[1].get("best")
+        if not (isinstance(score, (int, float)) and math.isfinite(score)):  # never validated: last.pt is the result
+            return last
+        raise FileNotFoundError(f"{best} is missing, but {last} records a best validation score of {score:.4g}: "
+                                f"rerun the notebook that trains {method!r} (04 for IL, 05 for RL) to retrain it "
+                                "rather than evaluate the last epoch")
     raise FileNotFoundError(f"no checkpoint of {method!r} seed {seed} in {folder}: run the notebook that trains it "
                             "(04 for IL, 05 for RL) with the same run_dir")
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import warnings
 from pathlib import Path
 
@@ -62,8 +63,9 @@ def load_checkpoint(path: Path | str, device=None) -> tuple[dict, dict]:
 def resume(run_dir: Path | str, run_key: dict, device=None, files=("last.pt", "best.pt", "history.json")):
     """(state, meta) of ``run_dir/last.pt`` when it belongs to the run ``run_key``, else None.
 
-    A checkpoint that cannot be read, or that was made by another run, is reported with a
-    warning and removed together with the run's other ``files``; the run then starts over.
+    A checkpoint that cannot be read, that was made by another run, or whose run validated but
+    lost its best.pt, is reported with a warning and removed together with the run's other
+    ``files``; the run then starts over.
     """
     run_dir = Path(run_dir)
     last = run_dir / "last.pt"
@@ -71,18 +73,28 @@ def resume(run_dir: Path | str, run_key: dict, device=None, files=("last.pt", "b
         return None
     try:
         state, meta = load_checkpoint(last, device)
-        if meta.get("run_key") == json.loads(json.dumps(run_key)):
-            if (run_dir / "best.pt").exists():
-                load_checkpoint(run_dir / "best.pt")  # a damaged best.pt must not survive a resume
+        if meta.get("run_key") != json.loads(json.dumps(run_key)):
+            reason = "it was made by another run (settings or inputs differ: " + ", ".join(
+                _differences(meta.get("run_key"), json.loads(json.dumps(run_key)))) + ")"
+        elif (run_dir / "best.pt").exists():
+            load_checkpoint(run_dir / "best.pt")  # a damaged best.pt must not survive a resume
             return state, meta
-        reason = "it was made by another run (settings or inputs differ: " + ", ".join(
-            _differences(meta.get("run_key"), json.loads(json.dumps(run_key)))) + ")"
+        elif _validated(meta):
+            reason = f"{run_dir / 'best.pt'} is missing though {last.name} records a best score of {meta['best']:.4g}"
+        else:
+            return state, meta
     except CheckpointError as err:
         reason = str(err)
     warnings.warn(f"starting {run_dir} over: its checkpoint is stale, {reason}", stacklevel=3)
     for name in files:
         (run_dir / name).unlink(missing_ok=True)
     return None
+
+
+def _validated(meta: dict) -> bool:
+    """Whether a run's metadata records a best validation score (so it wrote a best.pt)."""
+    best = meta.get("best")
+    return isinstance(best, (int, float)) and math.isfinite(best)
 
 
 def _differences(old, new, prefix: str = "") -> list[str]:

@@ -109,3 +109,25 @@ def test_resume_continues_and_matches_an_uninterrupted_run(worlds, tmp_path, mon
     # the thread count is part of the run key: another count never silently continues a run
     with pytest.warns(UserWarning, match=r"settings or inputs differ: config.threads"):
         train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, threads=2, epochs=1), tmp_path / "b")
+
+
+def test_a_deleted_best_pt_is_named_and_retrained_never_replaced_by_last_pt(worlds, tmp_path):
+    from esd_lib.pipeline import best_checkpoint, checkpoint_dir
+
+    demos = make_demonstrations(worlds, DemoConfig(per_room=10, seed=2))
+    starts = all_starts(worlds, "train")[::60]
+    cfg = ILConfig(image_size=16, hidden=16, epochs=2, batch_trajectories=10, progress=False, device="cpu")
+    method = "IL (RGB+Segm.)"
+    folder = checkpoint_dir(tmp_path, method, 0)
+    _, first = train_il(worlds, demos, worlds, starts, cfg, folder)
+    assert best_checkpoint(tmp_path, method, 0) == folder / "best.pt"
+    (folder / "best.pt").unlink()
+    with pytest.raises(FileNotFoundError, match=r"best.pt is missing, but .*last.pt records a best validation"):
+        best_checkpoint(tmp_path, method, 0)
+    with pytest.warns(UserWarning, match=r"best.pt is missing though last.pt records a best score"):
+        _, again = train_il(worlds, demos, worlds, starts, cfg, folder)  # retrained, not just loaded
+    assert again["step_loss"] == first["step_loss"] and best_checkpoint(tmp_path, method, 0) == folder / "best.pt"
+    # a run that never validated (no held-out demonstrations, no validation rooms) is its last.pt
+    never = checkpoint_dir(tmp_path, method, 1)
+    train_il(worlds, demos, [], np.zeros((0, 2), np.int64), dataclasses.replace(cfg, val_fraction=0.0), never)
+    assert not (never / "best.pt").exists() and best_checkpoint(tmp_path, method, 1) == never / "last.pt"
