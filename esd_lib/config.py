@@ -24,7 +24,9 @@ Longer than 400 lines because every setting of the series lives here, each with 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 
@@ -62,20 +64,46 @@ def _choice(name: str, value, allowed) -> None:
     _require(value in allowed, f"{name} must be one of {list(allowed)}, got {value!r}")
 
 
+def _bounded(name: str, value, low: int, high: int, why: str) -> None:
+    """ConfigError unless ``value`` is an integer in low..high (``why`` says what the bound is for)."""
+    _require(isinstance(value, int) and not isinstance(value, bool) and low <= value <= high,
+             f"{name} must be an integer in {low}..{high} ({why}), got {value!r}")
+
+
+_DEVICE = re.compile(r"cpu|cuda(:\d+)?")
+
+
+def _device(name: str, value) -> None:
+    """ConfigError unless ``value`` is None, "cpu", "cuda" or "cuda:N", and CUDA (device N) is there when asked
+    for, so a training notebook cannot fail on its device after the earlier notebooks ran."""
+    _require(value is None or (isinstance(value, str) and _DEVICE.fullmatch(value) is not None),
+             f"{name} must be None (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N', got {value!r}")
+    if value is not None and value.startswith("cuda"):
+        import torch
+
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        index = int(value.partition(":")[2] or 0)
+        _require(index < count, f"{name}={value!r} but this machine has "
+                 + (f"{count} CUDA devices (cuda:0..cuda:{count - 1})" if count else "no CUDA device; use 'cpu' or None"))
+
+
 # ----------------------------------------------------------------------------- stages
+MAX_RENDER_SIZE = 512  # render.size: a room of 1,560 viewpoints at 512 px is 3.3 GB of frames
+MAX_IMAGE_SIZE = 256  # il/rl.image_size: the paper preset's observation bank at 256 px would be ~50 GB
+
 @dataclass(frozen=True)
 class RenderSpec:
     """How the viewpoints are rendered."""
 
     size: int = 64
-    """Side of the square renders in pixels (>= 8)."""
+    """Side of the square renders in pixels, 8..512 (a room's cache at 512 px is already ~3 GB)."""
     camera: Camera = Camera()
     """Field of view, eye height, pitch and near plane (:class:`esd_lib.sim.Camera`)."""
     backend: str = DEFAULT_BACKEND
     """A simulator registered in :data:`esd_lib.sim.BACKENDS` ("procedural" or "ai2thor")."""
 
     def __post_init__(self):
-        _count("render.size", self.size, 8)
+        _bounded("render.size", self.size, 8, MAX_RENDER_SIZE, "a room's renders are held in memory at once")
         _require(isinstance(self.backend, str) and bool(self.backend), "render.backend must be a backend name")
 
 
@@ -212,7 +240,8 @@ VARIANTS = ("rgb", "segm", "rgb+segm")
 def _check_training(prefix: str, cfg) -> None:
     """Checks shared by ILConfig and RLConfig."""
     _choice(f"{prefix}.variant", cfg.variant, VARIANTS)
-    _count(f"{prefix}.image_size", cfg.image_size, 8)
+    _bounded(f"{prefix}.image_size", cfg.image_size, 8, MAX_IMAGE_SIZE, "the observation bank holds every view")
+    _device(f"{prefix}.device", cfg.device)
     _finite(f"{prefix}.lr", cfg.lr, 0, low_open=True)
     _finite(f"{prefix}.grad_clip", cfg.grad_clip, 0)
     if cfg.threads is not None:
@@ -226,7 +255,7 @@ class ILConfig:
     variant: str = "rgb+segm"
     """Policy input: "rgb", "segm" or "rgb+segm" (the paper's three IL rows)."""
     image_size: int = 32
-    """Side of the images the CNN sees, >= 8 (renders are area-resized to it)."""
+    """Side of the images the CNN sees, 8..256 (renders are area-resized to it)."""
     hidden: int = 256
     """LSTM hidden size (>= 1)."""
     norm: str = "group"
@@ -251,7 +280,7 @@ class ILConfig:
     seed: int = 0
     """Seeds the initial weights, the held-out split and each epoch's shuffle."""
     device: str | None = None
-    """Torch device; None = CUDA when available, else CPU."""
+    """Torch device: None (CUDA when available, else CPU), "cpu", "cuda" or "cuda:N" (checked to exist)."""
     progress: bool = True
     """Show a progress bar."""
     threads: int | None = 1
@@ -285,7 +314,7 @@ class RLConfig:
     variant: str = "rgb+segm"
     """Policy input when starting from scratch; ignored with an initial checkpoint."""
     image_size: int = 32
-    """CNN input side when starting from scratch (>= 8)."""
+    """CNN input side when starting from scratch (8..256)."""
     updates: int = 60
     """Policy-gradient steps (>= 1)."""
     episodes_per_update: int = 64
@@ -309,7 +338,7 @@ class RLConfig:
     seed: int = 0
     """Seeds a from-scratch policy's weights and every update's starts and action samples."""
     device: str | None = None
-    """Torch device; None = CUDA when available."""
+    """Torch device: None (CUDA when available), "cpu", "cuda" or "cuda:N" (checked to exist)."""
     threads: int | None = 1
     """torch CPU threads during the run (None = torch's default)."""
     progress: bool = True
@@ -439,11 +468,34 @@ def get_preset(name: str | RunConfig) -> RunConfig:
 def load_config(preset: str | RunConfig = "quick", overrides=()) -> RunConfig:
     """The preset with dotted ``overrides`` applied ("score.lam=1", "seeds=0,1"); ConfigError on a bad one."""
     config = get_preset(preset)
-    for item in ([overrides] if isinstance(overrides, str) else list(overrides or ())):
+    for item in override_list(overrides):
         key, sep, value = str(item).partition("=")
         _require(bool(sep) and bool(key.strip()), f"override {item!r} must look like key=value, e.g. score.lam=1")
         config = set_value(config, key.strip(), value.strip())
     return config
+
+
+def override_list(overrides) -> list:
+    """``overrides`` as a list: a list or tuple as it is, None as none, and a string as one override
+    ("score.lam=1") or, when it starts with "[", as a JSON list of them (papermill's
+    ``-p overrides '["score.lam=1"]'`` passes the list as a string); ConfigError for anything else."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str):
+        text = overrides.strip()
+        if not text.startswith("["):
+            return [text] if text else []
+        try:
+            items = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ConfigError(f"overrides {overrides!r} starts with '[' but is not a JSON list of strings "
+                              f"({err.msg}), e.g. '[\"score.lam=1\", \"il.epochs=4\"]'") from None
+        _require(all(isinstance(i, str) for i in items),
+                 f"overrides {overrides!r} must be a JSON list of strings like \"score.lam=1\"")
+        return items
+    _require(isinstance(overrides, (list, tuple)),
+             f"overrides must be a list of key=value strings, got {type(overrides).__name__} {overrides!r}")
+    return list(overrides)
 
 
 def set_value(obj, key: str, text: str, prefix: str = ""):

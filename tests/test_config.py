@@ -45,6 +45,12 @@ def test_overrides_reach_nested_settings():
     ("il", "must look like key=value"),
     ("describer=blip", "describer must be one of"),
     ("train_per_category=26", "train_per_category must be an integer in 1..25"),
+    ("il.device=nosuch", "il.device must be None (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N'"),
+    ("rl.device=gpu", "rl.device must be None"),
+    ("il.device=cuda:99", "il.device='cuda:99' but this machine has"),
+    ("render.size=100000", "render.size must be an integer in 8..512"),
+    ("il.image_size=4096", "il.image_size must be an integer in 8..256"),
+    ("rl.image_size=4", "rl.image_size must be an integer in 8..256"),
 ])
 def test_bad_overrides_are_one_line_errors(override, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")) as err:
@@ -75,3 +81,34 @@ def test_score_cache_key_follows_the_score_and_detector_settings():
             for c in (base, load_config("quick", ["score.lam=2"]), load_config("quick", ["detector.seed=3"]),
                       load_config("quick", ["render.size=32"]))}
     assert len(keys) == 4
+
+
+def test_cuda_without_cuda_is_refused_up_front(monkeypatch, capsys, tmp_path):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ConfigError, match="il.device='cuda' but this machine has no CUDA device; use 'cpu' or None"):
+        load_config("quick", ["il.device=cuda"])
+    assert load_config("quick", ["il.device=cpu", "rl.device=none"]).rl.device is None
+    assert main(["reproduce", "--out", str(tmp_path / "run"), "--set", "rl.device=cuda:0"]) == 1
+    assert "rl.device='cuda:0' but this machine has no CUDA device" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("overrides", ['["score.lam=2", "il.epochs=4"]', ' [ "score.lam=2","il.epochs=4" ] ',
+                                       ("score.lam=2", "il.epochs=4")])
+def test_overrides_as_papermill_passes_them(overrides):
+    # papermill -p overrides '["score.lam=2", "il.epochs=4"]' gives the notebook the string
+    config = load_config("quick", overrides)
+    assert config.score.lam == 2.0 and config.il.epochs == 4
+    assert load_config("quick", "score.lam=2").score.lam == 2.0 and load_config("quick", "") == PRESETS["quick"]
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ('["score.lam=2"', "starts with '\\[' but is not a JSON list of strings"),
+    ("[1, 2]", "must be a JSON list of strings"),
+    ({"score.lam": 2}, "overrides must be a list of key=value strings, got dict"),
+])
+def test_bad_override_containers_are_named(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config("quick", overrides)

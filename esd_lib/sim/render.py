@@ -36,6 +36,7 @@ from esd_lib.sim.room import Room, check_viewpoints
 RENDERER_VERSION = 1  # bump whenever the pixels change: the frame cache keys on it
 
 TILE = 8  # pixels per tile side for culling
+MAX_SIZE = 1024  # largest image side render() accepts: a 1024 px view is ~0.3 GB of per-pixel tensors
 _FAR_BOX = 1.0e6  # corner of a stand-in box far outside any room, used to pad candidate lists
 _HUGE = 1e30  # bound on 1 / direction, so that a zero component gives no inf (nor 0 * inf)
 
@@ -66,25 +67,28 @@ def render(
     Args:
         room: the room.
         viewpoints: (V, 3) (x, z, heading); validated with :func:`check_viewpoints`.
-        size: image side in pixels.
+        size: image side in pixels, an integer in 1..MAX_SIZE.
         camera: defaults to ``Camera()`` (90 degree field of view, 1.5 m, 15 degrees down).
         device: torch device; None picks CUDA when available, else CPU.
         chunk: views rendered together, which bounds memory (about 1 MB per 64x64 view).
             None: 32 on CPU, where small chunks keep the work in cache (fastest on a 2-core
-            machine), 512 on CUDA.
+            machine), 512 on CUDA; fewer when views are larger than 64 px, in proportion to
+            their pixels. An integer >= 1.
     Returns:
         dict of numpy arrays: ``rgb`` uint8 (V, size, size, 3); ``class_ids`` and
         ``instance_ids`` int16 (V, size, size); ``depth`` float32 (V, size, size), metres
         along the camera's forward axis.
     """
+    check_size(size)
+    if chunk is not None and (not _is_int(chunk) or chunk < 1):
+        raise ValueError(f"chunk must be None or an integer >= 1 (views rendered together), got {chunk!r}")
     vp = check_viewpoints(room, viewpoints)
     camera = camera or Camera()
-    if size < 1:
-        raise ValueError(f"image size must be at least 1 pixel, got {size}")
     if not 0 < camera.eye_height < room.height:
         raise ValueError(f"eye height {camera.eye_height} m is not inside the room (0 to {room.height} m)")
     device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-    chunk = chunk or (512 if device.type == "cuda" else 32)
+    if chunk is None:  # 32 (CPU) or 512 (CUDA) views of 64 px, fewer of bigger views: the same memory
+        chunk = max(1, (512 if device.type == "cuda" else 32) * 64 * 64 // max(size * size, 64 * 64))
     scene = _scene(room, device)
     shape = (len(vp), size, size)
     out = {
@@ -99,6 +103,19 @@ def render(
             target = out[key][start : start + chunk]
             torch.from_numpy(target).copy_(value.reshape(target.shape))
     return out
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def check_size(size) -> None:
+    """TypeError unless ``size`` is an integer (not a float, string or bool); ValueError unless it is in
+    1..MAX_SIZE (a bigger frame, several GB per chunk of views, is a mistake)."""
+    if not _is_int(size):
+        raise TypeError(f"size must be an integer number of pixels, got {size!r} of type {type(size).__name__}")
+    if not 1 <= size <= MAX_SIZE:
+        raise ValueError(f"size must be in 1..{MAX_SIZE} pixels, got {size}")
 
 
 @dataclass(frozen=True)

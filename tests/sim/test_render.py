@@ -200,3 +200,27 @@ def test_bad_camera_settings_are_named(kwargs):
     name = next(iter(kwargs))
     with pytest.raises(ValueError, match=f"Camera.{name} must be a finite number"):
         Camera(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"chunk": -1}, ValueError, "chunk must be None or an integer >= 1"),
+    ({"chunk": 0}, ValueError, "chunk must be None or an integer >= 1"),
+    ({"chunk": 2.5}, ValueError, "chunk must be None or an integer >= 1"),
+    ({"size": 1.5}, TypeError, "size must be an integer number of pixels, got 1.5 of type float"),
+    ({"size": "16"}, TypeError, "size must be an integer number of pixels, got '16' of type str"),
+    ({"size": True}, TypeError, "size must be an integer number of pixels"),
+    ({"size": 0}, ValueError, "size must be in 1..1024 pixels, got 0"),
+    ({"size": 100000}, ValueError, "size must be in 1..1024 pixels, got 100000"),
+])
+def test_bad_size_or_chunk_is_named_before_any_rendering(kwargs, error, message):
+    room = load_room("FloorPlan401")
+    with pytest.raises(error, match=message):
+        render(room, room.all_viewpoints()[:3], **{"size": 8, **kwargs})
+
+
+def test_a_chunk_of_one_gives_the_same_pixels_as_the_default():
+    room = load_room("FloorPlan401")
+    vp = room.all_viewpoints()[:5]
+    one, default = render(room, vp, size=8, chunk=1), render(room, vp, size=np.int64(8))
+    for key in one:
+        np.testing.assert_array_equal(one[key], default[key])
