@@ -7,7 +7,7 @@
 ``--set`` changes any setting of the run configuration (:mod:`esd_lib.config`) for the whole
 series, e.g. ``--set score.lam=1 --set il.epochs=4``. Before any work the command checks the
 settings, the seeds, ``--only``, that the cache and the run folder are writable folders and that
-Java runs (or ``--no-meteor``). Every error is one line naming the problem (``--debug`` shows the
+Java runs (or ``--no-meteor``), and the render backend's package. Every error is one line naming the problem (``--debug`` shows the
 traceback). SIGTERM stops a run as Ctrl-C does: worker processes end with it.
 """
 from __future__ import annotations
@@ -25,6 +25,7 @@ from esd_lib.core.cluster import dask_client, dask_executor
 from esd_lib.evaluation.caption_metrics import require_java
 from esd_lib.renders.views import build_views
 from esd_lib.reproduce import NotebookFailed, reproduce, run_dir_of, select_notebooks
+from esd_lib.sim import get_backend
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,11 +37,13 @@ def _parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build-views", help="render the viewpoint cache of a preset")
     for p in (rep, build):
         p.add_argument("--preset", default="quick", choices=sorted(PRESETS))
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show tracebacks (also before the command)")
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="change a setting for the whole run, e.g. score.lam=1 (repeatable)")
     rep.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
-    rep.add_argument("--only", nargs="*", default=None, help="run only notebooks whose names start so, e.g. 00 01")
-    rep.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: the preset's)")
+    rep.add_argument("--only", nargs="+", default=None, help="run only notebooks whose names start so, e.g. 00 01")
+    rep.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds (default: the preset's)")
     rep.add_argument("--no-meteor", action="store_true",
                      help="leave METEOR out of the results table (it needs Java); same as --set meteor=false")
     rep.add_argument("--workers", type=_positive_int, default=None, metavar="N",
@@ -83,19 +86,29 @@ def check_workers(workers: int | None, scheduler: str | None) -> int:
     return workers
 
 
+def check_backend(name: str) -> None:
+    """ValueError for a backend that is not registered, ImportError (one line, how to install it) for
+    one whose simulator package is missing: before any work, not in the first notebook."""
+    backend = get_backend(name)
+    check = getattr(backend, "check_available", None)  # backends may offer a cheap check
+    if check is not None:
+        check()
+
+
 def _terminate(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    args.debug = getattr(args, "debug", False)
     previous = signal.signal(signal.SIGTERM, _terminate)  # a plain `kill` shuts down like Ctrl-C
     try:
         return _run(args)
     except KeyboardInterrupt:
         print(f"[{args.command}] interrupted; finished work is kept and the next run resumes", file=sys.stderr)
         return 130
-    except (ConfigError, ValueError, OSError, RuntimeError) as err:
+    except (ConfigError, ValueError, TypeError, OSError, RuntimeError, ImportError) as err:
         if args.debug:
             raise
         print(f"[{args.command}] error: {err}", file=sys.stderr)
@@ -124,7 +137,13 @@ def _run(args) -> int:
     if getattr(args, "no_meteor", False):
         overrides.append("meteor=false")
     config = load_config(args.preset, overrides)  # a bad key or value fails here, before any work
+    check_backend(config.render.backend)
     cache = cache_root()  # CacheError when $ESD_CACHE is a file or not writable
+    for option in ("out", "scheduler"):
+        value = getattr(args, option, None)
+        if value is not None and not value.strip():
+            raise ValueError(f"--{option} is empty; give a {'folder' if option == 'out' else 'scheduler address'} "
+                             "or leave the option out")
     if args.command == "reproduce":
         select_notebooks(args.only)  # ValueError naming what matched nothing
         out_dir = writable_folder(run_dir_of(config, args.out), "the run folder (--out)")

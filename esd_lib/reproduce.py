@@ -16,6 +16,7 @@ from pathlib import Path
 import papermill as pm
 from ipykernel.kernelspec import install
 from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
+from jupyter_client.manager import AsyncKernelManager
 
 from esd_lib.config import RunConfig, load_config
 from esd_lib.core.cache import REPO
@@ -68,14 +69,29 @@ def notebook_parameters(path: Path) -> set[str]:
     return set(pm.inspect_notebook(str(path)))
 
 
+def kernel_manager_logging_to(log: Path) -> type[AsyncKernelManager]:
+    """A kernel manager whose kernels write their stderr to ``log`` instead of the terminal: the cells'
+    errors reach the executed notebook anyway, and a kernel stopped by Ctrl-C would otherwise print
+    its own ZMQError traceback after the run's one-line "interrupted"."""
+    class LoggingKernelManager(AsyncKernelManager):
+        async def _async_launch_kernel(self, kernel_cmd, **kw):
+            with open(log, "ab") as stderr:  # the kernel keeps its own descriptor
+                kw.setdefault("stderr", stderr)
+                return await super()._async_launch_kernel(kernel_cmd, **kw)
+
+    return LoggingKernelManager
+
+
 def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Path:
-    """Execute one notebook with papermill; NotebookFailed names the failing cell."""
+    """Execute one notebook with papermill (the kernel's own log in ``notebooks/<name>.kernel.log``);
+    NotebookFailed names the failing cell."""
     out = Path(out_dir) / "notebooks" / path.name
     out.parent.mkdir(parents=True, exist_ok=True)
     wanted = notebook_parameters(path)
     try:
         pm.execute_notebook(str(path), str(out), parameters={k: v for k, v in parameters.items() if k in wanted},
-                            kernel_name=kernel, cwd=str(REPO), progress_bar=False)
+                            kernel_name=kernel, cwd=str(REPO), progress_bar=False,
+                            kernel_manager_class=kernel_manager_logging_to(out.with_suffix(".kernel.log")))
     except pm.PapermillExecutionError as err:
         raise NotebookFailed(
             f"{path.name} failed in cell {err.exec_count} ({err.ename}: {err.evalue}); "

@@ -97,9 +97,11 @@ def test_a_killed_build_leaves_no_workers(tmp_path, sig):
     assert workers, "the build started no worker processes"
     time.sleep(1.0)
     proc.send_signal(sig)
+    sent = time.monotonic()
     proc.wait(timeout=60)
     _, alive = psutil.wait_procs(workers, timeout=30)
     assert not alive, f"workers still running after {sig.name}: {[p.pid for p in alive]}"
+    assert time.monotonic() - sent < 5, "workers end promptly, not after finishing their rooms"
     if sig == signal.SIGTERM:
         assert proc.returncode == 130 and b"interrupted" in proc.stderr.read()
 
@@ -123,3 +125,68 @@ def test_more_workers_than_cores_warns_and_an_unreachable_scheduler_fails_first(
     monkeypatch.setattr(cli, "reproduce", lambda *a, **k: calls.append(a))
     assert main(["reproduce", "--no-meteor", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "r")]) == 1
     assert "cannot reach the dask scheduler" in one_line_error(capsys) and not calls
+
+
+def test_only_and_seeds_without_a_value_and_empty_paths_are_errors(capsys, tmp_path):
+    for option in ("--only", "--seeds"):
+        with pytest.raises(SystemExit) as exit_info:  # not "the whole series" / "the preset's seeds"
+            main(["reproduce", option])
+        assert exit_info.value.code == 2
+        assert f"{option}: expected at least one argument" in capsys.readouterr().err
+    assert main(["reproduce", "--out", "", "--no-meteor"]) == 1
+    assert "--out is empty" in one_line_error(capsys)
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--scheduler", " ", "--no-meteor"]) == 1
+    assert "--scheduler is empty" in one_line_error(capsys)
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("argv", [["--debug", "reproduce", "--set", "il.epochs=0"],
+                                  ["reproduce", "--set", "il.epochs=0", "--debug"],
+                                  ["build-views", "--debug", "--set", "il.epochs=0"]])
+def test_debug_shows_the_traceback_before_or_after_the_command(argv):
+    from esd_lib.config import ConfigError
+
+    with pytest.raises(ConfigError, match="il.epochs must be an integer >= 1"):
+        main(argv)
+
+
+def test_a_backend_that_is_missing_or_not_installed_fails_before_any_work(capsys, monkeypatch, tmp_path):
+    from esd_lib.renders import views
+
+    monkeypatch.setitem(sys.modules, "ai2thor", None)  # not installed
+    monkeypatch.setattr(views, "build_views", lambda *a, **k: pytest.fail("no work may start"))
+    monkeypatch.setenv("ESD_CACHE", str(tmp_path / "cache"))
+    assert main(["build-views", "--set", "render.backend=ai2thor"]) == 1
+    assert "AI2-THOR is not installed: pip install 'esd-kit[ai2thor]'" in one_line_error(capsys)
+    assert main(["reproduce", "--no-meteor", "--out", str(tmp_path / "r"), "--set", "render.backend=ai2thor"]) == 1
+    assert "AI2-THOR is not installed" in one_line_error(capsys) and not (tmp_path / "r").exists()
+    assert main(["build-views", "--set", "render.backend=nosuch"]) == 1
+    assert "unknown backend 'nosuch'" in one_line_error(capsys)
+
+
+def test_ctrl_c_of_a_notebook_prints_one_line_not_the_kernels_traceback(tmp_path):
+    import nbformat
+
+    notebook = tmp_path / "00_sleep.ipynb"
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell("import time\nprint('started', flush=True)\ntime.sleep(60)")]
+    nbformat.write(nb, notebook)
+    script = (  # the CLI, with a series of one notebook that sleeps
+        "import sys; from pathlib import Path; import esd_lib.__main__ as cli; from esd_lib import reproduce as r\n"
+        f"cli.reproduce = lambda *a, **k: r.run_notebook(Path({str(notebook)!r}), Path({str(tmp_path)!r}), {{}}, "
+        "r.ensure_kernel())\n"
+        f"sys.exit(cli.main(['reproduce', '--no-meteor', '--only', '00', '--out', {str(tmp_path / 'run')!r}]))\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "ESD_CACHE": str(tmp_path / "cache")})
+    parent, deadline = psutil.Process(proc.pid), time.monotonic() + 120
+    while time.monotonic() < deadline and not (tmp_path / "notebooks" / "00_sleep.kernel.log").exists():
+        time.sleep(0.2)
+    time.sleep(3.0)  # the kernel runs the cell
+    kernels = parent.children(recursive=True)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err.decode().strip().splitlines() == [
+        "[reproduce] interrupted; finished work is kept and the next run resumes"], err.decode()
+    _, alive = psutil.wait_procs(kernels, timeout=30)
+    assert not alive

@@ -123,6 +123,14 @@ def _end_with_parent() -> None:
         pass
 
 
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM every worker process of ``pool`` (a half-written room is a temporary file named after its
+    writer, removed by the next run: atomic writes make a hard stop safe)."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        if process.is_alive():
+            process.terminate()
+
+
 def _build_one(room_id: str, spec: RenderSpec, root: str, threads: int | None) -> str:
     """Worker: render one room and write its cache file (runs in a pool process)."""
     if threads:
@@ -203,6 +211,10 @@ def build_views(
                         check_written(rid, spec, root)
                     bar.update()
             bar.close()
+        except BaseException:  # Ctrl-C or SIGTERM: end our workers now, not after their current room
+            if own and isinstance(executor, ProcessPoolExecutor):
+                _terminate_workers(executor)
+            raise
         finally:
             if own and executor is not None:
                 executor.shutdown(cancel_futures=True)

@@ -28,6 +28,8 @@ segmentation frames, i.e. minutes per room where the procedural ray caster needs
 """
 from __future__ import annotations
 
+import importlib.util
+
 import json
 import warnings
 from importlib import metadata
@@ -107,6 +109,12 @@ class AI2ThorBackend:
         self._state = None  # (scene, width, height, fov) the controller is at
         self._rooms: dict[str, ThorRoom] = {}
         self._warned: set = set()
+
+    def check_available(self) -> None:
+        """ImportError (how to install it) when this backend would import ai2thor and it is not installed;
+        nothing is started. Called before a run's work (``python -m esd_lib``)."""
+        if self.controller_factory is _default_controller and importlib.util.find_spec("ai2thor") is None:
+            raise ImportError(INSTALL_HELP)
 
     # ------------------------------------------------------------------ controller
     def init_params(self, width: int, height: int, fov: float) -> dict:
