@@ -7,8 +7,9 @@
 ``--set`` changes any setting of the run configuration (:mod:`esd_lib.config`) for the whole
 series, e.g. ``--set score.lam=1 --set il.epochs=4``. Before any work the command checks the
 settings, the seeds, ``--only``, that the cache and the run folder are writable folders and that
-Java runs (or ``--no-meteor``), and the render backend's package. Every error is one line naming the problem (``--debug`` shows the
-traceback). SIGTERM stops a run as Ctrl-C does: worker processes end with it.
+Java runs (or ``--no-meteor``), and the render backend's package. Every error is one line naming
+the problem (``--debug``, before or after the command, shows the traceback). SIGTERM stops a run
+as Ctrl-C does: worker processes end with it.
 """
 from __future__ import annotations
 

@@ -83,8 +83,8 @@ def _device(name: str, value) -> None:
 
         count = torch.cuda.device_count() if torch.cuda.is_available() else 0
         index = int(value.partition(":")[2] or 0)
-        _require(index < count, f"{name}={value!r} but this machine has "
-                 + (f"{count} CUDA devices (cuda:0..cuda:{count - 1})" if count else "no CUDA device; use 'cpu' or None"))
+        have = f"{count} CUDA devices (cuda:0..cuda:{count - 1})" if count else "no CUDA device; use 'cpu' or None"
+        _require(index < count, f"{name}={value!r} but this machine has {have}")
 
 
 # ----------------------------------------------------------------------------- stages

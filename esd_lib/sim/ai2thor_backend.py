@@ -29,7 +29,6 @@ segmentation frames, i.e. minutes per room where the procedural ray caster needs
 from __future__ import annotations
 
 import importlib.util
-
 import json
 import warnings
 from importlib import metadata
