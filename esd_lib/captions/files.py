@@ -53,9 +53,18 @@ def load_model_file(path, model_class, config_class, file_format: str, version: 
         raise error(f"{path} is not a {file_format} v{version} file (found {found}); retrain it with `{retrain}`")
     try:
         model = model_class(Vocabulary.from_json(meta["vocab"]), config_class.from_json(meta["config"]))
-        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()})
+        weights = state["model"]
+        expected = model.state_dict()
+        missing, unknown = sorted(set(expected) - set(weights)), sorted(set(weights) - set(expected))
+        if missing or unknown:
+            raise ValueError(f"missing weights {missing[:5]}, unknown weights {unknown[:5]}")
+        for name, t in expected.items():
+            if tuple(weights[name].shape) != tuple(t.shape):
+                raise ValueError(f"{name} has shape {tuple(weights[name].shape)}, the model needs {tuple(t.shape)}")
+        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in weights.items()})
     except Exception as err:
-        raise error(f"{file_format} file {path} does not match its metadata: {err}") from err
+        detail = " ".join(str(err).split())  # one line
+        raise error(f"{file_format} file {path} does not match its metadata: {detail}") from err
     return model.to(default_device(device)).eval(), meta
 
 

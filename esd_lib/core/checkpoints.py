@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import pickle
 import warnings
 from pathlib import Path
 
@@ -22,12 +23,20 @@ import torch
 from esd_lib.core.cache import atomic_write
 
 
+WEIGHTS_SHA = "weights_sha256"  # metadata key: SHA-256 of the saved "model" state dict
+
+
 class CheckpointError(RuntimeError):
     """A checkpoint is missing, unreadable, or not the kind of file asked for."""
 
 
 def save_checkpoint(path: Path | str, state: dict, meta: dict) -> Path:
-    """Write ``state`` (name -> state dict or tensor) and JSON ``meta`` to ``path`` atomically."""
+    """Write ``state`` (name -> state dict or tensor) and JSON ``meta`` to ``path`` atomically.
+
+    The metadata also records the SHA-256 of ``state["model"]`` (when it is a state dict), so a file
+    whose weights were replaced under its metadata is refused on load."""
+    if isinstance(state.get("model"), dict):
+        meta = {**meta, WEIGHTS_SHA: tensors_sha256(state["model"])}
     blob = json.dumps(meta, sort_keys=True, default=_json_default).encode()
     obj = {**state, "meta": torch.frombuffer(bytearray(blob), dtype=torch.uint8)}
     return atomic_write(Path(path), lambda f: torch.save(obj, f))
@@ -52,12 +61,46 @@ def load_checkpoint(path: Path | str, device=None) -> tuple[dict, dict]:
         raise CheckpointError(f"checkpoint {path} not found")
     try:
         obj = torch.load(path, map_location=device or "cpu", weights_only=True)
+    except pickle.UnpicklingError:  # torch's own message advises weights_only=False: never do that here
+        raise CheckpointError(f"checkpoint {path} is refused: it holds pickled Python objects, which could run "
+                              "code on load (kit checkpoints hold only tensors and JSON metadata)") from None
+    except Exception as err:  # truncated zip, not a torch file
+        raise CheckpointError(f"checkpoint {path} cannot be read ({type(err).__name__}: {err})") from err
+    try:
         meta = json.loads(bytes(obj.pop("meta").tolist()).decode())
-    except Exception as err:  # truncated zip, foreign pickle, missing metadata, bad JSON
+    except Exception as err:  # not a dict, missing metadata, bad JSON
         raise CheckpointError(f"checkpoint {path} cannot be read ({type(err).__name__}: {err})") from err
     if not isinstance(meta, dict):
         raise CheckpointError(f"checkpoint {path} has no metadata dict")
+    bad = next((name for name, t in _tensors(obj) if t.is_floating_point() and not torch.isfinite(t).all()), None)
+    if bad is not None:
+        raise CheckpointError(f"checkpoint {path} is damaged: {bad} holds NaN or infinite values")
+    if WEIGHTS_SHA in meta and tensors_sha256(obj.get("model", {})) != meta[WEIGHTS_SHA]:
+        raise CheckpointError(f"checkpoint {path} is damaged: its weights are not the ones saved with its metadata")
     return obj, meta
+
+
+def _tensors(obj, prefix: str = ""):
+    """(dotted name, tensor) of every tensor in nested dicts and lists."""
+    if isinstance(obj, torch.Tensor):
+        yield prefix.rstrip("."), obj
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _tensors(v, f"{prefix}{k}.")
+    elif isinstance(obj, (list, tuple)):
+        for k, v in enumerate(obj):
+            yield from _tensors(v, f"{prefix}{k}.")
+
+
+def tensors_sha256(state: dict) -> str:
+    """SHA-256 over a state dict's tensors (names, dtypes, shapes, bytes), in name order."""
+    h = hashlib.sha256()
+    for name in sorted(state):
+        t = state[name]
+        if isinstance(t, torch.Tensor):
+            h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+            h.update(t.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
 
 
 def resume(run_dir: Path | str, run_key: dict, device=None, files=("last.pt", "best.pt", "history.json")):

@@ -181,3 +181,38 @@ def test_load_errors(trained, tmp_path):
     torch.save({"w": torch.zeros(3)}, foreign)  # a valid torch file without metadata
     with pytest.raises(CaptionerFileError):
         load_captioner(foreign)
+
+
+class Payload:  # a pickled object in a weight file: torch.load(weights_only=True) refuses it
+    def __reduce__(self):
+        return (print, ("this ran on load",))
+
+
+def test_weight_files_with_pickles_nan_or_replaced_weights_are_refused_naming_the_file(trained, tmp_path):
+    from esd_lib.core.checkpoints import load_checkpoint, save_checkpoint
+
+    model, *_ = trained
+    good = save_captioner(tmp_path / "good.pt", model)
+    raw = torch.load(good, weights_only=True)
+    meta = json.loads(bytes(raw["meta"].tolist()).decode())
+    pickled = tmp_path / "pickled.pt"
+    torch.save({**raw, "extra": Payload()}, pickled)
+    with pytest.raises(CaptionerFileError, match="pickled.pt is refused: it holds pickled Python objects") as err:
+        load_captioner(pickled)
+    assert "weights_only" not in str(err.value) and "\n" not in str(err.value)
+    weights = dict(raw["model"])
+    weights["out.weight"] = weights["out.weight"].clone()
+    weights["out.weight"][0, 0] = float("nan")
+    save_checkpoint(tmp_path / "nan.pt", {"model": weights}, meta)
+    with pytest.raises(CaptionerFileError, match="nan.pt is damaged: model.out.weight holds NaN or infinite"):
+        load_captioner(tmp_path / "nan.pt")
+    torch.manual_seed(0)
+    random = {k: torch.randn_like(v.float()).to(v.dtype) if v.is_floating_point() else v for k, v in raw["model"].items()}
+    torch.save({"model": random, "meta": raw["meta"]}, tmp_path / "random.pt")  # new weights under the old metadata
+    with pytest.raises(CaptionerFileError, match="random.pt is damaged: its weights are not the ones saved"):
+        load_captioner(tmp_path / "random.pt")
+    wrong = {**raw["model"], "out.weight": raw["model"]["out.weight"][:, :3]}
+    save_checkpoint(tmp_path / "shape.pt", {"model": wrong}, meta)
+    with pytest.raises(CaptionerFileError, match=r"shape.pt does not match its metadata: out.weight has shape \(9, 3\), the model needs \(9, 64\)$"):
+        load_captioner(tmp_path / "shape.pt")
+    assert load_checkpoint(good)[1]["format"] == "esd-show-and-tell"
