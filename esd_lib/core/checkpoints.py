@@ -22,7 +22,6 @@ import torch
 
 from esd_lib.core.cache import atomic_write
 
-
 WEIGHTS_SHA = "weights_sha256"  # metadata key: SHA-256 of the saved "model" state dict
 
 
