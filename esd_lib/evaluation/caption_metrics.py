@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -423,14 +425,28 @@ def _probe_java(java: str) -> str | None:
     """Run ``java -version`` once: a broken install (a stub, a wrong architecture, a hang)
     then fails here with a clear message instead of obscurely inside METEOR."""
     try:
-        run = subprocess.run([java, "-version"], capture_output=True, timeout=JAVA_PROBE_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        return f"`{java} -version` did not finish within {JAVA_PROBE_TIMEOUT} s"
+        proc = subprocess.Popen([java, "-version"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                start_new_session=True)  # its own process group: a hang is killed with its children
     except OSError as exc:
         return f"{java} does not start ({exc})"
-    if run.returncode != 0:
-        return f"`{java} -version` failed (exit {run.returncode}): {run.stderr.decode(errors='replace').strip()[-500:]}"
+    try:
+        _, stderr = proc.communicate(timeout=JAVA_PROBE_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        return f"`{java} -version` did not finish within {JAVA_PROBE_TIMEOUT} s"
+    finally:
+        _kill_group(proc)
+    if proc.returncode != 0:
+        return f"`{java} -version` failed (exit {proc.returncode}): {stderr.decode(errors='replace').strip()[-500:]}"
     return None
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL ``proc`` and every process it started (its process group, from ``start_new_session``), then
+    reap it: a hanging java's children must not outlive it."""
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.kill()  # a no-op once it has exited
+    proc.wait()
 
 
 def _run_java(args: list[str], *, purpose: str, timeout: float, lines: list[str],
@@ -445,11 +461,11 @@ def _run_java(args: list[str], *, purpose: str, timeout: float, lines: list[str]
     with tempfile.TemporaryFile() as stderr:
         try:
             proc = subprocess.Popen([java, *JAVA_FLAGS, *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                    stderr=stderr)
+                                    stderr=stderr, start_new_session=True)  # killed with its children
         except OSError as exc:
             raise JavaNotFoundError(f"{java} does not start ({exc}). " + INSTALL_HINT.format(purpose=purpose)) from exc
         timed_out = threading.Event()
-        killer = threading.Timer(timeout, lambda: (timed_out.set(), proc.kill()))
+        killer = threading.Timer(timeout, lambda: (timed_out.set(), _kill_group(proc)))
         killer.start()
         feeders: list[threading.Thread] = []
         try:
@@ -465,8 +481,7 @@ def _run_java(args: list[str], *, purpose: str, timeout: float, lines: list[str]
             proc.wait()
         finally:
             killer.cancel()
-            proc.kill()  # a no-op once it has exited
-            proc.wait()
+            _kill_group(proc)  # also whatever it started, once it has exited too
             for thread in feeders:
                 thread.join()
             for stream in (proc.stdin, proc.stdout):

@@ -383,3 +383,30 @@ def test_single_image_cider_is_zero_and_warns():
         scores = M.caption_metrics({"a": REFERENCES["room_00"]}, {"a": CANDIDATES["room_00"]},
                                    metrics="CIDEr", tokenizer="simple")
     assert scores == {"CIDEr": 0.0}
+
+
+@pytest.mark.parametrize("hang_in_probe", [False, True])
+def test_a_hanging_javas_children_are_killed_too(monkeypatch, tmp_path, hang_in_probe):
+    # A java that starts a child (as a launcher script or a JVM helper would), then hangs.
+    pids = tmp_path / "child.pid"
+    hang = f'sleep 30 & echo $! > {pids}; wait'
+    script = hang if hang_in_probe else f'[ "$1" = -version ] && exit 0\n{hang}'
+    fake_java(monkeypatch, tmp_path, script)
+    monkeypatch.setattr(M, "JAVA_PROBE_TIMEOUT", 1.0)
+    started = time.monotonic()
+    error = M.JavaNotFoundError if hang_in_probe else M.MetricTimeoutError
+    with pytest.raises(error, match="did not finish within"):
+        M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR", tokenizer="simple", timeout=0.5)
+    assert time.monotonic() - started < 5
+    child = int(pids.read_text())
+    for _ in range(50):
+        try:
+            os.kill(child, 0)
+            with open(f"/proc/{child}/stat") as stat:  # a killed child not reaped yet is a zombie: gone too
+                if stat.read().split()[2] == "Z":
+                    break
+        except (ProcessLookupError, FileNotFoundError):
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail(f"java's child {child} is still running")
