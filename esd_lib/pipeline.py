@@ -18,6 +18,7 @@ from pathlib import Path
 
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.env import ESDEnv
+from esd_lib.agent.env import check_arguments as check_env_arguments
 from esd_lib.agent.episodes import all_starts
 from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.task_describers import describer_by_name
@@ -133,6 +134,11 @@ def make_env(preset: str | RunConfig | None = None, split: str = "train", overri
     ``render_mode``, or ``starts`` to replace the split's) go to :class:`ESDEnv`. ValueError for
     an unknown preset or split, a bad override, or both or neither of ``preset`` and ``worlds``.
     """
+    unknown = sorted(set(kwargs) - {"starts", "max_steps", "rho", "invalid_action", "render_mode"})
+    if unknown:
+        raise TypeError(f"ESD-v0 got unknown argument(s) {unknown}; it takes preset, split, overrides, worlds, "
+                        "starts, max_steps, rho, invalid_action and render_mode")
+    check_env_arguments(**kwargs)  # before any world is built (minutes for a preset)
     if worlds is not None:
         if preset is not None or overrides:
             raise ValueError("ESD-v0 takes either worlds= or preset= (with overrides=), not both")

@@ -54,13 +54,13 @@ class ESDEnv(gym.Env):
     (S, S, 3) of the current viewpoint; ``render_mode=None`` (default): ``render()`` returns None.
 
     **Reset options** ``room``: a room id or an integer index into ``worlds``; ``viewpoint``: an
-    integer viewpoint index of that room (else one of its ``starts``, at random). Anything else,
-    out of range or not an integer, is a ValueError.
+    integer viewpoint index of that room (else one of its ``starts``, at random). Any other key,
+    a value out of range or not an integer, is a ValueError.
 
     Args:
         worlds: the rooms (:class:`esd_lib.world.RoomWorld`) to draw episodes from.
         starts: which start viewpoints ``reset`` draws from: "any" (every viewpoint), or
-            "train" / "val" / "test" (the paper's split of start points, see ``esd_lib.splits``).
+            "train" / "select" / "val" / "test" (the split of start points, see ``esd_lib.agent.splits``).
         max_steps, rho: T (an integer >= 1) and rho (a finite number) of the paper.
         invalid_action: "noop" (default) or "raise".
         render_mode: None or "rgb_array" (``metadata["render_modes"]``).
@@ -72,14 +72,8 @@ class ESDEnv(gym.Env):
                  rho: float = RHO, invalid_action: str = "noop", render_mode: str | None = None):
         if not worlds:
             raise ValueError("ESDEnv needs at least one RoomWorld")
-        if invalid_action not in ("noop", "raise"):
-            raise ValueError(f"invalid_action must be 'noop' or 'raise', got {invalid_action!r}")
-        if not is_integer(max_steps) or max_steps <= 0:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
-        if not (isinstance(rho, numbers.Real) and not isinstance(rho, (bool, np.bool_)) and math.isfinite(rho)):
-            raise ValueError(f"rho must be a finite number, got {rho!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        check_arguments(starts=starts, max_steps=max_steps, rho=rho, invalid_action=invalid_action,
+                        render_mode=render_mode)
         max_steps, rho = int(max_steps), float(rho)
         self.worlds, self.max_steps, self.rho = list(worlds), max_steps, rho
         self.invalid_action, self.render_mode = invalid_action, render_mode
@@ -101,7 +95,12 @@ class ESDEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``options`` may fix ``room`` (id or index) and ``viewpoint`` (index)."""
         super().reset(seed=seed)
-        options = options or {}
+        options = {} if options is None else options
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict with keys {list(RESET_OPTIONS)}, got {options!r}")
+        unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; the options are {list(RESET_OPTIONS)}")
         w = options.get("room")
         if w is None:
             w = int(self.np_random.integers(len(self.worlds)))
@@ -176,6 +175,26 @@ class ESDEnv(gym.Env):
         return {"room_id": w.room_id, "viewpoint": v, "pose": tuple(float(x) for x in w.viewpoint(v)),
                 "caption": str(w.scores.captions[v]), "score": float(w.score[v]), "s_max": w.s_max,
                 "steps": self.t, "invalid_action": invalid}
+
+
+RESET_OPTIONS = ("room", "viewpoint")
+STARTS = ("any", "train", "select", "val", "test")
+
+
+def check_arguments(starts="any", max_steps=MAX_STEPS, rho=RHO, invalid_action="noop", render_mode=None) -> None:
+    """ValueError naming the first bad argument of :class:`ESDEnv` (cheap: no world is needed, so
+    :func:`esd_lib.pipeline.make_env` checks them before it builds any)."""
+    if starts not in STARTS:
+        raise ValueError(f"starts must be one of {list(STARTS)}, got {starts!r}")
+    if invalid_action not in ("noop", "raise"):
+        raise ValueError(f"invalid_action must be 'noop' or 'raise', got {invalid_action!r}")
+    if not is_integer(max_steps) or max_steps <= 0:
+        raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+    if not (isinstance(rho, numbers.Real) and not isinstance(rho, (bool, np.bool_)) and math.isfinite(rho)):
+        raise ValueError(f"rho must be a finite number, got {rho!r}")
+    modes = ESDEnv.metadata["render_modes"]
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
 
 
 def is_integer(x) -> bool:

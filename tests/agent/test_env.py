@@ -203,3 +203,31 @@ def test_step_after_the_episode_ended_raises(small_worlds):
         short.step(move)
     short.reset(seed=0)
     short.step(move)  # a new episode runs again
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"rooms": 0}, r"unknown reset option\(s\) \['rooms'\]; the options are \['room', 'viewpoint'\]"),
+    ({"room": 0, "seed": 3}, r"unknown reset option\(s\) \['seed'\]"),
+    ([("room", 0)], "options must be a dict with keys"),
+])
+def test_unknown_reset_options_are_value_errors(small_worlds, options, message):
+    env = ESDEnv(small_worlds)
+    with pytest.raises(ValueError, match=message):
+        env.reset(seed=0, options=options)
+    assert env.reset(seed=0, options={})[1]["steps"] == 0
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"max_steps": 0}, ValueError, "max_steps must be an integer >= 1, got 0"),
+    ({"max_steps": -3}, ValueError, "max_steps must be an integer >= 1"),
+    ({"max_steps": 2.5}, ValueError, "max_steps must be an integer >= 1"),
+    ({"rho": float("nan")}, ValueError, "rho must be a finite number"),
+    ({"starts": "everywhere"}, ValueError, "starts must be one of"),
+    ({"max_step": 10}, TypeError, r"unknown argument\(s\) \['max_step'\]"),
+])
+def test_make_checks_its_arguments_before_building_any_world(monkeypatch, kwargs, error, message):
+    import esd_lib.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline, "load_worlds", lambda *a, **k: pytest.fail("no world may be built"))
+    with pytest.raises(error, match=message):
+        gym.make("ESD-v0", preset="quick", split="train", **kwargs)
