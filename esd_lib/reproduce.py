@@ -36,11 +36,13 @@ def notebook_series(notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
 
 
 def select_notebooks(only: list[str] | None, notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
-    """The series, or the notebooks whose names start with one of ``only``; ValueError naming
-    what matched nothing."""
+    """The series (``only`` None), or the notebooks whose names start with one of ``only``; ValueError
+    naming what matched nothing, or for an empty list or prefix (which would mean every notebook)."""
     series = notebook_series(notebooks_dir)
-    if not only:
+    if only is None:
         return series
+    if not only or any(not str(o).strip() for o in only):  # "" would match every notebook
+        raise ValueError(f"--only needs notebook name prefixes such as 00 or 04_il, got {list(only)}")
     unknown = [o for o in only if not any(p.name.startswith(o) for p in series)]
     if unknown:
         names = ", ".join(p.stem for p in series)

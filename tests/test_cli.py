@@ -133,6 +133,8 @@ def test_only_and_seeds_without_a_value_and_empty_paths_are_errors(capsys, tmp_p
             main(["reproduce", option])
         assert exit_info.value.code == 2
         assert f"{option}: expected at least one argument" in capsys.readouterr().err
+    assert main(["reproduce", "--only", "", "--no-meteor"]) == 1  # "" would match every notebook
+    assert "--only needs notebook name prefixes" in one_line_error(capsys)
     assert main(["reproduce", "--out", "", "--no-meteor"]) == 1
     assert "--out is empty" in one_line_error(capsys)
     assert main(["reproduce", "--out", str(tmp_path / "r"), "--scheduler", " ", "--no-meteor"]) == 1

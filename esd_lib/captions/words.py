@@ -159,8 +159,17 @@ _POSSESSIVE = re.compile(r"'s\b")
 _TOKEN = re.compile(r"[a-z0-9]+")
 
 
+def require_text(name: str, value) -> str:
+    """``value`` when it is a string; TypeError naming the argument otherwise (None, NaN from a
+    table's empty cell, a list of words...)."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a string, got {value!r} of type {type(value).__name__}")
+    return value
+
+
 def tokenize(caption: str) -> list[str]:
-    """Lower-cased word tokens of ``caption`` (list of str, punctuation dropped)."""
+    """Lower-cased word tokens of ``caption`` (list of str, punctuation dropped); TypeError for a non-string."""
+    require_text("caption", caption)
     text = _POSSESSIVE.sub("", caption.lower().replace("\u2019", "'")).replace("'", "")
     return _TOKEN.findall(text)
 
@@ -182,9 +191,9 @@ def caption_nouns(caption: str, include_scene: bool = False) -> list[str]:
     first, so "a dining table" gives "dining table" (not "table") and "two chairs and shelves"
     gives ["chair", "shelf"]. A noun of :data:`MODIFIER_NOUNS` directly followed by another
     noun is taken as a modifier ("an orange couch" -> ["couch"]) and "a picture of ..." does
-    not yield "picture". Room names are dropped unless ``include_scene``.
+    not yield "picture". Room names are dropped unless ``include_scene``. TypeError for a non-string.
     """
-    tokens = [singularize(t) for t in tokenize(caption)]
+    tokens = [singularize(t) for t in tokenize(require_text("caption", caption))]
     spans: list[str] = []
     i = 0
     while i < len(tokens):
@@ -237,5 +246,5 @@ def label_words(label: str, singular: bool = True) -> list[str]:
     singularised like caption nouns ("Curtains" -> ["curtain"]), so both sides of the match
     use the same form. Joined names like "diningtable" are not in GloVe, hence the split.
     """
-    words = [w.lower() for w in _CAMEL.findall(label)]
+    words = [w.lower() for w in _CAMEL.findall(require_text("label", label))]
     return [singularize(w) for w in words] if singular else words

@@ -42,7 +42,7 @@ import numpy as np
 from gensim.models import KeyedVectors
 from scipy.optimize import linear_sum_assignment
 
-from esd_lib.captions.words import STRUCTURAL_NOUNS, caption_nouns, label_words
+from esd_lib.captions.words import STRUCTURAL_NOUNS, caption_nouns, label_words, require_text
 from esd_lib.config import NORMALISATIONS, ScoreConfig
 from esd_lib.scoring.vectors import cosine_matrix
 from esd_lib.sim.classes import CLASS_ID, CLASS_NAMES, OPENINGS, SHELL, STRUCTURAL
@@ -60,8 +60,28 @@ def label_term(label: str) -> str:
     return " ".join(label_words(label))
 
 
+def check_terms(name: str, terms) -> list[str]:
+    """``terms`` as a list of non-empty strings; TypeError naming the argument for a string (not a list)
+    or a non-string entry (None, NaN from a table's empty cell)."""
+    if isinstance(terms, str):
+        raise TypeError(f"{name} must be a list of terms, got the string {terms!r}")
+    try:
+        terms = list(terms)
+    except TypeError:
+        raise TypeError(f"{name} must be a list of terms, got {terms!r} of type {type(terms).__name__}") from None
+    for i, t in enumerate(terms):
+        if not isinstance(t, str):
+            raise TypeError(f"{name}[{i}] must be a string term, got {t!r} of type {type(t).__name__}")
+    return terms
+
+
 def object_terms(labels, config: ScoreConfig) -> list[str]:
-    """O(I): the terms of the detected labels that count as objects, deduplicated in order."""
+    """O(I): the terms of the detected labels that count as objects, deduplicated in order; ValueError for
+    a label that is not a class name."""
+    labels = check_terms("labels", labels)
+    unknown = [lb for lb in labels if lb not in CLASS_ID]
+    if unknown:
+        raise ValueError(f"labels {unknown[:5]} are not class names of esd_lib.sim.CLASS_NAMES (e.g. 'CoffeeTable')")
     counted = object_classes(config)
     kept = [lb for lb in labels if CLASS_ID[lb] in counted]
     if config.units == "words":
@@ -75,7 +95,7 @@ def noun_terms(text: str, config: ScoreConfig) -> list[str]:
     Nouns of structural things (wall, floor, door, ...) count only when their class does.
     """
     counted = object_classes(config)
-    nouns = [n for n in caption_nouns(text)
+    nouns = [n for n in caption_nouns(require_text("text", text))
              if n not in STRUCTURAL_NOUNS or CLASS_ID[STRUCTURAL_NOUNS[n]] in counted]
     if config.units == "words":
         return list(dict.fromkeys(w for n in nouns for w in n.split()))
@@ -129,10 +149,7 @@ def match(object_words, noun_words, vectors: KeyedVectors, weights=None, normali
     given (see :func:`dense_weights`); ``None`` means k = 1 and deduplicated term sets.
     Empty sets give similarity 0. A word list must be a list of strings, not a string.
     """
-    for name, terms in (("object_words", object_words), ("noun_words", noun_words)):
-        if isinstance(terms, str):
-            raise TypeError(f"{name} must be a list of terms, got the string {terms!r}")
-    objs, nouns = list(object_words), list(noun_words)
+    objs, nouns = check_terms("object_words", object_words), check_terms("noun_words", noun_words)
     if weights is None:
         objs, nouns = list(dict.fromkeys(objs)), list(dict.fromkeys(nouns))
     n, m = len(objs), len(nouns)
@@ -211,8 +228,7 @@ def viewpoint_score(object_words, noun_words, vectors: KeyedVectors, config: Sco
 
     |O(I)| counts distinct object terms; N is :func:`resolved_n`.
     """
-    if isinstance(object_words, str):
-        raise TypeError(f"object_words must be a list of terms, got the string {object_words!r}")
+    object_words = check_terms("object_words", object_words)
     sim = match_similarity(object_words, noun_words, vectors, weights, config.normalise, config.clip_negative)
     richness = float(config.lam) * len(set(object_words)) / resolved_n(config)
     return ScoreTerms(sim=sim, richness=richness, score=sim + richness)

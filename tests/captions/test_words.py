@@ -64,3 +64,10 @@ def test_short_plurals():
 
     assert singularize("tvs") == "tv"
     assert caption_nouns("two tvs on a shelf") == ["tv", "shelf"]
+
+
+@pytest.mark.parametrize("caption", [None, float("nan"), 3, ["a", "sofa"]])
+def test_a_caption_that_is_not_a_string_is_a_type_error_naming_it(caption):
+    for function in (caption_nouns, caption_noun_words, tokenize, bag_of_words):
+        with pytest.raises(TypeError, match=r"^caption must be a string, got .* of type"):
+            function(caption)

@@ -203,3 +203,18 @@ def test_score_config():
     assert viewpoint_score(["sofa"], ["couch"], V, cfg).richness == pytest.approx(cfg.lam / resolved_n(cfg))
     with pytest.raises(ValueError):
         ScoreConfig(normalise="sum")
+
+
+@pytest.mark.parametrize("call, error, message", [
+    (lambda: match(["sofa", None], ["couch"], V), TypeError, r"object_words\[1\] must be a string term, got None"),
+    (lambda: match(["sofa"], ["couch", float("nan")], V), TypeError, r"noun_words\[1\] must be a string term, got nan"),
+    (lambda: match(["sofa"], None, V), TypeError, "noun_words must be a list of terms, got None"),
+    (lambda: viewpoint_score([np.nan], ["couch"], V), TypeError, r"object_words\[0\] must be a string term"),
+    (lambda: object_terms(["Sofa", None], ScoreConfig()), TypeError, r"labels\[1\] must be a string term"),
+    (lambda: object_terms("Sofa", ScoreConfig()), TypeError, "labels must be a list of terms, got the string"),
+    (lambda: object_terms(["Sofa", "Nosuch"], ScoreConfig()), ValueError, r"labels \['Nosuch'\] are not class names"),
+    (lambda: noun_terms(None, ScoreConfig()), TypeError, "text must be a string, got None"),
+])
+def test_none_and_nan_in_word_lists_are_named(call, error, message):
+    with pytest.raises(error, match=message):
+        call()
