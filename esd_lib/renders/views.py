@@ -173,6 +173,8 @@ def build_views(
     Backends that hold a simulator process (``parallel = False``, e.g. AI2-THOR) always render in
     this process, one room after another.
     """
+    if isinstance(room_ids, str):  # list("FloorPlan1") would be ten unknown one-letter rooms
+        raise TypeError(f"room_ids must be a list of room ids, got the string {room_ids!r} (use [{room_ids!r}])")
     room_ids = list(dict.fromkeys(room_ids))
     backend = get_backend(spec.backend)
     for rid in room_ids:

@@ -175,3 +175,9 @@ def test_a_read_only_or_file_views_fails_before_rendering(tmp_path, monkeypatch)
     finally:
         (tmp_path / "views").chmod(0o700)
         assert not rendered
+
+
+def test_one_room_id_as_a_string_is_named(tmp_path):
+    with pytest.raises(TypeError, match=r"room_ids must be a list of room ids, got the string 'FloorPlan401' "
+                                        r"\(use \['FloorPlan401'\]\)"):
+        build_views(ROOM, SPEC, root=tmp_path, progress=False)
