@@ -30,6 +30,8 @@ import re
 import typing
 from dataclasses import dataclass, field
 
+import torch
+
 from esd_lib import paper
 from esd_lib.sim import DEFAULT_BACKEND, Camera, rooms_of
 from esd_lib.sim.classes import CLASS_ID
@@ -79,8 +81,6 @@ def _device(name: str, value) -> None:
     _require(value is None or (isinstance(value, str) and _DEVICE.fullmatch(value) is not None),
              f"{name} must be None (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N', got {value!r}")
     if value is not None and value.startswith("cuda"):
-        import torch
-
         count = torch.cuda.device_count() if torch.cuda.is_available() else 0
         index = int(value.partition(":")[2] or 0)
         have = f"{count} CUDA devices (cuda:0..cuda:{count - 1})" if count else "no CUDA device; use 'cpu' or None"
