@@ -11,12 +11,14 @@ and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.env import ESDEnv
+from esd_lib.agent.env import check_arguments as check_env_arguments
 from esd_lib.agent.episodes import all_starts
 from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.task_describers import describer_by_name
@@ -102,11 +104,19 @@ def checkpoint_dir(run_dir: Path | str, method: str, seed: int) -> Path:
 
 
 def best_checkpoint(run_dir: Path | str, method: str, seed: int) -> Path:
-    """The best.pt of a trained method (last.pt when no validation ran); FileNotFoundError otherwise."""
+    """The best.pt of a trained method, or its last.pt when the run never validated (its last.pt records
+    no best score); FileNotFoundError naming the file otherwise, never a silent fall-back to last.pt."""
     folder = checkpoint_dir(run_dir, method, seed)
-    for name in ("best.pt", "last.pt"):
-        if (folder / name).exists():
-            return folder / name
+    best, last = folder / "best.pt", folder / "last.pt"
+    if best.exists():
+        return best
+    if last.exists():
+        score = load_checkpoint(last)[1].get("best")
+        if not (isinstance(score, (int, float)) and math.isfinite(score)):  # never validated: last.pt is the result
+            return last
+        raise FileNotFoundError(f"{best} is missing, but {last} records a best validation score of {score:.4g}: "
+                                f"rerun the notebook that trains {method!r} (04 for IL, 05 for RL) to retrain it "
+                                "rather than evaluate the last epoch")
     raise FileNotFoundError(f"no checkpoint of {method!r} seed {seed} in {folder}: run the notebook that trains it "
                             "(04 for IL, 05 for RL) with the same run_dir")
 
@@ -124,6 +134,11 @@ def make_env(preset: str | RunConfig | None = None, split: str = "train", overri
     ``render_mode``, or ``starts`` to replace the split's) go to :class:`ESDEnv`. ValueError for
     an unknown preset or split, a bad override, or both or neither of ``preset`` and ``worlds``.
     """
+    unknown = sorted(set(kwargs) - {"starts", "max_steps", "rho", "invalid_action", "render_mode"})
+    if unknown:
+        raise TypeError(f"ESD-v0 got unknown argument(s) {unknown}; it takes preset, split, overrides, worlds, "
+                        "starts, max_steps, rho, invalid_action and render_mode")
+    check_env_arguments(**kwargs)  # before any world is built (minutes for a preset)
     if worlds is not None:
         if preset is not None or overrides:
             raise ValueError("ESD-v0 takes either worlds= or preset= (with overrides=), not both")

@@ -16,6 +16,7 @@ from pathlib import Path
 import papermill as pm
 from ipykernel.kernelspec import install
 from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
+from jupyter_client.manager import AsyncKernelManager
 
 from esd_lib.config import RunConfig, load_config
 from esd_lib.core.cache import REPO
@@ -35,11 +36,13 @@ def notebook_series(notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
 
 
 def select_notebooks(only: list[str] | None, notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
-    """The series, or the notebooks whose names start with one of ``only``; ValueError naming
-    what matched nothing."""
+    """The series (``only`` None), or the notebooks whose names start with one of ``only``; ValueError
+    naming what matched nothing, or for an empty list or prefix (which would mean every notebook)."""
     series = notebook_series(notebooks_dir)
-    if not only:
+    if only is None:
         return series
+    if not only or any(not str(o).strip() for o in only):  # "" would match every notebook
+        raise ValueError(f"--only needs notebook name prefixes such as 00 or 04_il, got {list(only)}")
     unknown = [o for o in only if not any(p.name.startswith(o) for p in series)]
     if unknown:
         names = ", ".join(p.stem for p in series)
@@ -68,14 +71,29 @@ def notebook_parameters(path: Path) -> set[str]:
     return set(pm.inspect_notebook(str(path)))
 
 
+def kernel_manager_logging_to(log: Path) -> type[AsyncKernelManager]:
+    """A kernel manager whose kernels write their stderr to ``log`` instead of the terminal: the cells'
+    errors reach the executed notebook anyway, and a kernel stopped by Ctrl-C would otherwise print
+    its own ZMQError traceback after the run's one-line "interrupted"."""
+    class LoggingKernelManager(AsyncKernelManager):
+        async def _async_launch_kernel(self, kernel_cmd, **kw):
+            with open(log, "ab") as stderr:  # the kernel keeps its own descriptor
+                kw.setdefault("stderr", stderr)
+                return await super()._async_launch_kernel(kernel_cmd, **kw)
+
+    return LoggingKernelManager
+
+
 def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Path:
-    """Execute one notebook with papermill; NotebookFailed names the failing cell."""
+    """Execute one notebook with papermill (the kernel's own log in ``notebooks/<name>.kernel.log``);
+    NotebookFailed names the failing cell."""
     out = Path(out_dir) / "notebooks" / path.name
     out.parent.mkdir(parents=True, exist_ok=True)
     wanted = notebook_parameters(path)
     try:
         pm.execute_notebook(str(path), str(out), parameters={k: v for k, v in parameters.items() if k in wanted},
-                            kernel_name=kernel, cwd=str(REPO), progress_bar=False)
+                            kernel_name=kernel, cwd=str(REPO), progress_bar=False,
+                            kernel_manager_class=kernel_manager_logging_to(out.with_suffix(".kernel.log")))
     except pm.PapermillExecutionError as err:
         raise NotebookFailed(
             f"{path.name} failed in cell {err.exec_count} ({err.ename}: {err.evalue}); "
