@@ -128,3 +128,15 @@ def test_the_packages_read_as_the_data_flow():
     names = [re.split(r"\s{2,}", line.strip())[0] for line in doc.splitlines() if line.startswith("    ")]
     order = [w.strip(",") for w in " ".join(names).split()]
     assert [s for s in order if s in stages] == [s for s in LAYERS if s in stages]
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_assert_statements_and_seeding_in_one_place(path):
+    """Runtime checks raise (an ``assert`` is gone under ``python -O``); only core seeds the generators."""
+    tree = ast.parse(path.read_text())
+    asserts = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Assert)]
+    assert not asserts, f"{path.name}: assert statements at lines {asserts}; raise an exception instead"
+    if module_name(path) != "esd_lib.core.runtime":
+        text = path.read_text()
+        for call in ("torch.manual_seed(", "np.random.seed(", "random.seed("):
+            assert call not in text, f"{path.name} calls {call}...): seed with esd_lib.core.runtime.seed_everything"

@@ -159,13 +159,18 @@ def load_demonstrations(worlds: list[RoomWorld], config: DemoConfig = DemoConfig
 
 
 def check_demonstrations(demos: Demonstrations, worlds: list[RoomWorld], gamma: float = DemoConfig().gamma) -> None:
-    """AssertionError unless every step is available and each trajectory STOPs at a target."""
+    """AssertionError unless every step is available and each trajectory STOPs at a target (raised,
+    not asserted: the check also runs under ``python -O``)."""
     for i in range(len(demos)):
         world = worlds[demos.world_index[i]]
         views, acts = demos.trajectory(i)
-        assert acts[-1] == 0 and np.all(acts[:-1] != 0), f"trajectory {i}: STOP only at the end"
+        if not (acts[-1] == 0 and np.all(acts[:-1] != 0)):
+            raise AssertionError(f"trajectory {i}: STOP only at the end")
         for t in range(len(acts) - 1):
             nxt = world.transitions[views[t], acts[t]]
-            assert nxt >= 0 and nxt == views[t + 1], f"trajectory {i} step {t}: infeasible"
-        assert views[-1] == demos.target[i], f"trajectory {i} does not end at its target"
-        assert world.score[views[-1]] >= gamma * world.s_max, f"trajectory {i} ends below the band"
+            if not (nxt >= 0 and nxt == views[t + 1]):
+                raise AssertionError(f"trajectory {i} step {t}: infeasible")
+        if views[-1] != demos.target[i]:
+            raise AssertionError(f"trajectory {i} does not end at its target")
+        if world.score[views[-1]] < gamma * world.s_max:
+            raise AssertionError(f"trajectory {i} ends below the band")

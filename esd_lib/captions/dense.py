@@ -35,7 +35,7 @@ from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table, wor
 from esd_lib.captions.files import load_model_file, save_model_file
 from esd_lib.captions.model import JsonSettings, Vocabulary, check_images, conv_block, num_parameters
 from esd_lib.captions.regions import TrueRegion
-from esd_lib.core.runtime import default_device, deterministic_algorithms
+from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 
 FILE_FORMAT = "esd-dense-captioner"
 FILE_VERSION = 1
@@ -196,7 +196,7 @@ def train_dense(images, regions: list[list[TrueRegion]], config: DenseConfig | N
     images = check_images(images)
     if len(regions) != len(images):
         raise ValueError(f"{len(images)} images but {len(regions)} region lists")
-    torch.manual_seed(config.seed)
+    seed_everything(config.seed)
     rng = np.random.default_rng(config.seed)
     vocab = Vocabulary.build((p for regs in regions for r in regs for p in r.phrases), config.min_word_count)
     model = DenseCaptioner(vocab, config).to(default_device(device))

@@ -33,7 +33,7 @@ from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table
 from esd_lib.captions.files import load_model_file, save_model_file
 from esd_lib.captions.model import PAD_ID, JsonSettings, Vocabulary, check_images, conv_block, num_parameters
 from esd_lib.captions.regions import join_sentences
-from esd_lib.core.runtime import default_device, deterministic_algorithms
+from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 
 FILE_FORMAT = "esd-paragraph"
 FILE_VERSION = 1
@@ -151,7 +151,7 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
     if len(paragraphs) != len(images) or any(len(p) == 0 for p in paragraphs):
         raise ValueError(f"need one non-empty list of paragraphs per image ({len(images)} images, "
                          f"{len(paragraphs)} lists)")
-    torch.manual_seed(config.seed)
+    seed_everything(config.seed)
     rng = np.random.default_rng(config.seed)
     vocab = Vocabulary.build((s for ps in paragraphs for p in ps for s in p), config.min_word_count)
     model = ParagraphModel(vocab, config).to(default_device(device))

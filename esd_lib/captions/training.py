@@ -28,7 +28,7 @@ from esd_lib.captions.model import (
     check_images,
     num_parameters,
 )
-from esd_lib.core.runtime import default_device, deterministic_algorithms
+from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 
 
 def encode_references(references: Sequence[Sequence[str]], vocab: Vocabulary, max_len: int):
@@ -115,7 +115,7 @@ def train_captioner(images, references: Sequence[Sequence[str]], config: Caption
     images = check_images(images)
     if len(references) != len(images):
         raise ValueError(f"{len(images)} images but {len(references)} reference lists")
-    torch.manual_seed(config.seed)
+    seed_everything(config.seed)
     rng = np.random.default_rng(config.seed)
     vocab = Vocabulary.build((c for refs in references for c in refs), config.min_word_count)
     table, counts = encode_references(references, vocab, config.max_len)

@@ -225,7 +225,8 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
 def assert_loss_fell(history: dict, ratio: float = 0.9) -> None:
     """AssertionError unless the last epoch's training loss is below ``ratio`` x the first's."""
     first, last = history["train_loss"][0], history["train_loss"][-1]
-    assert last < ratio * first, f"IL loss did not fall enough: {first:.4f} -> {last:.4f} (needed < {ratio} x)"
+    if not last < ratio * first:  # raised, not asserted: the check also runs under python -O
+        raise AssertionError(f"IL loss did not fall enough: {first:.4f} -> {last:.4f} (needed < {ratio} x)")
 
 
 def compare_to_random(policy: NavPolicy, worlds, starts, T: int = HORIZON, seed: int = 0) -> dict:
@@ -239,5 +240,6 @@ def assert_beats_random(policy: NavPolicy, worlds, starts, T: int = HORIZON, see
                         margin: float = 0.0) -> dict:
     """AssertionError unless the policy's mean SoL exceeds Random's by more than ``margin``."""
     out = compare_to_random(policy, worlds, starts, T, seed)
-    assert out["SoL_gain"] > margin, f"policy SoL {out['policy']['SoL']:.4f} vs random {out['random']['SoL']:.4f}"
+    if not out["SoL_gain"] > margin:
+        raise AssertionError(f"policy SoL {out['policy']['SoL']:.4f} vs random {out['random']['SoL']:.4f}")
     return out
