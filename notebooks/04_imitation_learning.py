@@ -98,11 +98,12 @@ net = NavPolicy(policy_config(config.il))
 first_room = train_worlds[:1]  # 8 demonstrations of the first room need only its images
 bank = ObservationBank(first_room, config.il.variant, config.il.image_size)
 table = bank.transitions  # the transition table, stacked in the order of the bank's rows
-batch = make_batch(demos.subset(np.flatnonzero(demos.world_index == 0)[:8]), np.arange(8), bank, table)
+first_demos = demos.subset(np.flatnonzero(demos.world_index == 0)[:8])
+batch = make_batch(first_demos, np.arange(len(first_demos)), bank, table)
 with torch.no_grad():
     mine = il_loss(batch_logits(net, bank, batch), torch.as_tensor(batch["targets"]))
     kit = batch_loss(net, bank, batch)
-print(f"8 demonstrations, {int(batch['valid'].sum())} steps: loss {mine:.4f} (library {kit:.4f}); "
+print(f"{len(first_demos)} demonstrations, {int(batch['valid'].sum())} steps: loss {mine:.4f} (library {kit:.4f}); "
       f"an untrained policy is near log of the available actions, {np.log(batch['mask'][batch['valid']].sum(1)).mean():.2f}")
 assert abs(float(mine) - float(kit)) < 1e-5
 del bank, batch  # train_il builds its own bank
