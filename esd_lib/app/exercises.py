@@ -266,7 +266,7 @@ def _02_3(answer, world, class_ids, score):
 
 
 @exercise("02.4", "the score of a viewpoint written out: score_of(world, v, config.score) = sim + lam |O| / N",
-          "objs, nouns = world.scores.terms_of(v); sim from match(objs, nouns, V, normalise=...).sim; N = resolved_n")
+          "objs, nouns = world.scores.terms_of(v); sim = match(objs, nouns, V, normalise=config.score.normalise).similarity; N = resolved_n(config.score)")
 def _02_4(answer, world, score, views=None):
     views = range(0, world.num_viewpoints, max(1, world.num_viewpoints // 16)) if views is None else views
     bad = [v for v in views if abs(_num(answer(world, v, score)) - float(world.scores.score[v])) > 1e-5]
@@ -467,7 +467,7 @@ def replay_rl_update(init, worlds, starts, config, update_fn):
         if config.grad_clip:
             torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
         opt.step()
-    return float(loss), baseline, net.state_dict()
+    return float(loss.detach()), baseline, net.state_dict()
 
 
 @exercise("05.4", "one REINFORCE update written out: update(ep, returns, baseline, config) -> (loss, new baseline)",
@@ -527,8 +527,11 @@ def _06_3(answer, results):
           "turn right (action_index(Move.NONE, 1)) 7 times via w.transitions, note w.score of each view, turn to the "
           "best one seen (first on ties) by the fewest turns, STOP")
 def _06_4(answer, worlds, starts, results=None):
+    starts = np.asarray(starts).reshape(-1, 2)
+    if not len(starts):
+        return False, "no starts to compare on: pass the notebook's starts"
     ends = []
-    for wi, v in np.asarray(starts).reshape(-1, 2):
+    for wi, v in starts:
         w = worlds[int(wi)]
         mine, kit = [int(a) for a in answer(w, int(v))], look_around(w, int(v))
         if mine != kit:

@@ -1,0 +1,44 @@
+"""Solutions of notebook 05's exercises (REINFORCE)."""
+import numpy as np
+import torch
+
+
+def ex_05_1(budget, updates):
+    row = budget["recipes"]["IL+RL, paper recipe (SGD 1e-3)"]
+    return row["val_update"][int(np.argmax(row["val_SoL/s_max"]))]
+
+
+def returns_of(scores, rho, beta):
+    p = np.array(scores) - rho * np.arange(len(scores))
+    r = np.diff(p)
+    g = np.zeros_like(r)
+    running = 0.0
+    for t in reversed(range(len(r))):
+        running = r[t] + beta * running
+        g[t] = running
+    return r, g
+
+
+def ex_05_2(beta, rho=0.05):
+    return returns_of([0.5, 0.7, 0.9, 0.9], rho, beta)[1]
+
+
+def ex_05_3(rho):
+    scores = [0.4, 0.45, 0.6, 0.55, 0.8, 0.8]  # four moves, then STOP (the last score repeats)
+    return scores, scores[-1] - scores[0] - 5 * rho
+
+
+def reinforce_update(ep, returns, baseline, config):
+    """The REINFORCE loss with its baseline, and the baseline's moving-average update."""
+    mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
+    adv = ((returns - baseline[None, :]) * mask).detach()
+    loss = -(adv * ep.log_probs * mask).sum() / len(ep)
+    if config.entropy_coef:
+        loss = loss - config.entropy_coef * (ep.entropies * mask).sum() / len(ep)
+    alive = mask.sum(0)
+    mean_g = torch.where(alive > 0, (returns * mask).sum(0) / alive.clamp(min=1), baseline)
+    return loss, config.baseline_decay * baseline + (1 - config.baseline_decay) * mean_g
+
+
+def ex_05_4(init, worlds, starts, config):
+    return reinforce_update

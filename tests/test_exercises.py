@@ -1,0 +1,206 @@
+"""Every notebook exercise has a hint, a check, and a worked solution the check calls right.
+
+The solutions are ``notebooks/solutions/NN_name.py`` (``ex_NN_k(**context)`` returns the answer of
+exercise "NN.k"). Contexts are small: the stand-in worlds of tests/worlds.py where the score does
+not matter, and the quick preset's cached worlds (``make reproduce`` builds them before the tests)
+where it does. A placeholder answer (None) must print "not yet" and raise nothing.
+"""
+import dataclasses
+import importlib.util
+import json
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from esd_lib.agent.episodes import RandomPolicy, StayPolicy, all_starts, run_episodes
+from esd_lib.agent.policy import NavPolicy, ObservationBank
+from esd_lib.app.exercises import EXERCISES, check, judge
+from esd_lib.app.stepper import StepperModel
+from esd_lib.captions.describers import DEFAULT_CAPTIONER
+from esd_lib.captions.files import load_captioner
+from esd_lib.captions.regions import target_corpus
+from esd_lib.captions.task_describers import DenseDescriber, describer_by_name
+from esd_lib.config import load_config
+from esd_lib.core.cache import REPO
+from esd_lib.core.checkpoints import save_training
+from esd_lib.evaluation.table import evaluation_starts
+from esd_lib.pipeline import load_worlds
+from esd_lib.renders.segmentation import load_predicted_classes
+from esd_lib.renders.views import load_views
+from esd_lib.scoring import vectors
+from esd_lib.sim import load_room
+from esd_lib.train.il import make_batch, policy_config
+
+from worlds import stand_in_world
+
+NOTEBOOKS = REPO / "notebooks"
+SOLUTIONS = NOTEBOOKS / "solutions"
+
+
+def solutions(stem: str):
+    spec = importlib.util.spec_from_file_location(f"solutions_{stem}", SOLUTIONS / f"{stem}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def assert_right(capsys, eid: str, context: dict, stem: str):
+    answer = getattr(solutions(stem), "ex_" + eid.replace(".", "_"))(**context)
+    check(eid, answer, **context)
+    out = capsys.readouterr().out
+    assert out.startswith(f"{eid} right:"), out
+
+
+def notebook_exercises(stem: str) -> list[str]:
+    """The ids checked in a notebook's code cells."""
+    return sorted(set(re.findall(r'check\("(\d\d\.\d+)"', (NOTEBOOKS / f"{stem}.py").read_text())))
+
+
+STEMS = sorted(p.stem for p in NOTEBOOKS.glob("[0-9][0-9]_*.py"))
+
+
+@pytest.mark.parametrize("stem", STEMS)
+def test_every_exercise_is_checked_in_its_notebook_and_solved(stem):
+    nn = stem[:2]
+    registered = sorted(e for e in EXERCISES if e.startswith(nn + "."))
+    assert registered, f"{stem}: no exercises registered in esd_lib.app.exercises"
+    assert notebook_exercises(stem) == registered, f"{stem}: the notebook checks {notebook_exercises(stem)}"
+    module = solutions(stem)
+    for eid in registered:
+        assert hasattr(module, "ex_" + eid.replace(".", "_")), f"no solution for {eid} in solutions/{stem}.py"
+        assert EXERCISES[eid].hint, eid
+
+
+def test_a_placeholder_or_failing_answer_is_not_yet_and_raises_nothing(capsys):
+    for eid in EXERCISES:
+        ok, why = judge(eid, None)
+        assert not ok and "replace None" in why
+    check("06.4", lambda w, v: 1 / 0, worlds=[stand_in_world("FloorPlan420", size=16)], starts=[[0, 0]])
+    assert "not yet" in capsys.readouterr().out
+    check("03.3", (0, 0), world=stand_in_world("FloorPlan420", size=16))
+    out = capsys.readouterr().out
+    assert out.startswith("03.3 not yet:") and "hint:" in out
+
+
+@pytest.fixture(scope="module")
+def quick():
+    return load_config("quick")
+
+
+@pytest.fixture(scope="module")
+def stand_ins():
+    return [stand_in_world("FloorPlan420", size=16), stand_in_world("FloorPlan407", size=16)]
+
+
+@pytest.fixture(scope="module")
+def valtest(quick):
+    return load_worlds(quick, "valtest")[:1]
+
+
+def test_00(capsys, quick):
+    stem = "00_environment"
+    assert_right(capsys, "00.1", {"room_id": "FloorPlan401"}, stem)
+    room = load_room("FloorPlan401")
+    assert_right(capsys, "00.2", {"room": room, "viewpoints": room.all_viewpoints()[:8], "size": 32}, stem)
+    rid = quick.rooms("valtest")[0]
+    exact = load_views(rid, quick.render).class_ids[:16]
+    predicted = load_predicted_classes(rid, quick.render)[:16]
+    assert_right(capsys, "00.3", {"predicted": predicted, "exact": exact}, stem)
+
+
+def test_01(capsys, quick):
+    stem = "01_captioner"
+    model, _ = load_captioner(DEFAULT_CAPTIONER)
+    images = load_views(quick.rooms("valtest")[0], quick.render).rgb[:4]
+    table = {"small run (this notebook)": {"CIDEr": 0.31}, "shipped weights": {"CIDEr": 0.62}}
+    assert_right(capsys, "01.1", {"table": table}, stem)
+    assert_right(capsys, "01.2", {"model": model, "images": images}, stem)
+    assert_right(capsys, "01.3", {"model": model.eval(), "images": images[:2]}, stem)
+
+
+def test_02(capsys, quick, valtest):
+    stem = "02_viewpoint_scoring"
+    w = valtest[0]
+    assert_right(capsys, "02.1", {"worlds": valtest, "score": quick.score}, stem)
+    assert_right(capsys, "02.2", {"score": quick.score}, stem)
+    class_ids = load_views(w.room_id, quick.render).class_ids
+    assert_right(capsys, "02.3", {"world": w, "class_ids": class_ids, "score": quick.score}, stem)
+    assert_right(capsys, "02.4", {"world": w, "score": quick.score}, stem)
+
+
+def test_03(capsys, quick, stand_ins):
+    stem = "03_demonstrations"
+    demos = dataclasses.replace(quick.demos, per_room=6)
+    assert_right(capsys, "03.1", {"worlds": stand_ins, "demos": demos}, stem)
+    assert_right(capsys, "03.2", {"worlds": stand_ins}, stem)
+    assert_right(capsys, "03.3", {"world": stand_ins[0]}, stem)
+    assert_right(capsys, "03.4", {"world": stand_ins[0], "demos": demos}, stem)
+
+
+def test_04(capsys, quick, stand_ins):
+    from esd_lib.agent.demonstrations import make_demonstrations
+    stem = "04_imitation_learning"
+    demos = dataclasses.replace(quick.demos, per_room=4)
+    assert_right(capsys, "04.1", {"worlds": stand_ins, "demos": demos}, stem)
+    torch.manual_seed(0)
+    net = NavPolicy(policy_config(quick.il))
+    bank = ObservationBank(stand_ins[:1], quick.il.variant, quick.il.image_size)
+    d = make_demonstrations(stand_ins[:1], demos)
+    batch = make_batch(d, np.arange(len(d)), bank, bank.transitions)
+    assert_right(capsys, "04.2", {"net": net, "bank": bank, "batch": batch}, stem)
+    assert_right(capsys, "04.3", {"net": net}, stem)
+
+
+def test_05(capsys, quick, stand_ins, tmp_path):
+    stem = "05_rl_finetuning"
+    budget = json.loads((REPO / "benchmarks" / "results" / "rl_budget.json").read_text())
+    assert_right(capsys, "05.1", {"budget": budget, "updates": quick.rl.updates}, stem)
+    assert_right(capsys, "05.2", {"beta": quick.rl.beta}, stem)
+    assert_right(capsys, "05.3", {"rho": quick.rl.rho}, stem)
+    torch.manual_seed(0)
+    net = NavPolicy(policy_config(quick.il))
+    init = save_training(tmp_path / "init.pt", net, {"policy_config": net.config.to_dict()})
+    config = dataclasses.replace(quick.rl, episodes_per_update=4)
+    starts = all_starts(stand_ins[:1], "train")[:40]
+    assert_right(capsys, "05.4", {"init": init, "worlds": stand_ins[:1], "starts": starts, "config": config}, stem)
+
+
+def test_06(capsys, stand_ins):
+    stem = "06_results_table"
+    assert_right(capsys, "06.1", {}, stem)
+    starts = all_starts(stand_ins, "train")[::37][:24]
+    ep = run_episodes(RandomPolicy(), stand_ins, starts, greedy=False, seed=0)
+    assert_right(capsys, "06.2", {"ep": ep, "worlds": stand_ins}, stem)
+    results = {"IL (RGB+oracle Segm.)": {"SoL/s_max": 0.81}, "IL (RGB+Segm.)": {"SoL/s_max": 0.79}}
+    assert_right(capsys, "06.3", {"results": results}, stem)
+    assert_right(capsys, "06.4", {"worlds": stand_ins, "starts": starts}, stem)
+
+
+def test_07(capsys, stand_ins):
+    stem = "07_manual_agent"
+    model = StepperModel(stand_ins, seed=0)
+    assert_right(capsys, "07.1", {"model": model}, stem)
+    torch.manual_seed(0)
+    start = all_starts(stand_ins, "train")[5]
+    assert_right(capsys, "07.2", {"policy": StayPolicy(), "worlds": stand_ins, "start": start}, stem)
+    assert_right(capsys, "07.3", {"world": stand_ins[0]}, stem)
+    assert_right(capsys, "07.4", {"world": stand_ins[0]}, stem)
+
+
+def test_08(capsys, quick, valtest):
+    stem = "08_other_description_tasks"
+    w = valtest[0]
+    views = load_views(w.room_id, quick.render)
+    pick = np.linspace(0, w.num_viewpoints - 1, 4).astype(int)
+    images = views.rgb[pick]
+    assert_right(capsys, "08.1", {"images": images}, stem)
+    dense = DenseDescriber().describe(images)
+    context = {"detections": [w.scores.detections[v] for v in pick], "descriptions": dense, "score": quick.score,
+               "vectors": vectors.load_default()}
+    assert_right(capsys, "08.2", context, stem)
+    corpus = target_corpus([w.room_id], quick.render, stride=max(1, w.num_viewpoints // 24))
+    paragraphs = [d.caption for d in describer_by_name("paragraph").describe(corpus.images)]
+    assert_right(capsys, "08.3", {"paragraphs": paragraphs, "regions": corpus.regions, "score": quick.score}, stem)
+    assert_right(capsys, "08.4", {}, stem)
