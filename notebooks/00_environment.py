@@ -79,11 +79,12 @@ for room in rooms:
 # fixed palette the policy reads as its three extra input channels (the legend names the classes).
 
 # %%
+centres = {}  # the 8 viewpoints of each room's middle position, for the exercises
 for room in rooms:
     views = room.all_viewpoints()
     centre = np.array([room.width / 2, room.depth / 2])
     p = int(np.argmin(np.linalg.norm(room.reachable_positions() - centre, axis=1)))
-    chosen = views[p * 8:(p + 1) * 8]
+    chosen = centres[room.room_id] = views[p * 8:(p + 1) * 8]
     frames = render(room, chosen, size=image_size)
     show_views(frames["rgb"], frames["class_ids"], [f"{room.room_id} {int(h)}°" for h in chosen[:, 2]], legend=True);
 
@@ -182,9 +183,36 @@ assert seg["pixel_accuracy"] > 0.8, seg["pixel_accuracy"]
 #
 # ## Exercises
 #
-# 1. Add `"FloorPlan220"` to `tour_rooms`: how does a larger living room change the number of
-#    reachable points, and so of viewpoints?
-# 2. Set `overrides = ["render.camera.fov_deg=60"]` and re-run: the cache key changes, so every room
-#    is rendered again. Which objects drop out of the views of the tour?
-# 3. In the segmentation figure, find a class the segmenter confuses; is it one of the hardest
-#    classes printed above, and why might it be hard at 64 px?
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/00_environment.py`.
+#
+# **1.** A larger living room: how many viewpoints does `"FloorPlan220"` have (add it to
+# `tour_rooms` to see its map), and how does that compare with FloorPlan201's?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # an int: the number of viewpoints of FloorPlan220
+check("00.1", answer, room_id="FloorPlan220")
+
+# %% [markdown]
+# **2.** A narrower camera: render the tour's centre views of the first room again with a 60° field
+# of view (`render(room, views, size=image_size, camera=Camera(fov_deg=60))`, `Camera` from
+# `esd_lib.sim`; the cache keeps the preset's camera, so nothing is rebuilt). Which classes seen at
+# 90° drop out of these views?
+
+# %%
+answer = None  # a set of class names, e.g. {"Painting"}
+check("00.2", answer, room=rooms[0], viewpoints=centres[rooms[0].room_id], size=image_size)
+
+# %% [markdown]
+# **3.** Write the segmenter's per-class IoU yourself from `predicted` and `views.class_ids` (the
+# first val/test room above), as a function `class_iou(predicted, exact) -> {class name: IoU}`; the
+# check compares it with `esd_lib.renders.segmentation`. Is the class with the lowest IoU one of the
+# hardest classes printed above, and why might it be hard at 64 px?
+
+# %%
+answer = None  # a function class_iou(predicted, exact)
+check("00.3", answer, predicted=predicted, exact=views.class_ids)

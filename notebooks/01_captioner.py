@@ -190,9 +190,34 @@ for m in mistakes(val, cand_shipped, limit=5):
 #
 # ## Exercises
 #
-# 1. Set `epochs = 10` in the parameters cell: how far does the small run's CIDEr get toward the
-#    shipped weights'?
-# 2. Caption the rich views with `caption_images(shipped, images, method="beam")`: does beam search
-#    name more of the view's objects than greedy decoding?
-# 3. In `greedy_caption`, sample the next word from the softmax instead of taking the argmax
-#    (`torch.multinomial`): how often does a bare wall get a caption naming furniture?
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/01_captioner.py`.
+#
+# **1.** Set `epochs = 10` in the parameters cell and re-run: what fraction of the shipped weights'
+# CIDEr does the small run reach (the table above)?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # a float: small run's CIDEr / shipped weights' CIDEr
+check("01.1", answer, table=table)
+
+# %% [markdown]
+# **2.** Caption the rich views with `caption_images(shipped, images, method="beam")`: does beam
+# search name more of the view's objects than greedy decoding?
+
+# %%
+answer = None  # the list of beam-search captions of views.rgb[rich]
+check("01.2", answer, model=shipped, images=views.rgb[rich])
+
+# %% [markdown]
+# **3.** Write `sample_caption(model, image, temperature)`: `greedy_caption` with the next word
+# sampled from $\mathrm{softmax}(W_o h_{t+1} / \tau)$ (`torch.multinomial`) instead of the argmax.
+# Near $\tau = 0$ it must give the greedy captions; the check then samples the bare walls at $\tau =
+# 1$ and says how often a caption names an object.
+
+# %%
+answer = None  # a function sample_caption(model, image, temperature)
+check("01.3", answer, model=shipped.eval(), images=views.rgb[rich[:2]], bare=views.rgb[bare[:2]])

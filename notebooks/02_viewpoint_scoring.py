@@ -245,8 +245,44 @@ for cat, vals in by_cat.items():
 #
 # ## Exercises
 #
-# 1. Re-run this notebook with `overrides = ["score.lam=5"]`: how do the band's size and its
-#    objects change, and what happens to Stay's SoL / s_max?
-# 2. Set `overrides = ["score.structural=openings"]`: why do the viewpoints that see no object now
-#    score above zero?
-# 3. Change `room_index` and find a band view whose caption is wrong: what did the detector see?
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/02_viewpoint_scoring.py`.
+#
+# **1.** Weigh richness five times (`score.lam=5`): rescore the val/test rooms' cached captions and
+# detections with `rescore(w.scores, dataclasses.replace(config.score, lam=5))` and give the mean
+# band size. How do the band's objects change, and what would it do to Stay's SoL / s_max?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # a float: mean number of viewpoints in [0.95 s_max, s_max] per val/test room with lam=5
+check("02.1", answer, worlds=worlds, score=config.score)
+
+# %% [markdown]
+# **2.** Count doors and windows (`score.structural=openings`): which of the labels Sofa, Window,
+# Door, Wall become object terms (`object_terms`), and why do viewpoints that see no furniture now
+# score above zero?
+
+# %%
+answer = None  # a list of terms
+check("02.2", answer, score=config.score)
+
+# %% [markdown]
+# **3.** Change `room_index` and find a band viewpoint whose caption names something that is not
+# visible (`is_grounded` from `esd_lib.evaluation.perception`); answer `"none"` if every band
+# caption of the room is right. What did the detector see there?
+
+# %%
+answer = None  # a viewpoint index of world, or "none"
+check("02.3", answer, world=world, class_ids=views.class_ids, score=config.score)
+
+# %% [markdown]
+# **4.** Write the score of a cached viewpoint yourself, `score_of(world, v, score)`: the matching
+# over `world.scores.terms_of(v)` plus $\lambda |\mathcal O(\boldsymbol I)| / N$. The check compares
+# it with the run's `world.scores.score` on 16 viewpoints.
+
+# %%
+answer = None  # a function score_of(world, v, score)
+check("02.4", answer, world=world, score=config.score)

@@ -189,6 +189,53 @@ plt.xlabel("steps (STOP included)")
 plt.ylabel("demonstrations");
 
 # %% [markdown]
+# ## The draw, written out
+#
+# For each demonstration of a room (its own generator, seeded by the run's seed and the room id):
+# with `demos.target=nearest` a start $v_0$ uniformly among the room's training starts, then a target
+# uniformly among the band viewpoints $\{v : s(v) \ge \gamma\, s_{max}\}$ nearest to it; with
+# `demos.target=random` (the paper's) a target uniformly in the band, then a start uniformly among the
+# training starts within reach ($d(v_0, v^*) + 1 \le$ `max_len`, the $+1$ being the STOP). The
+# expert's shortest actions follow, and the viewpoint before each action is read from the transition
+# table. Both draws must give `room_demonstrations`' demonstrations exactly (a few of the first room).
+
+# %%
+import zlib
+
+from esd_lib.agent.demonstrations import room_demonstrations
+from esd_lib.agent.splits import start_viewpoints
+
+
+def draw_demonstrations(world, demo_config):
+    rng = np.random.default_rng([demo_config.seed, zlib.crc32(world.room_id.encode())])
+    graph = nav_graph(world.room)
+    band = world.targets(demo_config.gamma)
+    starts = start_viewpoints(world.room, "train")  # never the held-out selection starts
+    out = []
+    for _ in range(demo_config.per_room):
+        if demo_config.target == "nearest":
+            start = int(rng.choice(starts))
+            d = graph.viewpoint_distance(np.full(len(band), start), band)
+            target = int(rng.choice(band[d == d.min()]))
+        else:
+            target = int(rng.choice(band))
+            start = int(rng.choice(starts[graph.viewpoint_distance(starts, target) + 1 <= demo_config.max_len]))
+        actions = graph.shortest_actions(start, target, demo_config.expert)
+        views = [start]
+        for a in actions[:-1]:
+            views.append(int(world.transitions[views[-1], a]))
+        out.append((target, views, actions))
+    return out
+
+
+for target in ("nearest", "random"):
+    few = dataclasses.replace(config.demos, target=target, per_room=min(4, config.demos.per_room))
+    mine, kit = draw_demonstrations(train_worlds[0], few), room_demonstrations(train_worlds[0], few)
+    assert [(t, v, list(a)) for t, v, a in mine] == [(t, list(v), list(a)) for t, v, a in kit], target
+    print(f"target={target:7s}: " + "; ".join(f"v{v[0]} -> v{t} in {len(a) - 1} moves" for t, v, a in mine)
+          + " (the same as room_demonstrations)")
+
+# %% [markdown]
 # ## The two target draws
 #
 # The paper's draw picks the target first, so a start is anywhere within reach of it: its
@@ -221,7 +268,40 @@ assert draws["random"].lengths.mean() > draws["nearest"].lengths.mean()  # the p
 #
 # ## Exercises
 #
-# 1. Set `overrides = ["demos.expert=keep-heading"]`: how many demonstrations now turn before
-#    their last move?
-# 2. Lower the band with `overrides = ["demos.gamma=0.8"]`: how much larger do the bands get?
-# 3. Find, in the distance matrix above, the two positions farthest apart in the first room.
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/03_demonstrations.py`.
+#
+# **1.** The other expert (`demos.expert=keep-heading`): what share of its demonstrations in the
+# train rooms turn before their last move (against the share printed above)?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # a float in [0, 1]
+check("03.1", answer, worlds=train_worlds, demos=config.demos)
+
+# %% [markdown]
+# **2.** Lower the band to $\gamma = 0.8$: give every train room's band size (`w.targets(0.8)`). How
+# much larger do the bands get?
+
+# %%
+answer = None  # a list of ints, one per train room
+check("03.2", answer, worlds=train_worlds)
+
+# %% [markdown]
+# **3.** Find, in the distance matrix above, the two positions farthest apart in the first room.
+
+# %%
+answer = None  # a pair (p, q) of position indices
+check("03.3", answer, world=train_worlds[0])
+
+# %% [markdown]
+# **4.** Write the demonstration draw yourself, `draw(world, config) -> [(target, views, actions),
+# ...]`, for both `demos.target` draws (the written-out draw above is one way); the check compares
+# it with `room_demonstrations` on the first room.
+
+# %%
+answer = None  # a function draw(world, config)
+check("03.4", answer, world=train_worlds[0], demos=dataclasses.replace(config.demos, per_room=4))

@@ -105,7 +105,114 @@ with torch.no_grad():
 print(f"8 demonstrations, {int(batch['valid'].sum())} steps: loss {mine:.4f} (library {kit:.4f}); "
       f"an untrained policy is near log of the available actions, {np.log(batch['mask'][batch['valid']].sum(1)).mean():.2f}")
 assert abs(float(mine) - float(kit)) < 1e-5
-del bank, batch  # train_il builds its own bank
+
+# %% [markdown]
+# ## The forward pass, written out
+#
+# One demonstration of the first room through an untrained policy, step by step. The image is
+# scaled to roughly zero mean and unit scale and read by the ResNet; the caption's bag of words
+# $L_t$ is averaged through the embedding $W_L$; the previous action $a_{t-1}$ (a start token at
+# $t = 0$) through its own embedding $E$:
+#
+# $$s_t = [\mathrm{ResNet}(\boldsymbol I_t, \tilde{\boldsymbol I}_t);\ W_L L_t;\ E\, a_{t-1}].$$
+#
+# The LSTM's gates and state, with PyTorch's weight layout (input, forget, cell, output):
+#
+# $$\begin{pmatrix} i \\ f \\ g \\ o \end{pmatrix} = W_{ih} s_t + W_{hh} h_{t-1} + b, \quad
+#   c_t = \sigma(f) \odot c_{t-1} + \sigma(i) \odot \tanh(g), \quad h_t = \sigma(o) \odot \tanh(c_t),$$
+#
+# and the logits $W h_t + b$ with every action outside $A_t$ set to the lowest float (probability
+# exactly 0). The result must equal `NavPolicy.step` run step by step with its state, and
+# `NavPolicy.forward_features` over the whole sequence (what training uses).
+
+# %%
+from esd_lib.agent.policy import START_ACTION
+
+
+def forward_by_hand(net, obs, mask, prev):
+    """Logits (T, 72) of one episode: observations (T, ...), mask (T, 72), previous actions (T,)."""
+    x = (obs.images.float() / 255.0 - 0.5) / 0.25
+    s = torch.cat([net.cnn(x), net.bow(obs.bow), net.prev_action(prev)], dim=-1)  # s_t, one row per step
+    w_ih, w_hh = net.lstm.weight_ih_l0, net.lstm.weight_hh_l0
+    b = net.lstm.bias_ih_l0 + net.lstm.bias_hh_l0
+    h = c = torch.zeros(net.config.hidden)
+    out = []
+    for t in range(len(s)):
+        i, f, g, o = (w_ih @ s[t] + w_hh @ h + b).chunk(4)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        logits = net.head(h)
+        out.append(logits.masked_fill(~mask[t], torch.finfo(logits.dtype).min))
+    return torch.stack(out)
+
+
+torch.manual_seed(0)
+net = NavPolicy(policy_config(config.il)).eval()
+assert net.config.use_prev_action and net.config.image_size == bank.size
+views, acts = demos.trajectory(int(np.flatnonzero(demos.world_index == 0)[0]))
+obs = bank(np.zeros(len(views), dtype=np.int64), views)
+mask = torch.as_tensor(table[bank.keys(0, views)] >= 0)
+prev = torch.as_tensor(np.concatenate([[START_ACTION], acts[:-1]]))
+with torch.no_grad():
+    mine = forward_by_hand(net, obs, mask, prev)
+    state, stepped = None, []
+    for t in range(len(views)):  # the rollout's way: one step at a time, carrying (h, c)
+        logits, state = net.step(type(obs)(obs.images[t:t + 1], obs.bow[t:t + 1]), mask[t:t + 1], prev[t:t + 1], state)
+        stepped.append(logits[0])
+    whole, _ = net.forward_features(net.encode(obs)[None], mask[None], prev[None])  # training's way
+assert torch.allclose(mine, torch.stack(stepped), atol=1e-5) and torch.allclose(mine, whole[0], atol=1e-5)
+print(f"a {len(views)}-step demonstration: logits by hand = NavPolicy.step = forward_features "
+      f"(max difference {float((mine - whole[0]).abs().max()):.1e}); {int(mask.sum(1).float().mean())} "
+      "available actions per step on average")
+
+# %% [markdown]
+# ## One IL epoch, written out
+#
+# An epoch shuffles the training demonstrations (a generator seeded by the seed and the epoch, so a
+# resumed run draws the same order), cuts them into batches of $K$ = `il.batch_trajectories`
+# trajectories, and for each batch takes one Adam step on the loss above (gradient clipped to
+# `il.grad_clip`). A share `il.val_fraction` of the demonstrations is held out first. Here, on the
+# first room's demonstrations, one epoch by hand must leave the same weights as `train_il` for one
+# epoch from the same seed.
+
+# %%
+import dataclasses
+import tempfile
+from pathlib import Path
+
+from esd_lib.core.runtime import seed_everything, torch_threads
+from esd_lib.train.il import train_il
+
+room_demos = demos.subset(np.flatnonzero(demos.world_index == 0)[:48])
+room_demos = dataclasses.replace(room_demos, room_ids=room_demos.room_ids[:1])  # demonstrations of first_room only
+one_epoch = dataclasses.replace(config.il, epochs=1, progress=False)
+with tempfile.TemporaryDirectory() as tmp:
+    kit_net, kit_history = train_il(first_room, room_demos, [], [], one_epoch, run_dir=Path(tmp))
+
+with torch_threads(one_epoch.threads):
+    seed_everything(one_epoch.seed)
+    net = NavPolicy(policy_config(one_epoch))
+    opt = torch.optim.Adam(net.parameters(), lr=one_epoch.lr, weight_decay=one_epoch.weight_decay)
+    train, held = room_demos.split(one_epoch.val_fraction, seed=one_epoch.seed)
+    K = one_epoch.batch_trajectories
+    order = np.random.default_rng([one_epoch.seed, 0]).permutation(len(train))  # epoch 0's shuffle
+    losses = []
+    net.train()
+    for lo in range(0, len(order), K):
+        batch = make_batch(train, order[lo:lo + K], bank, table)
+        loss = batch_loss(net, bank, batch, one_epoch.stop_weight)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if one_epoch.grad_clip:
+            torch.nn.utils.clip_grad_norm_(net.parameters(), one_epoch.grad_clip)
+        opt.step()
+        losses.append(loss.item())
+kit_state = kit_net.state_dict()
+off = max(float((v - kit_state[k]).abs().max()) for k, v in net.state_dict().items())
+assert np.allclose(losses, kit_history["step_loss"], atol=1e-5) and off < 1e-5, (losses, kit_history["step_loss"], off)
+print(f"{len(train)} demonstrations ({len(held)} held out), {len(losses)} Adam steps of K = {K}: losses "
+      f"{', '.join(f'{x:.3f}' for x in losses)}, as train_il's; the weights agree to {off:.1e}")
+del bank, batch, kit_net  # train_il builds its own bank
 
 # %% [markdown]
 # ## Training the variants
@@ -253,8 +360,37 @@ for name in ("twice the demonstrations", "twice the epochs"):
 #
 # ## Exercises
 #
-# 1. Make the expert turn late: `overrides = ["demos.expert=keep-heading"]`, re-run notebooks 03 and
-#    04 and compare the selection curves.
-# 2. Weight STOP: `overrides = ["il.stop_weight=3"]`. Does the policy stop earlier (NoS) or better?
-# 3. Feed the policy 64 px images (`il.image_size=64`): what does it cost in training time, and
-#    what does it buy?
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/04_imitation_learning.py`.
+#
+# **1.** Make the expert turn late (`demos.expert=keep-heading`; re-running notebooks 03 and 04
+# retrains on it). Before retraining, measure what the policy would have to imitate: for each
+# expert, the share of its demonstration steps (STOP excluded) at which it turns.
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # {"face-motion": share, "keep-heading": share}
+check("04.1", answer, worlds=train_worlds, demos=config.demos)
+
+# %% [markdown]
+# **2.** Weight STOP (`il.stop_weight=3`): write the IL loss with a STOP weight, `loss(logits,
+# targets, stop_weight)` (weighted mean of $-\log \pi$ over the real steps, STOP steps weighing
+# `stop_weight`). The check compares it with `batch_loss` on a batch of the first room. Does a
+# policy trained with it stop earlier (NoS) or better?
+
+# %%
+bank = ObservationBank(first_room, config.il.variant, config.il.image_size)  # the first room's batch again
+batch = make_batch(demos.subset(np.flatnonzero(demos.world_index == 0)[:8]), np.arange(8), bank, bank.transitions)
+answer = None  # a function loss(logits, targets, stop_weight)
+check("04.2", answer, net=net, bank=bank, batch=batch)
+
+# %% [markdown]
+# **3.** Feed the policy 64 px images (`il.image_size=64`): what is the side of the ResNet's last
+# feature map then (32 px gives 1 × 1)? What does it cost in training time, and what might it buy?
+
+# %%
+answer = None  # an int
+check("04.3", answer, net=net)

@@ -118,6 +118,66 @@ three = dataclasses.replace(ep, step_mask=mask.bool().numpy(), log_probs=lp, ent
 assert torch.allclose(reinforce(lp, G, b, mask), reinforce_loss(three, G, b, entropy_coef=0.0))
 
 # %% [markdown]
+# ## One REINFORCE update, written out
+#
+# An update samples `rl.episodes_per_update` episodes from training starts (a generator seeded by the
+# seed and the update), runs them with the policy sampling its actions, computes the returns $G_t$,
+# takes one optimiser step on the loss above with the current baseline, and then moves the baseline
+# toward the mean return of the episodes still running at each $t$:
+#
+# $$b_t \leftarrow d\, b_t + (1 - d)\, \frac{1}{|\{n : t < T_n\}|} \sum_{n : t < T_n} G^n_t, \qquad d = \text{rl.baseline\_decay}.$$
+#
+# The first update from the IL checkpoint, on the first train room with a few episodes, by hand and
+# by `train_rl`: the weights and $b_0$ after it must agree.
+
+# %%
+import tempfile
+from pathlib import Path
+
+from esd_lib.agent.policy import ObservationBank
+from esd_lib.core.runtime import seed_everything, torch_threads
+from esd_lib.paper import T as HORIZON
+from esd_lib.train.rl import train_rl
+
+il_checkpoint = best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0])
+one_room = train_worlds[:1]
+room_starts = all_starts(one_room, "train")
+one_update = dataclasses.replace(paper, updates=1, episodes_per_update=8, progress=False)
+with tempfile.TemporaryDirectory() as tmp:
+    kit_net, kit_history = train_rl(one_room, room_starts, [], [], one_update, run_dir=Path(tmp), init=il_checkpoint)
+
+with torch_threads(one_update.threads):
+    seed_everything(one_update.seed)
+    net = load_policy(il_checkpoint, device="cpu").train()
+    opt = (torch.optim.SGD(net.parameters(), lr=one_update.lr) if one_update.optimizer == "sgd"
+           else torch.optim.Adam(net.parameters(), lr=one_update.lr))
+    bank = ObservationBank(one_room, net.config.variant, net.config.image_size)
+    rng = np.random.default_rng([one_update.seed, 0])  # update 0's generator
+    picked = room_starts[rng.integers(len(room_starts), size=one_update.episodes_per_update)]
+    ep = run_episodes(net, one_room, picked, greedy=False, seed=int(rng.integers(2**31)), batch=len(picked),
+                      train=True, observations=bank)
+    _, G = episode_returns(ep, one_update.rho, one_update.beta)
+    baseline = torch.zeros(HORIZON)  # b_t before the first update
+    mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
+    loss = reinforce(ep.log_probs, G, baseline, mask)
+    if one_update.entropy_coef:
+        loss = loss - one_update.entropy_coef * (ep.entropies * mask).sum() / len(ep)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if one_update.grad_clip:
+        torch.nn.utils.clip_grad_norm_(net.parameters(), one_update.grad_clip)
+    opt.step()
+    alive = mask.sum(0)
+    mean_g = torch.where(alive > 0, (G * mask).sum(0) / alive.clamp(min=1), baseline)
+    baseline = one_update.baseline_decay * baseline + (1 - one_update.baseline_decay) * mean_g
+kit_state = kit_net.state_dict()
+off = max(float((v - kit_state[k]).abs().max()) for k, v in net.state_dict().items())
+assert off < 1e-5 and abs(float(baseline[0]) - kit_history["baseline"][0]) < 1e-6, (off, baseline[0], kit_history)
+print(f"{len(ep)} episodes (NoS {ep.nos.tolist()}), mean G_0 {float(G[:, 0].mean()):+.4f}, loss {float(loss):+.4f}; "
+      f"b_0 after the update {float(baseline[0]):+.5f} (train_rl: {kit_history['baseline'][0]:+.5f}); "
+      f"the weights agree to {off:.1e}")
+
+# %% [markdown]
 # ## Three REINFORCE runs
 
 # %%
@@ -243,7 +303,45 @@ print(f"paper recipe: the selection score moves at most {max(abs(x - paper_curve
 #
 # ## Exercises
 #
-# 1. Give REINFORCE four times the updates (`overrides = ["rl.updates=240"]`): does the selection
-#    curve of IL+RL keep rising?
-# 2. Set `rl.rho=0.05`: what happens to the number of steps (NoS) of the fine-tuned policy?
-# 3. Check the telescoping by hand for a 5-step episode of your own in the first code cell.
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/05_rl_finetuning.py`.
+#
+# **1.** More updates (`rl.updates=240`)? Read the budget study above first: at which update does
+# the paper recipe's selection score peak?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # an int: an update number
+check("05.1", answer, budget=budget, updates=config.rl.updates)
+
+# %% [markdown]
+# **2.** A dearer step (`rl.rho=0.05`): give the discounted returns $G_t$ of the hand-checked
+# episode (scores 0.5 → 0.7 → 0.9, STOP) with $\rho = 0.05$. What will the fine-tuned policy do with
+# its number of steps (NoS)?
+
+# %%
+answer = None  # an array of 3 returns G_0, G_1, G_2
+check("05.2", answer, beta=paper.beta)
+
+# %% [markdown]
+# **3.** Check the telescoping for a 5-step episode of your own: its 6 scores $s_0..s_5$ (the STOP
+# step repeats the last) and, by hand, its undiscounted return.
+
+# %%
+answer = None  # a pair (list of 6 scores, the return)
+check("05.3", answer, rho=paper.rho)
+
+# %% [markdown]
+# **4.** Write one REINFORCE update: `update(ep, returns, baseline, config) -> (loss, new
+# baseline)`, the loss with its baseline (and entropy bonus) and the moving-average baseline over
+# the episodes still running at each $t$. The check replays `train_rl`'s first update from the IL
+# checkpoint on one room with your function and compares the weights and $b_0$ with the library's.
+
+# %%
+one_room = train_worlds[:1]
+answer = None  # a function update(ep, returns, baseline, config)
+check("05.4", answer, init=best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0]), worlds=one_room,
+      starts=all_starts(one_room, "train"), config=dataclasses.replace(paper, episodes_per_update=4))

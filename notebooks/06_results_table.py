@@ -328,8 +328,42 @@ display(Markdown(
 # %% [markdown]
 # ## Exercises
 #
-# 1. Evaluate with `overrides = ["meteor=false"]` (no Java needed): which columns change?
-# 2. Pick a test episode that ends below 0.8 s_max above and explain, from its instructions and its
-#    last caption, what went wrong.
-# 3. Compare the oracle-segmentation row with IL (RGB+Segm.): what do the segmenter's errors cost?
-# 4. Write Look around yourself from `w.transitions` and `w.score` and check it against the row.
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/06_results_table.py`.
+#
+# **1.** Evaluate with `overrides = ["meteor=false"]` (no Java needed): which columns of the table
+# does it leave out?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # a set of column names
+check("06.1", answer)
+
+# %% [markdown]
+# **2.** The failure above: which of the best learned row's test episodes ends lowest relative to
+# $s_{max}$? Explain, from its instructions and its first and last captions, what went wrong.
+
+# %%
+answer = None  # an index into ep
+check("06.2", answer, ep=ep, worlds=worlds[segmentation_of(best_learned, config)])
+
+# %% [markdown]
+# **3.** Compare the oracle-segmentation row with IL (RGB+Segm.): what is the difference of their
+# SoL / s_max, and does its paired interval (above) say the segmenter's errors cost anything?
+
+# %%
+answer = None  # a float
+check("06.3", answer, results=results)
+
+# %% [markdown]
+# **4.** Write Look around yourself from `w.transitions` and `w.score`: `look_around(w, start) ->
+# actions` (7 turns right, one turn to the best view seen, STOP). The check compares it with
+# `esd_lib.agent.yardsticks.look_around` from every test start and prints its mean SoL / s_max
+# beside the table's row.
+
+# %%
+answer = None  # a function look_around(w, start)
+check("06.4", answer, worlds=test_worlds, starts=starts["test"], results=results)

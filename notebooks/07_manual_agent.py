@@ -231,12 +231,43 @@ print(f"{m.room_id}: the best and the worst of the 8 headings of a position diff
 #
 # ## Exercises
 #
-# 1. Play three episodes from random starts (Reset with the start box empty), Stop where you think
-#    the view is best, and note your share of $s_{\max}$ and the policy's from the summaries. Where
-#    did you disagree with the score, and what did the caption say there?
-# 2. Give the policy less time: set `max_steps = 10` in the parameters cell, re-run, and run
-#    **policy episode** from the same start (type it into *start*). Does it stop on its own, or is
-#    it cut off before it gets there?
-# 3. Use the map: stand still and turn right 8 times, watching the cells repaint. Find a position
-#    whose colour changes a lot as you turn, walk there, and compare its best and worst headings
-#    in the human view: what does the caption name in one and miss in the other?
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/07_manual_agent.py`.
+#
+# **1.** Play an episode from a random start (Reset with the start box empty) and Stop where you
+# think the view is best: what share of $s_{\max}$ did you reach (the summary says it, beside the
+# policy's)? Where did you disagree with the score, and what did the caption say there?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # a float: your final score / s_max
+check("07.1", answer, model=stepper.model)
+
+# %% [markdown]
+# **2.** Give the policy less time: does it stop on its own within `max_steps = 10` from the app's
+# current start (set `max_steps = 10` in the parameters cell, re-run, and run **policy episode**
+# from that start to see it), or is it cut off?
+
+# %%
+answer = None  # True (it stops on its own) or False (it is cut off)
+check("07.2", answer, policy=policy, worlds=m.worlds, start=[m.worlds.index(m.world), m.viewpoint])
+
+# %% [markdown]
+# **3.** Use the map: find the position of this room whose 8 headings differ most (best minus worst
+# score), walk there and compare its best and worst headings in the human view. What does the
+# caption name in one and miss in the other?
+
+# %%
+answer = None  # a position index of m.world
+check("07.3", answer, world=m.world)
+
+# %% [markdown]
+# **4.** Write the colours of the score maps of notebooks 02 to 06: `colours(world) -> (P,)`, the
+# best heading's score over $s_{max}$ at each position.
+
+# %%
+answer = None  # a function colours(world)
+check("07.4", answer, world=m.world)

@@ -381,9 +381,47 @@ display(Markdown("\n".join(lines)))
 # %% [markdown]
 # ## Exercises
 #
-# 1. Raise the dense describer's `min_confidence` (`DenseDescriber(min_confidence=0.6)`): which
-#    views lose score, and how does the band of the best viewpoints change?
-# 2. Score the dense captioner's regions with k = 1 (drop the boxes: `Description(d.caption)`) on
-#    one room and compare s_max and the best viewpoint with the IoU · C score.
-# 3. Find a val/test view where the paragraph names an object the captioner misses, and one where
-#    its extra sentences name something that is not there (a hallucination). Which kind is more common?
+# Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
+# computes the expected answer from the library and this run's data and prints **right** or
+# **not yet**, with why and a hint (`hint("NN.k")` prints the hint alone). Worked solutions:
+# `notebooks/solutions/08_other_description_tasks.py`.
+#
+# **1.** A stricter dense describer: how many regions does `DenseDescriber(min_confidence=0.6)` keep
+# for each of the first 6 views of the corpus (the default keeps those at 0.4 and above)? Which
+# views lose phrases, and so score?
+
+# %%
+from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
+
+answer = None  # a list of 6 ints
+check("08.1", answer, images=corpus.images[:6])
+
+# %% [markdown]
+# **2.** Drop the boxes ($k = 1$): for the first 6 corpus views, the sim of their dense descriptions
+# with `Description(d.caption)` against the same detections. How does it compare with $k =
+# \mathrm{IoU} \cdot C$?
+
+# %%
+by_room = {w.room_id: w for w in load_worlds(config, "valtest")}  # the detections do not depend on the describer
+exercise_detections = [by_room[r].scores.detections[v] for r, v in corpus.index[:6]]
+answer = None  # a list of 6 floats
+check("08.2", answer, detections=exercise_detections, descriptions=outputs["dense"][:6], score=config.score,
+      vectors=V)
+
+# %% [markdown]
+# **3.** Find a view whose paragraph names an object that none of its true regions names (a
+# hallucination), and one where the paragraph names an object the captioner misses. Which kind is
+# more common?
+
+# %%
+answer = None  # an index into corpus of a view with a hallucinated object
+check("08.3", answer, paragraphs=[d.caption for d in outputs["paragraph"]], regions=corpus.regions,
+      score=config.score)
+
+# %% [markdown]
+# **4.** Write $k(o, w) = \mathrm{IoU}(BB(o), BB(w)) \cdot C(w)$ yourself: `k(object_boxes,
+# region_boxes, confidences) -> (n, m)`; the check compares it with `dense_weights` on random boxes.
+
+# %%
+answer = None  # a function k(object_boxes, region_boxes, confidences)
+check("08.4", answer)
