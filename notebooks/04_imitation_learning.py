@@ -149,7 +149,8 @@ def forward_by_hand(net, obs, mask, prev):
 torch.manual_seed(0)
 net = NavPolicy(policy_config(config.il)).eval()
 assert net.config.use_prev_action and net.config.image_size == bank.size
-views, acts = demos.trajectory(int(np.flatnonzero(demos.world_index == 0)[0]))
+in_room = np.flatnonzero(demos.world_index == 0)
+views, acts = demos.trajectory(int(in_room[np.argmax(demos.lengths[in_room])]))  # the room's longest
 obs = bank(np.zeros(len(views), dtype=np.int64), views)
 mask = torch.as_tensor(table[bank.keys(0, views)] >= 0)
 prev = torch.as_tensor(np.concatenate([[START_ACTION], acts[:-1]]))

@@ -173,7 +173,7 @@ with torch_threads(one_update.threads):
 kit_state = kit_net.state_dict()
 off = max(float((v - kit_state[k]).abs().max()) for k, v in net.state_dict().items())
 assert off < 1e-5 and abs(float(baseline[0]) - kit_history["baseline"][0]) < 1e-6, (off, baseline[0], kit_history)
-print(f"{len(ep)} episodes (NoS {ep.nos.tolist()}), mean G_0 {float(G[:, 0].mean()):+.4f}, loss {float(loss):+.4f}; "
+print(f"{len(ep)} episodes (NoS {ep.nos.tolist()}), mean G_0 {float(G[:, 0].mean()):+.4f}, loss {float(loss.detach()):+.4f}; "
       f"b_0 after the update {float(baseline[0]):+.5f} (train_rl: {kit_history['baseline'][0]:+.5f}); "
       f"the weights agree to {off:.1e}")
 
