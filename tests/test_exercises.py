@@ -25,7 +25,6 @@ from esd_lib.captions.task_describers import DenseDescriber, describer_by_name
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import save_training
-from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import load_worlds
 from esd_lib.renders.segmentation import load_predicted_classes
 from esd_lib.renders.views import load_views

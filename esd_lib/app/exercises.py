@@ -266,7 +266,8 @@ def _02_3(answer, world, class_ids, score):
 
 
 @exercise("02.4", "the score of a viewpoint written out: score_of(world, v, config.score) = sim + lam |O| / N",
-          "objs, nouns = world.scores.terms_of(v); sim = match(objs, nouns, V, normalise=config.score.normalise).similarity; N = resolved_n(config.score)")
+          "objs, nouns = world.scores.terms_of(v); sim = match(objs, nouns, V, normalise=score.normalise)"
+          ".similarity; N = resolved_n(score)")
 def _02_4(answer, world, score, views=None):
     views = range(0, world.num_viewpoints, max(1, world.num_viewpoints // 16)) if views is None else views
     bad = [v for v in views if abs(_num(answer(world, v, score)) - float(world.scores.score[v])) > 1e-5]
