@@ -193,12 +193,12 @@ def _01_2(answer, model, images):
           "0 it must give the greedy caption")
 def _01_3(answer, model, images, bare=None):
     greedy = caption_images(model, images)
-    torch.manual_seed(0)
+    seed_everything(0)
     cold = [answer(model, im, 1e-4) for im in images]
     if cold != greedy:
         return False, "at temperature 1e-4 your sampler should give the greedy captions"
     bare = images if bare is None else bare
-    torch.manual_seed(0)
+    seed_everything(0)
     hot = [answer(model, im, 1.0) for im in bare for _ in range(5)]
     if not all(isinstance(c, str) for c in hot):
         return False, "captions must be strings"
@@ -493,7 +493,8 @@ def _05_4(answer, init, worlds, starts, config):
 @exercise("06.1", "the set of table columns that meteor=false leaves out",
           "esd_lib.evaluation.caption_metrics.ALL_METRICS against the metrics the notebook keeps with meteor=false")
 def _06_1(answer):
-    assert not load_config("quick", ["meteor=false"]).meteor
+    if load_config("quick", ["meteor=false"]).meteor:
+        raise RuntimeError("meteor=false no longer turns METEOR off: the check needs updating")
     kept = tuple(m for m in ALL_METRICS if m != "METEOR")  # as notebooks 06 and 08 choose them
     lost = set(ALL_METRICS) - set(kept)
     if set(answer) == lost:
