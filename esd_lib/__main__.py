@@ -18,10 +18,9 @@ import os
 import signal
 import sys
 import time
-from pathlib import Path
 
 from esd_lib.config import PRESETS, ConfigError, load_config
-from esd_lib.core.cache import cache_root, remove_stale_temporaries
+from esd_lib.core.cache import cache_root, remove_stale_temporaries, writable_folder
 from esd_lib.core.cluster import dask_client, dask_executor
 from esd_lib.evaluation.caption_metrics import require_java
 from esd_lib.renders.views import build_views
@@ -116,19 +115,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
-
-
-def writable_folder(path: Path, what: str) -> Path:
-    """``path`` created if missing; ValueError when it is a file or cannot be written."""
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"{what} {path} is a file, not a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValueError(f"{what} {path} cannot be created ({err.strerror})") from None
-    if not os.access(path, os.W_OK):
-        raise ValueError(f"{what} {path} is not writable")
-    return path
 
 
 def _run(args) -> int:

@@ -52,19 +52,27 @@ def cache_root() -> Path:
     return root
 
 
-def writable_subfolder(root: Path, name: str) -> Path:
-    """``root / name`` created if missing; CacheError naming it (and ESD_CACHE) when it is a file or
-    cannot be written, so a build fails before its work rather than at its first write."""
-    folder = Path(root) / name
-    if folder.exists() and not folder.is_dir():
-        raise CacheError(f"{folder} is a file, not a folder (remove it, or set {CACHE_ENV} to another folder)")
+def writable_folder(path: Path, what: str, advice: tuple[str, str, str] = ("", "", "")) -> Path:
+    """``path`` created if missing; CacheError (a RuntimeError) naming ``what`` when it is a file,
+    cannot be created or is not writable, each message followed by its ``advice``."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise CacheError(f"{what} {path} is a file, not a folder{advice[0]}")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise CacheError(f"{folder} cannot be created ({err.strerror}; set {CACHE_ENV} to a writable folder)") from None
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise CacheError(f"{folder} is not writable (make it writable, or set {CACHE_ENV} to a writable folder)")
-    return folder
+        raise CacheError(f"{what} {path} cannot be created ({err.strerror}{advice[1]})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise CacheError(f"{what} {path} is not writable{advice[2]}")
+    return path
+
+
+def writable_subfolder(root: Path, name: str) -> Path:
+    """``root / name`` of the cache, created if missing; CacheError naming it (and ESD_CACHE) when it
+    is a file or cannot be written, so a build fails before its work rather than at its first write."""
+    return writable_folder(Path(root) / name, "the cache folder", (
+        f" (remove it, or set {CACHE_ENV} to another folder)", f"; set {CACHE_ENV} to a writable folder",
+        f" (make it writable, or set {CACHE_ENV} to a writable folder)"))
 
 
 #: A temporary file older than this (seconds) is removed even when its writer's process cannot be
