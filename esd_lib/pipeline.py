@@ -26,8 +26,7 @@ from esd_lib.config import SEGMENTATIONS, RLConfig, RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.core.cluster import dask_client, require_distributed
-from esd_lib.evaluation.methods import IL_METHODS as IL_ROWS
-from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
+from esd_lib.evaluation.methods import IL_ROWS, LEARNED_METHODS, REGISTRY
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.renders.views import build_views
 from esd_lib.train.il import train_il

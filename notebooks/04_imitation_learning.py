@@ -323,7 +323,7 @@ for base in ("Stay", "Random"):
     ax.axvline(rows[base]["SoL/s_max"], color=method_colour(base), ls="--", lw=1, label=f"{base}, test")
 ax.set_yticks(y, names)
 ax.set(xlim=(0.6, 0.9), xlabel="SoL / s_max", title="IL (RGB+Segm.), one change at a time")
-ax.legend(loc="lower right", fontsize=8)
+ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)  # below the bars, not over them
 fig.tight_layout()
 assert rows["preset"]["SoL/s_max"] > max(rows["Stay"]["SoL/s_max"], rows["Random"]["SoL/s_max"])
 

@@ -82,7 +82,7 @@ UNTRAINED_METHODS = tuple(m.name for m in REGISTRY.values() if m.policy is not N
 #: Learned rows, each trained by notebook 04 or 05.
 LEARNED_METHODS = tuple(m.name for m in REGISTRY.values() if m.kind == "learned")
 #: The imitation-learning rows (notebook 04).
-IL_METHODS = tuple(m.name for m in REGISTRY.values() if m.training == "il")
+IL_ROWS = tuple(m.name for m in REGISTRY.values() if m.training == "il")
 
 
 def method(name: str) -> Method:
