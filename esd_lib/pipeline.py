@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm.auto import tqdm
+
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.env import check_arguments as check_env_arguments
@@ -28,6 +30,7 @@ from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.core.cluster import dask_client, require_distributed
 from esd_lib.evaluation.methods import IL_ROWS, LEARNED_METHODS, REGISTRY
 from esd_lib.evaluation.table import evaluation_starts
+from esd_lib.renders.segmentation import ensure_predicted_classes, predictions_path, segmenter_sha256
 from esd_lib.renders.views import build_views
 from esd_lib.train.il import train_il
 from esd_lib.train.rl import literature_recipe, train_rl
@@ -69,6 +72,35 @@ def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str
     build_views(room_ids, config.render)
     seg = config.segmentation if segmentation is None else segmentation
     return [load_world(r, describer, config.render, config.detector, config.score_reading, seg) for r in room_ids]
+
+
+def predict_segmentations(config: RunConfig, split: str, workers: int = 1, scheduler: str | None = None) -> int:
+    """Run the learned segmenter over every viewpoint of the ``split`` rooms not predicted yet, and
+    cache the class maps (:func:`esd_lib.renders.segmentation.load_predicted_classes`); returns how
+    many rooms it predicted.
+
+    The paper preset's 100 train rooms take about 14 s each on one core, so with ``workers > 1``
+    (or a ``scheduler``) the rooms are tasks of a dask cluster, as the training jobs are. A room's
+    predictions do not depend on who computes them: every worker runs the segmenter on one thread.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    build_views(config.rooms(split), config.render)
+    sha = segmenter_sha256()
+    todo = [r for r in config.rooms(split) if not predictions_path(r, config.render, sha).exists()]
+    if not todo:
+        return 0
+    if workers == 1 and scheduler is None:
+        for rid in tqdm(todo, desc=f"segmenter on the {split} rooms", unit="room"):
+            ensure_predicted_classes(rid, config.render)
+        return len(todo)
+    distributed = require_distributed()
+    with dask_client(scheduler, workers) as client:
+        futures = client.map(ensure_predicted_classes, todo, spec=config.render, pure=False)
+        for future in tqdm(distributed.as_completed(futures), total=len(todo),
+                           desc=f"segmenter on the {split} rooms ({workers} workers)", unit="room"):
+            future.result()
+    return len(todo)
 
 
 def load_worlds_by_segmentation(config: RunConfig, split: str, segmentations) -> dict[str, list[RoomWorld]]:

@@ -60,6 +60,7 @@ from esd_lib.pipeline import (
     il_jobs,
     load_worlds,
     load_worlds_by_segmentation,
+    predict_segmentations,
     run_folder,
     run_training_jobs,
     segmentation_of,
@@ -70,6 +71,7 @@ use_style()
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
 seeds = config.seeds
+predict_segmentations(config, "train", workers, scheduler)  # the learned Segm. input of the train rooms, once
 worlds = load_worlds_by_segmentation(config, "train", [config.segmentation] + [s for _, s in IL_METHODS.values()])
 train_worlds = worlds[config.segmentation]
 demos = load_demonstrations(train_worlds, config.demos)

@@ -49,3 +49,23 @@ def test_jobs_of_notebook_04_and_bad_worker_counts(tiny, tmp_path):
     assert jobs[0].folder == tmp_path / "checkpoints" / "il_rgb" / "seed0"
     with pytest.raises(ValueError, match="workers must be >= 1"):
         run_training_jobs(jobs, workers=0)
+
+
+def test_segmenter_on_dask_workers_predicts_what_the_serial_loop_does(tiny, tmp_path, monkeypatch):
+    import numpy as np
+
+    from esd_lib.pipeline import predict_segmentations
+    from esd_lib.renders.segmentation import load_predicted_classes
+
+    rooms = tiny.rooms("train")
+    for workers, cache in ((1, tmp_path / "serial"), (2, tmp_path / "parallel")):
+        monkeypatch.setenv("ESD_CACHE", str(cache))
+        assert predict_segmentations(tiny, "train", workers=workers) == len(rooms)
+        assert predict_segmentations(tiny, "train", workers=workers) == 0  # cached: nothing left to predict
+    for rid in rooms:
+        monkeypatch.setenv("ESD_CACHE", str(tmp_path / "serial"))
+        serial = load_predicted_classes(rid, tiny.render)
+        monkeypatch.setenv("ESD_CACHE", str(tmp_path / "parallel"))
+        assert np.array_equal(serial, load_predicted_classes(rid, tiny.render)), rid
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        predict_segmentations(tiny, "train", workers=0)

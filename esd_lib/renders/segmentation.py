@@ -218,8 +218,14 @@ def predict_classes(model: Segmenter, rgb, batch: int = 256) -> np.ndarray:
     images = as_uint8_images(rgb)
     was_training = model.training
     model.eval()
-    out = [model(images[i:i + batch]).argmax(dim=1).to(torch.uint8).cpu() for i in range(0, len(images), batch)]
-    model.train(was_training)
+    # channels_last runs the convolutions about 1.8x faster on CPU (benchmarks/README.md); it only
+    # reorders the weights' memory, and contiguous() gives the caller's model its layout back.
+    model.to(memory_format=torch.channels_last)
+    try:
+        out = [model(images[i:i + batch]).argmax(dim=1).to(torch.uint8).cpu() for i in range(0, len(images), batch)]
+    finally:
+        model.to(memory_format=torch.contiguous_format)
+        model.train(was_training)
     size = tuple(images.shape[1:3])
     return torch.cat(out).numpy() if out else np.zeros((0, *size), dtype=np.uint8)
 
