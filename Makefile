@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 PRESET ?= quick
 PYTHON ?= python3
 
-.PHONY: setup reproduce test lint sync-notebooks bench clean-runs
+.PHONY: setup reproduce test lint notebooks lab bench clean-runs
 
 $(VENV)/.installed: requirements.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,8 +25,12 @@ test: setup
 lint: setup
 	$(VENV)/bin/ruff check .
 
-sync-notebooks: setup  # after editing notebooks/NN_name.py (or .ipynb) outside JupyterLab
+notebooks: setup  # make (or bring up to date) the git-ignored notebooks/NN_name.ipynb from the committed .py
 	$(VENV)/bin/jupytext --sync notebooks/[0-9][0-9]_*.py
+
+lab: notebooks  # JupyterLab on the series; saving writes the .ipynb (ignored) and the .py (its text only)
+	$(PY) -c "from esd_lib.reproduce import ensure_kernel; ensure_kernel()"  # "Python (ESD kit)"
+	$(VENV)/bin/jupyter lab notebooks/
 
 bench: setup
 	$(PY) benchmarks/bench_render.py

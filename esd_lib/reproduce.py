@@ -10,10 +10,14 @@ from __future__ import annotations
 
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
+import jupytext
+import nbformat
 import papermill as pm
+from ipykernel.ipkernel import IPythonKernel
 from ipykernel.kernelspec import install
 from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
 from jupyter_client.manager import AsyncKernelManager
@@ -31,8 +35,20 @@ class NotebookFailed(RuntimeError):
 
 
 def notebook_series(notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
-    """The numbered notebooks ``NN_name.ipynb`` in order."""
-    return sorted(p for p in Path(notebooks_dir).glob("[0-9][0-9]_*.ipynb"))
+    """The numbered notebooks' sources ``NN_name.py`` (jupytext percent format, the only committed
+    form: the ``.ipynb`` beside them are made on demand and git-ignored) in order."""
+    return sorted(Path(notebooks_dir).glob("[0-9][0-9]_*.py"))
+
+
+def write_ipynb(source: Path, folder: Path) -> Path:
+    """``folder/NN_name.ipynb`` made from the percent-format ``source`` (no outputs); returns its path."""
+    path = Path(folder) / f"{Path(source).stem}.ipynb"
+    nb = jupytext.read(source)
+    # what JupyterLab writes into the notebook when the kernel (this interpreter) starts: without
+    # it, merely opening and running a notebook marks it modified
+    nb.metadata["language_info"] = IPythonKernel.language_info
+    nbformat.write(nb, path)
+    return path
 
 
 def select_notebooks(only: list[str] | None, notebooks_dir: Path = NOTEBOOKS) -> list[Path]:
@@ -67,7 +83,10 @@ def ensure_kernel(name: str = KERNEL) -> str:
 
 
 def notebook_parameters(path: Path) -> set[str]:
-    """Names of the parameters a notebook's cell tagged ``parameters`` defines."""
+    """Names of the parameters a notebook's cell tagged ``parameters`` defines (``.ipynb`` or ``.py``)."""
+    if Path(path).suffix == ".py":
+        with tempfile.TemporaryDirectory() as tmp:
+            return set(pm.inspect_notebook(str(write_ipynb(path, Path(tmp)))))
     return set(pm.inspect_notebook(str(path)))
 
 
@@ -87,18 +106,21 @@ def kernel_manager_logging_to(log: Path) -> type[AsyncKernelManager]:
 def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Path:
     """Execute one notebook with papermill (the kernel's own log in ``notebooks/<name>.kernel.log``);
     NotebookFailed names the failing cell."""
-    out = Path(out_dir) / "notebooks" / path.name
+    path = Path(path)
+    out = Path(out_dir) / "notebooks" / f"{path.stem}.ipynb"
     out.parent.mkdir(parents=True, exist_ok=True)
-    wanted = notebook_parameters(path)
-    try:
-        pm.execute_notebook(str(path), str(out), parameters={k: v for k, v in parameters.items() if k in wanted},
-                            kernel_name=kernel, cwd=str(REPO), progress_bar=False,
-                            kernel_manager_class=kernel_manager_logging_to(out.with_suffix(".kernel.log")))
-    except pm.PapermillExecutionError as err:
-        raise NotebookFailed(
-            f"{path.name} failed in cell {err.exec_count} ({err.ename}: {err.evalue}); "
-            f"the executed notebook with the traceback is {out}"
-        ) from err
+    with tempfile.TemporaryDirectory() as tmp:
+        source = write_ipynb(path, Path(tmp)) if path.suffix == ".py" else path  # always the committed text
+        wanted = notebook_parameters(source)
+        try:
+            pm.execute_notebook(str(source), str(out), parameters={k: v for k, v in parameters.items() if k in wanted},
+                                kernel_name=kernel, cwd=str(REPO), progress_bar=False,
+                                kernel_manager_class=kernel_manager_logging_to(out.with_suffix(".kernel.log")))
+        except pm.PapermillExecutionError as err:
+            raise NotebookFailed(
+                f"{out.name} failed in cell {err.exec_count} ({err.ename}: {err.evalue}); "
+                f"the executed notebook with the traceback is {out}"
+            ) from err
     return out
 
 
@@ -135,9 +157,9 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     started = time.perf_counter()
     for path in series:
         start = time.perf_counter()
-        print(f"[reproduce] {path.name} ...", flush=True)
+        print(f"[reproduce] {path.stem}.ipynb ...", flush=True)
         run_notebook(path, out_dir, params, kernel)
-        print(f"[reproduce] {path.name} done in {time.perf_counter() - start:.1f} s", flush=True)
+        print(f"[reproduce] {path.stem}.ipynb done in {time.perf_counter() - start:.1f} s", flush=True)
     print(f"[reproduce] {len(series)} notebooks in {(time.perf_counter() - started) / 60:.1f} min", flush=True)
     if any(p.name.startswith("02") for p in series):
         path = out_dir / "perception.json"

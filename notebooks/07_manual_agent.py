@@ -72,6 +72,7 @@ from IPython.display import display
 
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.policy import load_policy
+from esd_lib.agent.yardsticks import look_around
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import use_style
 from esd_lib.app.widgets import AgentStepper
@@ -99,8 +100,10 @@ print(f"{len(worlds)} val/test rooms of preset {config.name} ({time.perf_counter
 # The paper-recipe IL+RL checkpoint of notebook 05 (method "IL+RL (RGB+Segm.)": REINFORCE with the
 # paper's SGD and moving-average baseline, not the "entropy + Adam" variant, which has a folder of
 # its own) of the run's first seed when this run has one, else its IL (RGB+Segm.) checkpoint.
-# Without any, a tiny imitation-learning policy is trained here in a minute (2 epochs on the
-# preset's demonstrations): it will not be good, but the buttons work the same.
+# Without any, a *stand-in* is trained here: a tiny imitation-learning policy (2 epochs on the
+# preset's demonstrations; from an empty cache the train rooms are rendered and scored first, each
+# step with its own progress bar and time estimate). It will not be good, the app labels it as a
+# stand-in, and the buttons work the same; run notebooks 04–05 (or `reproduce`) for the trained one.
 
 # %%
 PAPER_RECIPE = "IL+RL (RGB+Segm.)"
@@ -122,7 +125,7 @@ if checkpoint is None:
     tiny_dir = run_dir / "manual_agent" / "tiny_il"  # outside checkpoints/: not mistaken for a method
     train_worlds = load_worlds(config, "train", describer)
     demos = load_demonstrations(train_worlds, config.demos)
-    tiny = dataclasses.replace(config.il, epochs=2, hidden=64, batch_trajectories=50, progress=False)
+    tiny = dataclasses.replace(config.il, epochs=2, hidden=64, batch_trajectories=50, progress=True)
     _, history = train_il(train_worlds, demos, [], np.zeros((0, 2), np.int64), tiny, run_dir=tiny_dir)
     print(f"no checkpoint under {run_dir / 'checkpoints'}: trained a tiny IL policy, loss "
           f"{history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}")
@@ -136,6 +139,10 @@ elif method == PAPER_RECIPE:  # check the file's own record: trained with the pa
     print("RL recipe of the checkpoint:", ", ".join(f"{k} {recipe[k]}" for k in keys))
 policy = load_policy(checkpoint, device="cpu")
 print(f"policy: {method}, {checkpoint.relative_to(run_dir)} ({policy.config.variant}, {policy.config.image_size} px)")
+stand_in = method.startswith("tiny")
+policy_note = ("<b style='color:#b00020'>stand-in policy</b> (a tiny IL trained here: this run has no checkpoint; "
+               "run notebooks 04–05 for the trained one)" if stand_in else
+               f"policy: <b>{method}</b>, seed {config.seeds[0]} ({policy.config.image_size} px input)")
 
 # %% [markdown]
 # ## Your turn
@@ -146,7 +153,7 @@ print(f"policy: {method}, {checkpoint.relative_to(run_dir)} ({policy.config.vari
 
 # %%
 stepper = AgentStepper(worlds, policy=policy, starts="test", seed=0, max_steps=max_steps, spec=config.render,
-                       human_px=human_px, policy_delay=step_delay)
+                       human_px=human_px, policy_delay=step_delay, policy_note=policy_note)
 stepper.model.pick_room(room_id)
 display(stepper)
 
@@ -199,6 +206,16 @@ print(f"after 2 manual steps the policy took {len(actions) + 1} step(s) and ende
       f"{summary['policy']['steps']} step(s)")
 print(f"one click (a move and a turn) redraws the app in {click_s:.2f} s, the {human_px} px human view included")
 stepper.start.value = str(start_v)
+stepper.reset_button.click()
+stepper.policy_delay, delay = 0, stepper.policy_delay  # the button animates; not needed headless
+stepper.look_around_button.click()  # the no-learning yardstick, played from the same start
+stepper.policy_delay = delay
+assert m.actions == look_around(m.world, start_v) and m.terminated, "the look around button left its plan"
+headings = m.world.score[start_v // 8 * 8:start_v // 8 * 8 + 8]  # the 8 views of the start position
+assert m.world.score[m.viewpoint] == headings.max(), "look around did not end at the best view it saw"
+print(f"look around from viewpoint {start_v}: {len(m.actions)} actions, ends at "
+      f"{m.world.score[m.viewpoint] / m.world.s_max:.0%} of s_max")
+assert ("stand-in" in stepper.policy_label.value) == stand_in, "the app must say when its policy is a stand-in"
 stepper.reset_button.click()
 stepper.stop_button.click()
 assert "episode over" in stepper.summary.value and "after <b>1</b> step at" in stepper.summary.value

@@ -1,60 +1,67 @@
-"""Notebooks are jupytext pairs stored clean: ``NN_name.py`` (percent format) beside ``NN_name.ipynb``.
+"""Notebooks are stored clean: ``NN_name.py`` (jupytext percent format) is the only committed form.
 
-A pair must hold the same cells (edit either side in JupyterLab with jupytext installed, or run
-``jupytext --sync notebooks/*.py``), the ``.ipynb`` must have no outputs, and the parameters cell
-must be tagged for papermill.
+The ``NN_name.ipynb`` beside each is made on demand (``make notebooks``, or JupyterLab through the
+jupytext pairing in ``pyproject.toml``) and git-ignored, so running and saving a notebook in
+JupyterLab can never put outputs or widget state into git. The ``.py`` must already be in the form
+jupytext writes (else saving in JupyterLab would change it), and the parameters cell must be tagged
+for papermill.
 """
+import shutil
+import subprocess
 from pathlib import Path
 
 import jupytext
-import nbformat
 import papermill as pm
 import pytest
+from jupytext.config import load_jupytext_config
 
-NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
-PAIRS = sorted(NOTEBOOKS.glob("[0-9][0-9]_*.py"))
+from esd_lib.reproduce import notebook_series, write_ipynb
 
-
-def test_every_notebook_is_a_pair():
-    scripts = {p.stem for p in PAIRS}
-    notebooks = {p.stem for p in NOTEBOOKS.glob("*.ipynb")}
-    assert scripts, "no notebooks found"
-    assert scripts == notebooks, f"unpaired: {sorted(scripts ^ notebooks)} (run jupytext --sync notebooks/*.py)"
+REPO = Path(__file__).resolve().parents[1]
+NOTEBOOKS = REPO / "notebooks"
+SCRIPTS = notebook_series(NOTEBOOKS)
 
 
-def cells(nb):
-    return [(c.cell_type, c.source.strip(), sorted(c.metadata.get("tags", []))) for c in nb.cells]
+def git(*args) -> subprocess.CompletedProcess:
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
 
 
-@pytest.mark.parametrize("script", PAIRS, ids=lambda p: p.stem)
-def test_pair_holds_the_same_cells(script):
-    from_script = jupytext.read(script)
-    from_ipynb = nbformat.read(script.with_suffix(".ipynb"), as_version=4)
-    a, b = cells(from_script), cells(from_ipynb)
-    assert len(a) == len(b), f"{script.stem}: {len(a)} cells in the .py, {len(b)} in the .ipynb (jupytext --sync)"
-    for i, (x, y) in enumerate(zip(a, b)):
-        assert x == y, f"{script.stem} cell {i} differs between the .py and the .ipynb (jupytext --sync)"
+def test_the_series_is_there():
+    assert [p.name[:2] for p in SCRIPTS] == [f"{i:02d}" for i in range(len(SCRIPTS))] and len(SCRIPTS) >= 9
 
 
-@pytest.mark.parametrize("script", PAIRS, ids=lambda p: p.stem)
-def test_notebook_is_stored_clean(script):
-    nb = nbformat.read(script.with_suffix(".ipynb"), as_version=4)
-    for i, cell in enumerate(nb.cells):
-        if cell.cell_type == "code":
-            assert not cell.get("outputs"), f"{script.stem} cell {i} has outputs; clear them before committing"
-            assert cell.get("execution_count") is None, f"{script.stem} cell {i} has an execution count"
+def test_only_the_percent_scripts_are_committed():
+    tracked = git("ls-files", "notebooks").stdout.split()
+    assert tracked, "git lists no notebooks"
+    assert not [t for t in tracked if t.endswith(".ipynb")], f"committed .ipynb: {tracked}"
+    ignored = git("check-ignore", "notebooks/00_environment.ipynb", "notebooks/07_manual_agent.ipynb")
+    assert ignored.returncode == 0, ".gitignore must cover the notebooks' .ipynb copies"
 
 
-@pytest.mark.parametrize("script", PAIRS, ids=lambda p: p.stem)
-def test_parameters_cell_for_papermill(script):
-    nb = nbformat.read(script.with_suffix(".ipynb"), as_version=4)
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
+def test_script_is_in_the_form_jupytext_saves(script):
+    """Saving in JupyterLab rewrites the .py with jupytext: a committed .py in another form would
+    show as modified after a plain open-and-save."""
+    text = script.read_text()
+    config = load_jupytext_config(str(NOTEBOOKS))  # pyproject.toml's [tool.jupytext], as JupyterLab reads it
+    assert config is not None and "ipynb,py:percent" in config.formats, "the jupytext pairing is not configured"
+    assert jupytext.writes(jupytext.reads(text, fmt="py:percent"), fmt="py:percent", config=config) == text, (
+        f"{script.name} is not in jupytext's own form: run `make notebooks` and commit the .py")
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
+def test_parameters_cell_for_papermill(script, tmp_path):
+    nb = jupytext.read(script)
     tagged = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
     assert len(tagged) == 1, f"{script.stem} needs exactly one cell tagged 'parameters'"
-    params = pm.inspect_notebook(str(script.with_suffix(".ipynb")))
+    params = pm.inspect_notebook(str(write_ipynb(script, tmp_path)))
     assert {"preset", "overrides", "run_dir"} <= set(params), f"{script.stem} parameters: {sorted(params)}"
+    assert nb.metadata["kernelspec"]["name"] == "esd-kit", f"{script.stem} must start the kit's kernel"
 
 
-@pytest.mark.parametrize("script", PAIRS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
 def test_markdown_uses_only_mathjax_safe_macros(script):
     """JupyterLab's MathJax has no \\bm (it renders as a red error): bold symbols are \\boldsymbol."""
     text = script.read_text()

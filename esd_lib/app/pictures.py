@@ -88,11 +88,14 @@ def draw_map(model: StepperModel, ax, fontsize: int = 7, title: str | None = Non
     ax.figure.axes[-1].yaxis.label.set_fontsize(fontsize)
 
 
-def minimap_png(model: StepperModel, width_in: float = 3.6, dpi: int = 100, title: str | None = None) -> bytes:
-    """PNG of :func:`draw_map` (about 0.1 s), cropped to what is drawn so the legend is never cut."""
+def minimap_png(model: StepperModel, width_in: float = 3.6, dpi: int = 100, title: str | None = None,
+                max_height_in: float | None = None) -> bytes:
+    """PNG of :func:`draw_map` (about 0.1 s), cropped to what is drawn so the legend is never cut;
+    at most ``max_height_in`` inches tall (a deep room is then drawn narrower)."""
     room = model.world.room
     # the colour bar takes about a fifth of the width; the rest keeps the room's aspect ratio
-    fig, ax = plt.subplots(figsize=(width_in, 0.8 * width_in * room.depth / room.width + 0.5))
+    height = 0.8 * width_in * room.depth / room.width + 0.5
+    fig, ax = plt.subplots(figsize=(width_in, height if max_height_in is None else min(height, max_height_in)))
     try:
         draw_map(model, ax, title=title)
         buf = io.BytesIO()

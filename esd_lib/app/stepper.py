@@ -29,6 +29,7 @@ from esd_lib.agent.actions import NUM_MOVES, NUM_ROTATIONS, STOP, Move, action_i
 from esd_lib.agent.env import MAX_STEPS, ESDEnv
 from esd_lib.agent.policy import START_ACTION, NavPolicy, load_policy, observation
 from esd_lib.agent.world import RoomWorld, load_world
+from esd_lib.agent.yardsticks import look_around
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import colorize_segmentation
 from esd_lib.captions.describers import default_describer
@@ -297,11 +298,30 @@ class StepperModel:
         seconds, so the app animates the walk (0.4 s reads well); with 0 (scripts, tests,
         papermill) no time is lost and the listeners hear once at the end.
         """
+        return self._episode(self._policy_step, delay)
+
+    def look_around_episode(self, delay: float = 0.0) -> list[int]:
+        """Play the no-learning yardstick *Look around* from here (:func:`esd_lib.agent.yardsticks.look_around`:
+        turn through the 8 headings, face the best view seen, STOP); returns its actions. ``delay`` as
+        in :meth:`policy_episode`."""
+        self._check_running()
+        plan = iter(look_around(self.world, self.viewpoint))
+
+        def next_action() -> int:
+            action = next(plan)
+            self._take(action)
+            self.last_instruction = f"look around: {describe_action(action)}"
+            return action
+
+        return self._episode(next_action, delay)
+
+    def _episode(self, next_action, delay: float) -> list[int]:
+        """Take ``next_action()`` until the episode ends, telling the listeners as described in :meth:`policy_episode`."""
         actions = []
         self._quiet = delay <= 0
         try:
             while not self.done:
-                actions.append(self._policy_step())
+                actions.append(next_action())
                 if delay > 0:
                     self._changed()
                     if not self.done:

@@ -48,9 +48,13 @@ from esd_lib.app.stepper import StepperModel, parse_start, room_label
 COMPASS = ((Move.FORWARD_LEFT, Move.FORWARD, Move.FORWARD_RIGHT), (Move.LEFT, Move.NONE, Move.RIGHT),
            (Move.BACK_LEFT, Move.BACK, Move.BACK_RIGHT))
 ARROWS = {0: "·", 1: "↑", 2: "↗", 3: "→", 4: "↘", 5: "↓", 6: "↙", 7: "←", 8: "↖"}
+SHORT = {"forward-left": "fwd-left", "forward-right": "fwd-right", "no move": "stay"}  # labels that fit 104 px
 TURN_OPTIONS = [("no turn", 0)] + [(describe_action(action_index(Move.NONE, r)), r) for r in range(1, NUM_ROTATIONS)]
-CONTROLS_WIDTH = "410px"  # the compass (3 buttons of 132 px) and the text under it
-TITLE_CSS = "line-height:1.3;font-size:13px;margin:2px 0 4px"  # the HTML widget's default line is 28 px
+CONTROLS_WIDTH = "318px"  # the compass (3 buttons of 104 px) and the rows under it
+MAP_PX = 230  # width of the mini-map (drawn at 100 dpi: its 7 pt labels stay about 10 px on screen)
+MAP_MAX_HEIGHT_IN = 2.4  # a deep room's map is drawn narrower rather than taller
+READOUT_WIDTH = "270px"  # caption, detections, score and the episode's summary
+TITLE_CSS = "line-height:1.3;font-size:13px;margin:0 0 2px;white-space:nowrap;overflow:hidden"  # the HTML widget's default line is 28 px
 # Browsers smooth upscaled images by default, which blurs the 64 px view the policy sees.
 STYLE = ("<style>.esd-stepper img.esd-crisp { image-rendering: crisp-edges; image-rendering: pixelated; }"
          ".esd-stepper .esd-fixed { flex: 0 0 auto; }</style>")
@@ -81,7 +85,8 @@ class AgentStepper(W.VBox):
         policy: optional NavPolicy (or checkpoint path): adds "policy step" / "policy episode".
         image_px: side of the first-person images on screen (nearest-neighbour upscaled).
         human_px: side of the human view, rendered at that size (None: no human view).
-        policy_delay: seconds between the steps of "policy episode" (0: no animation).
+        policy_delay: seconds between the steps of "policy episode" and "look around" (0: no animation).
+        policy_note: HTML shown beside the room picker, saying which policy this is (e.g. a stand-in).
         show_map: draw the mini-map (about 0.1 s per step).
         **model_kw: passed to :class:`StepperModel` (``starts``, ``seed``, ``max_steps``, ``spec``, ...).
 
@@ -92,8 +97,9 @@ class AgentStepper(W.VBox):
     """
 
     def __init__(self, source, policy=None, image_px: int = 256, human_px: int | None = 256,
-                 policy_delay: float = 0.4, show_map: bool = True, **model_kw):
+                 policy_delay: float = 0.4, show_map: bool = True, policy_note: str = "", **model_kw):
         super().__init__()
+        self.policy_note = policy_note
         self.model = source if isinstance(source, StepperModel) else StepperModel(source, policy, **model_kw)
         self.image_px, self.human_px, self.show_map = image_px, human_px, show_map
         self.policy_delay = policy_delay
@@ -128,32 +134,35 @@ class AgentStepper(W.VBox):
         self._build_views()
         m = self.model
         policy_row = [self.policy_step_button, self.policy_episode_button] if m.policy is not None else []
-        # left column: the controls and, under them, what they did (visible without scrolling
-        # while the tall map sits beside it; in a narrow notebook the map wraps below)
-        column = W.VBox([
-            W.HTML("<b>move</b> (relative to where you face)"), self.compass, self.turn,
-            wrap_row([self.turn_left, self.turn_right]), wrap_row([self.stop_button, *policy_row]),
+        # Three rows that fit a 1280 x 800 window with JupyterLab's file browser open (the app
+        # about 850 px wide and at most about 660 px tall, tests/app/test_browser.py): the room,
+        # the three views, then the controls | the map | what the view gives (caption, score).
+        controls = W.VBox([
+            self.compass, self.turn,
+            wrap_row([self.turn_left, self.turn_right, self.stop_button]),
+            wrap_row([*policy_row, self.look_around_button]),
             wrap_row([self.start, self.reset_button, self.start_note], align_items="center"),
             wrap_row([self.step_label, self.instruction], align_items="center"),
-            self.summary, self.info, self.policy_log,
-        ], layout=W.Layout(width=CONTROLS_WIDTH, margin="0 16px 0 0"))
-        panels = [self._panel(f"agent view ({m.world.rgb.shape[1]} px, what the policy sees)", self.rgb)]
+        ], layout=W.Layout(width=CONTROLS_WIDTH, margin="0 12px 0 0"))
+        readout = W.VBox([self.info, self.summary, self.policy_log],
+                         layout=W.Layout(width=READOUT_WIDTH, max_height="300px", overflow="auto"))
+        panels = [self._panel(f"agent view ({m.world.rgb.shape[1]} px, policy input)", self.rgb)]
         if self.human_px:
             panels.append(self._panel(f"human view ({self.human_px} px render)", self.human))
-        panels.append(self._panel("segmentation (the policy's Segm. input)", self.seg, self.seg_legend))
-        map_box = W.VBox([self.map_caption, self.minimap]) if self.show_map else None
+        panels.append(self._panel("segmentation (Segm. input)", self.seg, self.seg_legend))
+        map_box = W.VBox([self.map_caption, self.minimap], layout=W.Layout(margin="0 12px 0 0"))
         self.children = [
             W.HTML(STYLE),
-            wrap_row([self.room, self.message], align_items="center"),
+            wrap_row([self.room, self.policy_label, self.message], align_items="center"),
             wrap_row(panels),
-            wrap_row([column, map_box] if map_box is not None else [column]),
+            wrap_row([controls, map_box, readout] if self.show_map else [controls, readout]),
             self.out,
         ]
 
     def _panel(self, title, image, *below) -> W.VBox:
         width = f"{image.layout.width}"
         heading = W.HTML(f"<div style='{TITLE_CSS}'><b>{html.escape(title)}</b></div>", layout=W.Layout(width=width))
-        return W.VBox([heading, image, *below], layout=W.Layout(margin="0 10px 6px 0"))
+        return W.VBox([heading, image, *below], layout=W.Layout(margin="0 10px 4px 0"))
 
     def _build_controls(self) -> None:
         m = self.model
@@ -161,19 +170,19 @@ class AgentStepper(W.VBox):
         for row in COMPASS:
             for move in row:
                 name = "no move" if move == Move.NONE else Move(move).label
-                b = self._button(f"{ARROWS[move]} {name}", f"esd-move-{Move(move).label}",
-                                 functools.partial(self._on_move, move), width="132px",
+                b = self._button(f"{ARROWS[move]} {SHORT.get(name, name)}", f"esd-move-{Move(move).label}",
+                                 functools.partial(self._on_move, move), width="104px",
                                  tooltip=f"{name}, then the chosen turn" if move else
                                  "stay here and only turn (pick a turn first; no move and no turn is Stop)")
                 b.add_class("esd-move")
                 self.move_buttons[move] = b
         self.compass = W.GridBox(list(self.move_buttons.values()), layout=W.Layout(
-            grid_template_columns="repeat(3, 132px)", grid_gap="3px", width="max-content"))
+            grid_template_columns="repeat(3, 104px)", grid_gap="3px", width="max-content"))
         self.turn = self._widget(W.Dropdown, "esd-turn-after-move", options=TURN_OPTIONS, value=0,
-                                 description="then", layout=W.Layout(width="260px"))
+                                 description="then", layout=W.Layout(width="316px"))
         self.turn.observe(self._guard(lambda _c: self._refresh_controls()), names="value")
-        self.turn_left = self._button("⟲ turn left 45°", "esd-turn-left", lambda: self.model.rotate(-1))
-        self.turn_right = self._button("turn right 45° ⟳", "esd-turn-right", lambda: self.model.rotate(1))
+        self.turn_left = self._button("⟲ left 45°", "esd-turn-left", lambda: self.model.rotate(-1), "turn left 45°")
+        self.turn_right = self._button("right 45° ⟳", "esd-turn-right", lambda: self.model.rotate(1), "turn right 45°")
         self.stop_button = self._button("■ Stop", "esd-stop", self.model.stop, "STOP: end the episode at this view")
         self.stop_button.button_style = "danger"
         self.start = self._widget(W.Text, "esd-start", value="", placeholder="random", description="start",
@@ -185,6 +194,10 @@ class AgentStepper(W.VBox):
                                                "let the policy choose one action (greedy)")
         self.policy_episode_button = self._button("policy episode", "esd-policy-episode", self._on_policy_episode,
                                                   "let the policy act until it stops or runs out of steps")
+        self.look_around_button = self._button(
+            "look around", "esd-look-around", self._on_look_around,
+            "the no-learning yardstick from here: turn through the 8 headings, face the best view seen, STOP")
+        self.policy_label = self._widget(W.HTML, "esd-policy-label", value=self.policy_note)
         self.room = self._widget(W.Dropdown, "esd-room", options=self._room_options(), value=m.room_id,
                                  description="room", layout=W.Layout(width="320px"))
         self.room.observe(self._guard(self._on_room), names="value")
@@ -199,8 +212,8 @@ class AgentStepper(W.VBox):
         self.seg = self._image("esd-segmentation", self.image_px)
         self.seg.add_class("esd-crisp")
         self.seg_legend = self._widget(W.HTML, "esd-segmentation-legend", layout=W.Layout(width=f"{self.image_px}px"))
-        self.minimap = self._widget(W.Image, "esd-minimap", format="png", layout=W.Layout(width="360px"))
-        self.map_caption = self._widget(W.HTML, "esd-map-caption", layout=W.Layout(width="360px"))
+        self.minimap = self._widget(W.Image, "esd-minimap", format="png", layout=W.Layout(width=f"{MAP_PX}px"))
+        self.map_caption = self._widget(W.HTML, "esd-map-caption", layout=W.Layout(width=f"{MAP_PX}px"))
         self.step_label = self._widget(W.Label, "esd-step")
         self.instruction = self._widget(W.Label, "esd-instruction", layout=W.Layout(margin="0 0 0 16px"))
         self.policy_log = self._widget(W.HTML, "esd-policy-log")
@@ -245,19 +258,32 @@ class AgentStepper(W.VBox):
             return
         self.model.reset(start=start)
 
-    def _on_policy_episode(self) -> None:
-        """The policy's episode, one step every ``policy_delay`` s; the controls are disabled
-        meanwhile, so clicks made during the walk are not queued up for after it."""
+    def _busy_while(self, work, message: str = "") -> None:
+        """Run ``work()`` with the controls disabled (clicks made meanwhile are not queued up for
+        after it) and ``message`` shown beside the room picker."""
         self._busy = True
+        self.message.value = message
+        self._refresh_controls()
         try:
-            self.model.policy_episode(delay=self.policy_delay)
+            work()
         finally:
             self._busy = False
+            self.message.value = ""
             self._refresh_controls()
+
+    def _on_policy_episode(self) -> None:
+        """The policy's episode, one step every ``policy_delay`` s."""
+        self._busy_while(lambda: self.model.policy_episode(delay=self.policy_delay))
+
+    def _on_look_around(self) -> None:
+        """Look around from the current view, one step every ``policy_delay`` s."""
+        self._busy_while(lambda: self.model.look_around_episode(delay=self.policy_delay))
 
     def _on_room(self, change) -> None:
         if not self._syncing and change["new"] != self.model.room_id:
-            self.model.pick_room(change["new"])
+            # a first visit renders the room's human views and maps: say so while it works
+            self._busy_while(lambda: self.model.pick_room(change["new"]),
+                             f"<i>loading room {html.escape(change['new'])} …</i>")
 
     # ----------------------------------------------------------------------------- drawing
     def _refresh_controls(self) -> None:
@@ -270,7 +296,8 @@ class AgentStepper(W.VBox):
             b.disabled = halted
         for b in (self.policy_step_button, self.policy_episode_button):
             b.disabled = halted or m.policy is None
-        self.reset_button.disabled = self.room.disabled = self._busy
+        self.look_around_button.disabled = halted
+        self.reset_button.disabled = self.room.disabled = self.start.disabled = self._busy
 
     def refresh(self) -> None:
         """Redraw everything from the model."""
@@ -289,9 +316,10 @@ class AgentStepper(W.VBox):
         self.seg.value = png_bytes(m.segmentation(), self.image_px)
         self.seg_legend.value = segmentation_legend_html(m.classes_in_view())
         if self.show_map:
-            self.minimap.value = minimap_png(m, title=f"{m.room_id}, % of s_max facing {m.pose[2]:.0f}°")
-            self.map_caption.value = (f"<div style='{TITLE_CSS}'><b>map</b> from above, {html.escape(map_title(m))}"
-                                      " (turning on the spot repaints it)</div>")
+            self.minimap.value = minimap_png(m, width_in=MAP_PX / 100, max_height_in=MAP_MAX_HEIGHT_IN, title=m.room_id)
+            self.map_caption.value = (f"<div style='line-height:1.3;font-size:12px;margin:0 0 2px' "
+                                      f"title='{html.escape(map_title(m))}'><b>map</b>: % of s<sub>max</sub>, "
+                                      f"facing {m.pose[2]:.0f}°</div>")
         state = " (stopped)" if m.terminated else f" (out of steps, T = {m.env.max_steps})" if m.truncated else ""
         self.step_label.value = f"step {m.steps}{state}"
         self.instruction.value = f"policy: {m.last_instruction}" if m.last_instruction else ""

@@ -29,7 +29,7 @@ import pytest
 pytestmark = pytest.mark.browser
 
 REPO = Path(__file__).resolve().parents[2]
-NOTEBOOK = REPO / "notebooks" / "07_manual_agent.ipynb"
+NOTEBOOK = REPO / "notebooks" / "07_manual_agent.py"  # the committed form; the .ipynb is made from it
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync"]
@@ -38,6 +38,7 @@ RUN_ALL_TIMEOUT_S = 300  # the notebook loads 4 scored rooms and may train a tin
 PASSED_MARK = "manual agent self-check passed"  # printed by the notebook's self-check cell
 WINDOWS = ((1280, 800), (1440, 900))  # laptop windows; JupyterLab's file browser stays open beside the notebook
 MIN_VIEW_PX = 256  # the agent's 64 px view must be shown at least this large
+MAX_APP_HEIGHT_PX = 660  # the whole app within a 1280x800 window below JupyterLab's bars
 
 # JupyterLab settings for a clean, scriptable session: every cell attached to the DOM (the default
 # content-visibility windowing may skip off-screen outputs), no autosave, no news pop-up.
@@ -277,6 +278,9 @@ def layout_problems(seen: dict) -> list[str]:
     if seen["app"]["scroll_width"] > seen["app"]["client_width"] + 1:
         problems.append(f"the app overflows sideways ({seen['app']['scroll_width']} > "
                         f"{seen['app']['client_width']} px)")
+    if seen["app"]["height"] > MAX_APP_HEIGHT_PX:
+        problems.append(f"the app is {seen['app']['height']:.0f} px tall, more than {MAX_APP_HEIGHT_PX}: "
+                        f"views, caption and controls are not on screen together")
     if seen["file_browser"]["width"] < 100:
         problems.append("the file browser is not open")
     return problems
@@ -314,15 +318,44 @@ def try_start_box_and_policy_episode(page, screenshot: Path) -> dict:
     return seen
 
 
+# The repository's [tool.jupytext] settings (pyproject.toml), for the copy the server opens.
+JUPYTEXT_PAIRING = 'formats = "ipynb,py:percent"\nnotebook_metadata_filter = "-all,kernelspec"\n'
+
+
+def _is_dirty(page) -> bool:
+    """Whether the notebook's tab shows unsaved changes."""
+    return page.locator(".lm-DockPanel-tabBar .lm-TabBar-tab.lm-mod-current.jp-mod-dirty").count() > 0
+
+
+def save_and_read_back(page, script: Path, ipynb: Path) -> dict:
+    """File > Save after the run, as a person would; what reached the two files of the pair."""
+    before = script.read_text()
+    import nbformat
+
+    seen = {"ipynb_metadata_before_save": nbformat.read(ipynb, as_version=4).metadata}
+    page.keyboard.press("Control+s")
+    page.wait_for_function("() => !document.querySelector('.lm-TabBar-tab.lm-mod-current.jp-mod-dirty')",
+                           timeout=30_000)
+    page.wait_for_timeout(1000)
+    saved = nbformat.read(ipynb, as_version=4)
+    return {**seen, "script_unchanged_by_save": script.read_text() == before, "saved_metadata": saved.metadata,
+            "saved_ipynb_outputs": sum(len(c.get("outputs", [])) for c in saved.cells if c.cell_type == "code")}
+
+
 def drive_stepper_notebook(notebook: Path, screenshots: Path, tmp: Path) -> dict:
     """Open ``notebook`` in JupyterLab, run all cells, click a move, then measure the app in each
     window of :data:`WINDOWS` (screenshots into the folder ``screenshots``); returns what was seen."""
     from playwright.sync_api import sync_playwright
 
     chromium = ensure_chromium()
+    from esd_lib.reproduce import write_ipynb
+
     root = tmp / "notebooks"
     root.mkdir()
+    # the layout of a checkout: the committed .py, the jupytext pairing, the .ipynb made from them
     shutil.copy(notebook, root / notebook.name)
+    (root / "jupytext.toml").write_text(JUPYTEXT_PAIRING)
+    ipynb = write_ipynb(notebook, root)
     seen = {"windows": {}}
     screenshots.mkdir(parents=True, exist_ok=True)
     with jupyter_lab(root, tmp) as (base, token, log_path), sync_playwright() as pw:
@@ -331,10 +364,11 @@ def drive_stepper_notebook(notebook: Path, screenshots: Path, tmp: Path) -> dict
             width, height = WINDOWS[-1]
             page = browser.new_page(viewport={"width": width, "height": height})
             page.set_default_timeout(60_000)
-            page.goto(f"{base}/lab/tree/{notebook.name}?token={token}")
+            page.goto(f"{base}/lab/tree/{ipynb.name}?token={token}")
             page.wait_for_selector(".jp-NotebookPanel .jp-Cell", timeout=120_000)
             _accept_kernel(page)
             _open_file_browser(page)
+            seen["dirty_after_open"] = _is_dirty(page)
             _run_all_cells(page)
             _wait_for_notebook(page, RUN_ALL_TIMEOUT_S)
 
@@ -359,6 +393,7 @@ def drive_stepper_notebook(notebook: Path, screenshots: Path, tmp: Path) -> dict
                 shot = screenshots / f"manual_agent_{width}x{height}.png"
                 seen["windows"][f"{width}x{height}"] = measure_layout(page, stepper, width, height, shot)
             seen.update(try_start_box_and_policy_episode(page, screenshots / "manual_agent_policy_episode.png"))
+            seen.update(save_and_read_back(page, root / notebook.name, ipynb))
         except Exception:
             try:  # whatever the page showed when it went wrong, for the person debugging
                 page.screenshot(path=str(screenshots / "manual_agent_failed.png"))
@@ -409,3 +444,8 @@ def test_manual_agent_notebook_in_a_real_browser(tmp_path):
     # "policy episode" draws every step (one step label per policy step) and lists every instruction
     assert seen["policy_log_items"] >= 1 and len(seen["step_labels"]) == seen["policy_log_items"], seen
     assert "episode over" in seen["summary"] and "The policy alone from the same start" in seen["summary"], seen
+    # JupyterLab stays clean: opening does not mark the notebook modified, and saving after a run
+    # leaves the committed .py as it was (the outputs go only to the git-ignored .ipynb)
+    assert seen["dirty_after_open"] is False, seen
+    assert seen["script_unchanged_by_save"], "saving in JupyterLab changed the committed .py"
+    assert seen["saved_ipynb_outputs"] > 0, seen  # the save did happen, into the .ipynb
