@@ -316,7 +316,7 @@ class StepperModel:
         return self._episode(next_action, delay)
 
     def _episode(self, next_action, delay: float) -> list[int]:
-        """Take ``next_action()`` until the episode ends, telling the listeners as described in :meth:`policy_episode`."""
+        """Take ``next_action()`` until the episode ends; the listeners hear as :meth:`policy_episode` says."""
         actions = []
         self._quiet = delay <= 0
         try:

@@ -54,7 +54,8 @@ CONTROLS_WIDTH = "318px"  # the compass (3 buttons of 104 px) and the rows under
 MAP_PX = 230  # width of the mini-map (drawn at 100 dpi: its 7 pt labels stay about 10 px on screen)
 MAP_MAX_HEIGHT_IN = 2.4  # a deep room's map is drawn narrower rather than taller
 READOUT_WIDTH = "270px"  # caption, detections, score and the episode's summary
-TITLE_CSS = "line-height:1.3;font-size:13px;margin:0 0 2px;white-space:nowrap;overflow:hidden"  # the HTML widget's default line is 28 px
+# one line (the HTML widget's default line is 28 px)
+TITLE_CSS = "line-height:1.3;font-size:13px;margin:0 0 2px;white-space:nowrap;overflow:hidden"
 # Browsers smooth upscaled images by default, which blurs the 64 px view the policy sees.
 STYLE = ("<style>.esd-stepper img.esd-crisp { image-rendering: crisp-edges; image-rendering: pixelated; }"
          ".esd-stepper .esd-fixed { flex: 0 0 auto; }</style>")
