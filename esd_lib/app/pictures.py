@@ -1,6 +1,6 @@
 """Pictures of the manual agent's state: PNG bytes for the app, the mini-map, one static figure.
 
-* :func:`png_bytes`: an image as PNG, upscaled with nearest neighbour (the 64 px view stays crisp).
+* :func:`png_bytes`: an image as PNG, upscaled with nearest neighbour (a small render stays crisp).
 * :func:`draw_map` / :func:`minimap_png`: the room from above. Every cell is coloured by the
   score of the viewpoint there *facing the agent's current heading*, as % of the room's best
   s_max, on a fixed 0..100 scale; with the path, the agent's pose and the best viewpoint, and a
@@ -115,13 +115,14 @@ def segmentation_legend_html(classes, min_share: float = 0.005) -> str:
 
 
 def snapshot_figure(model: StepperModel, human_px: int = 256):
-    """One figure of the app's state: the agent's 64 px view, the human view, the segmentation
-    with a legend of the classes in view, and the map; the caption and score in the title.
-    The figure is returned open (a notebook shows it as a plain image)."""
+    """One figure of the app's state: the agent's view (the render, before the policy resizes it),
+    the human view, the segmentation with a legend of the classes in view, and the map; the
+    caption and score in the title. The figure is returned open (a notebook shows it as a plain image)."""
     fig, axes = plt.subplots(1, 4, figsize=(12.5, 4.4), gridspec_kw={"width_ratios": [1, 1, 1, 1.25]})
     v = model.viewpoint
     rgb = model.rgb()
-    panels = [(rgb, f"agent view ({rgb.shape[0]} px, what the policy sees)"),
+    seen_px = f"; the policy reads {model.policy.config.image_size} px" if model.policy is not None else ""
+    panels = [(rgb, f"agent view ({rgb.shape[0]} px render{seen_px})"),
               (model.human_view(human_px), f"human view ({human_px} px render)"),
               (model.segmentation(), "segmentation (the policy's Segm. input)")]
     for ax, (image, title) in zip(axes, panels):

@@ -13,8 +13,9 @@ is the app on top::
     model.policy_episode()             # let the policy finish the episode (delay=0.4: one step at a time)
     model.summary()                    # your score as % of s_max, and what the policy reaches from your start
 
-Besides the 64 px views the policy sees, :meth:`StepperModel.human_view` renders the current
-viewpoint larger with the same renderer and camera (on demand, 0.01-0.05 s at 256 px on a CPU, cached).
+Besides the renders the policy reads (resized to its ``image_size``), :meth:`StepperModel.human_view`
+renders the current viewpoint larger with the same renderer and camera (on demand, 0.01-0.05 s at
+256 px on a CPU, cached).
 """
 from __future__ import annotations
 

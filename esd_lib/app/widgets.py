@@ -7,7 +7,7 @@ Two layers, so the logic is testable without a browser:
   its methods change the state and then tell their listeners.
 * :class:`AgentStepper`, this module, is an ipywidgets app on top: a compass of move buttons
   relative to the agent, turn buttons, Stop / Reset, policy buttons, a room picker; it shows the
-  agent's 64 px RGB view (enlarged, crisp pixels), a larger "human view" render of the same
+  agent's RGB render (enlarged, crisp pixels), a larger "human view" render of the same
   viewpoint, the segmentation with a legend, the caption, the detections, the score and its two
   terms, a mini-map, the policy's instructions and, after the episode, a summary. The pictures
   are drawn by :mod:`esd_lib.app.pictures`.
@@ -56,7 +56,7 @@ MAP_MAX_HEIGHT_IN = 2.4  # a deep room's map is drawn narrower rather than talle
 READOUT_WIDTH = "270px"  # caption, detections, score and the episode's summary
 # one line (the HTML widget's default line is 28 px)
 TITLE_CSS = "line-height:1.3;font-size:13px;margin:0 0 2px;white-space:nowrap;overflow:hidden"
-# Browsers smooth upscaled images by default, which blurs the 64 px view the policy sees.
+# Browsers smooth upscaled images by default, which blurs the small render the policy reads.
 STYLE = ("<style>.esd-stepper img.esd-crisp { image-rendering: crisp-edges; image-rendering: pixelated; }"
          ".esd-stepper .esd-fixed { flex: 0 0 auto; }</style>")
 
@@ -147,7 +147,8 @@ class AgentStepper(W.VBox):
         ], layout=W.Layout(width=CONTROLS_WIDTH, margin="0 12px 0 0"))
         readout = W.VBox([self.info, self.summary, self.policy_log],
                          layout=W.Layout(width=READOUT_WIDTH, max_height="300px", overflow="auto"))
-        panels = [self._panel(f"agent view ({m.world.rgb.shape[1]} px, policy input)", self.rgb)]
+        seen_px = f"; the policy reads {m.policy.config.image_size} px" if m.policy is not None else ""
+        panels = [self._panel(f"agent view ({m.world.rgb.shape[1]} px{seen_px})", self.rgb)]
         if self.human_px:
             panels.append(self._panel(f"human view ({self.human_px} px render)", self.human))
         panels.append(self._panel("segmentation (Segm. input)", self.seg, self.seg_legend))
