@@ -32,6 +32,7 @@ training and a pip install kept both cores busy (load average 3.7-4.8), so pessi
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import time
@@ -65,11 +66,14 @@ def mean_demo_length(room_ids) -> float:
     return float(np.mean(lengths))
 
 
-def time_training(worlds, demos, variant: str, size: int, steps: int) -> dict:
-    """Seconds per IL optimiser step of 100 trajectories, after one warm-up step."""
+def time_training(worlds, demos, variant: str, size: int, steps: int, layout: str = "contiguous") -> dict:
+    """Seconds per IL optimiser step of 100 trajectories, after one warm-up step. ``layout``
+    "channels_last" stores the CNN's weights in that memory format (a candidate speed-up)."""
     seed_everything(0)
     cfg = ILConfig(variant=variant, image_size=size)
     net = NavPolicy(PolicyConfig(variant=variant, image_size=size))
+    if layout == "channels_last":
+        net.cnn.to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     bank = ObservationBank(worlds, variant, size)
     table = np.concatenate([w.transitions for w in worlds])
@@ -104,6 +108,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=8, help="timed optimiser steps per variant")
     parser.add_argument("--threads", type=int, default=ILConfig().threads, help="torch threads (default: ILConfig's)")
     parser.add_argument("--val-nos", type=float, default=20.0, help="assumed mean NoS of validation rollouts")
+    parser.add_argument("--layouts", nargs="+", default=["contiguous"], choices=["contiguous", "channels_last"],
+                        help="memory layouts of the CNN to time, in turn, in this run")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -118,11 +124,12 @@ def main() -> None:
     val_starts = sum(len(start_split(load_room(r))[0]) for r in val_rooms)  # one start per position, as IL validates
     results = {}
     for size in args.sizes:
-        for variant in args.variants:
-            r = time_training(worlds, demos, variant, size, args.steps)
+        for variant, layout in itertools.product(args.variants, dict.fromkeys(args.layouts)):
+            r = time_training(worlds, demos, variant, size, args.steps, layout)
             epoch_s = epoch_images / r["images_per_s"]
             val_s = val_starts * args.val_nos / r["rollout_steps_per_s"]
-            results[f"{variant}@{size}"] = {
+            name = f"{variant}@{size}" + ("" if layout == "contiguous" else f" {layout}")
+            results[name] = {
                 **{k: round(v, 3) for k, v in r.items()}, "epoch_s": round(epoch_s, 1), "val_s": round(val_s, 1),
                 "il_minutes": round(il_cfg.epochs * (epoch_s + val_s) / 60, 1)}
     print(json.dumps({
