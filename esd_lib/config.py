@@ -364,6 +364,53 @@ class RLConfig:
         return d
 
 
+@dataclass(frozen=True)
+class LookaheadConfig:
+    """The kit's own agent, *Learned look-ahead* (:mod:`esd_lib.agent.lookahead`), beyond the paper."""
+
+    variant: str = "rgb+segm"
+    """Input of the look-ahead network: "rgb", "segm" or "rgb+segm"."""
+    image_size: int = 32
+    """Side of the images the CNN sees (8..256)."""
+    epochs: int = 8
+    """Passes over the train rooms' viewpoints (>= 1); raise it later to continue a finished run."""
+    views_per_epoch: int | None = 20000
+    """Viewpoints drawn per epoch (>= 1; None: all of them; the paper preset's train rooms hold about 250k)."""
+    batch: int = 256
+    """Viewpoints per optimiser step (>= 1)."""
+    lr: float = 1e-3
+    """Adam learning rate (> 0)."""
+    grad_clip: float = 5.0
+    """Clip the gradient norm (0 = off)."""
+    margin: float = 0.0
+    """Step to the predicted best neighbour only if it is predicted at least this much above the
+    best view seen (finite; the agent returns when the view it reaches is worse, so 0 is safe)."""
+    seed: int = 0
+    """Seeds the weights and each epoch's draw."""
+    device: str | None = None
+    """Torch device: None (CUDA when available), "cpu", "cuda" or "cuda:N" (checked to exist)."""
+    threads: int | None = 1
+    """torch CPU threads during training (None = torch's default)."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def __post_init__(self):
+        _check_training("lookahead", self)
+        for name in ("epochs", "batch"):
+            _count(f"lookahead.{name}", getattr(self, name))
+        if self.views_per_epoch is not None:
+            _count("lookahead.views_per_epoch", self.views_per_epoch)
+        _finite("lookahead.margin", self.margin)
+
+    def run_key(self) -> dict:
+        """What must match to resume a run: everything but epochs, margin (used only when acting),
+        device and progress."""
+        d = dataclasses.asdict(self)
+        for k in ("epochs", "margin", "device", "progress"):
+            d.pop(k)
+        return d
+
+
 # ----------------------------------------------------------------------------- the run
 DESCRIBERS = ("captioner", "dense", "paragraph")
 SEGMENTATIONS = ("learned", "oracle")
@@ -405,6 +452,7 @@ class RunConfig:
     demos: DemoConfig = field(default_factory=DemoConfig)
     il: ILConfig = field(default_factory=ILConfig)
     rl: RLConfig = field(default_factory=RLConfig)
+    lookahead: LookaheadConfig = field(default_factory=LookaheadConfig)
 
     def __post_init__(self):
         for name, most in (("train_per_category", paper.NUM_TRAIN_PER_CATEGORY), ("valtest_per_category", 5)):

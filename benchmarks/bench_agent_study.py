@@ -1,0 +1,104 @@
+"""Which learned agent beats looking around? One training per variant, judged on the train rooms'
+selection starts and reported on the test starts. Writes a JSON file and prints one line per variant.
+
+    .venv/bin/python benchmarks/bench_agent_study.py [--preset quick] [--out benchmarks/results/agent_study_quick.json]
+
+The agent is *Learned look-ahead* (:mod:`esd_lib.agent.lookahead`): look around, then one step to the
+neighbouring view its network predicts best, back if it is worse, STOP. Variants change one ingredient
+of the run configuration's ``lookahead`` settings (input, epochs) or the training rooms (rooms the
+generator makes beyond the paper's ids, never val/test ones); the acting margin is chosen per variant
+on the selection starts among ``--margins``. Every variant stands beside *Look around* on the same
+starts: the paired room-clustered difference with its 95 % interval (``esd_lib.evaluation.statistics``).
+The row called "Learned (kit recipe)" is the variant with the best selection SoL/s_max.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from esd_lib.agent.episodes import run_episodes
+from esd_lib.agent.lookahead import LookaheadPolicy
+from esd_lib.agent.yardsticks import LookAroundClimbPolicy, LookAroundPolicy
+from esd_lib.config import load_config
+from esd_lib.core.cache import REPO
+from esd_lib.evaluation.statistics import paired_difference
+from esd_lib.evaluation.table import evaluation_starts
+from esd_lib.paper import GAMMA
+from esd_lib.pipeline import load_worlds
+from esd_lib.train.lookahead import train_lookahead
+
+VARIANTS = {  # name -> overrides of the run configuration
+    "look-ahead, RGB+Segm.": [],
+    "look-ahead, RGB": ["lookahead.variant=rgb"],
+    "look-ahead, Segm.": ["lookahead.variant=segm"],
+    "look-ahead, half the epochs": ["lookahead.epochs=4"],
+    "look-ahead, +2 generated train rooms per category": ["extra_train_per_category=2"],
+}
+
+
+def figures(episodes, reference) -> dict:
+    """SoL/s_max, NoS, in_band and the paired difference against ``reference`` (same starts)."""
+    ratio, ref = episodes.sol / episodes.s_max, reference.sol / reference.s_max
+    d = paired_difference(ratio, ref, episodes.world_index, "variant", "Look around")
+    if ratio is ref or np.array_equal(ratio, ref):  # the reference itself: no interval to give
+        d = dataclasses.replace(d, low=0.0, high=0.0)
+    return {"SoL/s_max": round(float(ratio.mean()), 4), "NoS": round(float(episodes.nos.mean()), 2),
+            "in_band": round(float((episodes.sol >= GAMMA * episodes.s_max - 1e-7).mean()), 4),
+            "over_look_around": round(d.diff, 4), "interval": [round(d.low, 4), round(d.high, 4)],
+            "verdict": d.verdict}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--preset", default="quick")
+    parser.add_argument("--only", nargs="+", default=None, help="variant names to run")
+    parser.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.05, 0.1])
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    out = Path(args.out or REPO / "benchmarks" / "results" / f"agent_study_{args.preset}.json")
+    base = load_config(args.preset)
+    test_worlds = load_worlds(base, "valtest")
+    test = evaluation_starts(test_worlds, "test")
+    reference = {"test": run_episodes(LookAroundPolicy(), test_worlds, test)}
+    rows = {"Look around": {"test": figures(reference["test"], reference["test"])},
+            "Look around + climb": {"test": figures(run_episodes(LookAroundClimbPolicy(), test_worlds, test),
+                                                    reference["test"])}}
+    for name, overrides in VARIANTS.items():
+        if args.only and name not in args.only:
+            continue
+        config = load_config(args.preset, overrides + ["lookahead.progress=false"])
+        train_worlds = load_worlds(config, "train")
+        select = evaluation_starts(train_worlds, "select")
+        t0 = time.perf_counter()
+        folder = REPO / "runs" / f"agent_study_{args.preset}" / name.replace(" ", "_").replace(",", "")
+        net, history = train_lookahead(train_worlds, train_worlds, select, config.lookahead, run_dir=folder)
+        seconds = time.perf_counter() - t0
+        look = run_episodes(LookAroundPolicy(), train_worlds, select)
+        by_margin = {m: figures(run_episodes(LookaheadPolicy(net, m), train_worlds, select), look)
+                     for m in args.margins}
+        margin = max(args.margins, key=lambda m: (by_margin[m]["SoL/s_max"], -by_margin[m]["NoS"]))
+        row = {"overrides": overrides, "train_rooms": len(train_worlds), "margin": margin,
+               "selection": by_margin[margin], "selection_by_margin": {str(m): f for m, f in by_margin.items()},
+               "test": figures(run_episodes(LookaheadPolicy(net, margin), test_worlds, test), reference["test"]),
+               "train_seconds": round(seconds, 1), "epochs": history["epoch"][-1] if history["epoch"] else None}
+        rows[name] = row
+        print(json.dumps({"variant": name, **{k: row[k] for k in ("margin", "selection", "test", "train_seconds")}}),
+              flush=True)
+    learned = [n for n in rows if "selection" in rows[n]]
+    chosen = max(learned, key=lambda n: rows[n]["selection"]["SoL/s_max"]) if learned else None
+    result = {"preset": args.preset, "test_starts": int(len(test)), "chosen": chosen,
+              "Learned (kit recipe)": rows[chosen] if chosen else None, "rows": rows}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps({"chosen": chosen, "out": str(out)}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""Learned look-ahead: the kit's own agent, which walks to a view it could not see from its start.
+
+worlds -> **look-ahead network** -> episodes -> table. Looking around (:mod:`esd_lib.agent.yardsticks`)
+finds the best of the start position's 8 headings without learning anything. What it cannot do is
+judge the positions next to it. The look-ahead network does that from what the agent sees: for
+the view I of heading d it predicts the score of each of the 8 headings h' of the position one
+step ahead in direction d,
+
+    f(I)[h'] ~= score(step forward from I, then face h')        (8 outputs per view)
+
+trained by regression on the train rooms' score tables (the only use of scores of unseen views,
+and only at training time). An episode:
+
+1. look around: 7 turns, all 8 headings of the start position seen, with their own scores;
+2. over the 8 seen views and the 8 headings ahead of each, take the candidate with the highest
+   predicted score f(I_d)[h']; if it beats the best view seen by ``margin``, make
+   that one action (a move toward d, then the turn to h'), and see the view reached;
+3. if the view reached is worse than the best seen, go back to the best seen (one action), then STOP.
+
+So an episode ends at the best view it has seen (never below Look around on the same start) after
+at most 7 + 1 + 1 actions. The network is the navigation policy's encoder (the same small ResNet
+on the view and mean bag of caption words, :class:`~esd_lib.agent.policy.NavPolicy`) with a
+regression head instead of the LSTM.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from esd_lib.agent.actions import Move, action_index
+from esd_lib.agent.policy import NavPolicy, PolicyConfig, ResNet10, observe
+from esd_lib.agent.world import RoomWorld
+from esd_lib.agent.yardsticks import PlannedPolicy, Walk
+from esd_lib.paper import NUM_HEADINGS
+
+#: The 8 actions "one step forward, then turn right by 45 * h' degrees" (h' = 0..7).
+FORWARD_THEN_TURN = np.array([action_index(Move.FORWARD, r) for r in range(NUM_HEADINGS)])
+
+
+class LookaheadNet(nn.Module):
+    """Observation of a view (images uint8 (N, C, S, S), bag of words (N, L)) -> predicted scores (N, 8)."""
+
+    def __init__(self, config: PolicyConfig = PolicyConfig()):
+        super().__init__()
+        self.config = config
+        self.cnn = ResNet10(config.in_channels, config.widths, config.norm)
+        self.bow = nn.EmbeddingBag(config.vocab_size, config.bow_embed, mode="mean", padding_idx=0)
+        self.head = nn.Sequential(nn.Linear(self.cnn.out_features + config.bow_embed, 128), nn.ReLU(),
+                                  nn.Linear(128, NUM_HEADINGS))
+
+    @property
+    def device(self) -> torch.device:
+        return self.head[0].weight.device
+
+    encode = NavPolicy.encode  # the navigation policy's features: ResNet on the view, mean bag of words
+
+    def forward(self, obs) -> torch.Tensor:
+        return self.head(self.encode(obs))
+
+
+def lookahead_targets(world: RoomWorld) -> tuple[np.ndarray, np.ndarray]:
+    """The regression targets of every view of ``world``: float32 (V, 8), the score of the view one
+    step forward, then facing h', and valid bool (V, 8) (False where the step is blocked)."""
+    nxt = world.transitions[:, FORWARD_THEN_TURN]  # (V, 8) viewpoint ahead, -1 if blocked
+    valid = nxt >= 0
+    return np.where(valid, world.score[np.maximum(nxt, 0)], 0.0).astype(np.float32), valid
+
+
+@torch.no_grad()
+def predict_lookahead(net: LookaheadNet, world: RoomWorld, viewpoints=None, batch: int = 512) -> np.ndarray:
+    """The network's predicted scores ahead, float32 (N, 8), for ``viewpoints`` (N,) of ``world``
+    (None: all of them, in order)."""
+    net.eval()
+    views = np.arange(world.num_viewpoints) if viewpoints is None else np.asarray(viewpoints, np.int64)
+    cfg = net.config
+    out = [net(observe(world, chunk, cfg.variant, cfg.image_size)).float().cpu()
+           for chunk in np.array_split(views, max(1, -(-len(views) // batch)))]
+    return torch.cat(out).numpy() if out else np.zeros((0, NUM_HEADINGS), np.float32)
+
+
+def action_to(world: RoomWorld, frm: int, to: int) -> int | None:
+    """The one action that leads from viewpoint ``frm`` to ``to``, or None."""
+    hits = np.flatnonzero(world.transitions[frm] == to)
+    return int(hits[0]) if len(hits) else None
+
+
+def look_ahead(world: RoomWorld, start: int, predicted: np.ndarray, margin: float = 0.0) -> list[int]:
+    """The episode's actions from ``start`` (see the module docstring), reading only the scores of
+    the views it stands in and the predictions ``predicted`` (V, 8) of those views."""
+    walk = Walk(world, start)
+    walk.look_around()
+    best = walk.best_seen()
+    position_views = [v for v in walk.seen if v // NUM_HEADINGS == walk.position]
+    ahead = world.transitions[np.ix_(position_views, FORWARD_THEN_TURN)]  # (8, 8) viewpoints ahead
+    value = np.where(ahead >= 0, predicted[position_views], -np.inf)
+    d, h = np.unravel_index(int(np.argmax(value)), value.shape)
+    target = int(ahead[d, h])
+    step = action_to(world, walk.viewpoint, target) if np.isfinite(value[d, h]) else None
+    if step is not None and value[d, h] > walk.seen[best] + margin:
+        walk.take(step)
+        if walk.seen[walk.viewpoint] > walk.seen[best]:
+            return walk.plan()
+    walk.go_to_seen(best)
+    return walk.plan()
+
+
+class LookaheadPolicy(PlannedPolicy):
+    """Learned look-ahead (:func:`look_ahead`) with a trained :class:`LookaheadNet`. At reset the
+    network sees the 8 views of each episode's start position (all it will look at), in one batch
+    per world."""
+
+    def __init__(self, net: LookaheadNet, margin: float = 0.0, name: str = "Learned look-ahead"):
+        self.net, self.margin = net, margin
+        super().__init__(self._plan, name)
+
+    def reset(self, worlds, world_index, start) -> None:
+        self._predicted = {}
+        world_index, start = np.asarray(world_index), np.asarray(start)
+        for w in np.unique(world_index):
+            positions = np.unique(start[world_index == w] // NUM_HEADINGS)
+            views = (positions[:, None] * NUM_HEADINGS + np.arange(NUM_HEADINGS)).reshape(-1)
+            predicted = np.full((worlds[w].num_viewpoints, NUM_HEADINGS), np.nan, np.float32)
+            predicted[views] = predict_lookahead(self.net, worlds[w], views)
+            self._predicted[id(worlds[w])] = predicted  # nan where the episodes never look
+        super().reset(worlds, world_index, start)
+
+    def _plan(self, world: RoomWorld, start: int) -> list[int]:
+        return look_ahead(world, start, self._predicted[id(world)], self.margin)

@@ -1,0 +1,127 @@
+"""Training the look-ahead network of :mod:`esd_lib.agent.lookahead` by regression.
+
+worlds -> **look-ahead regression** -> a checkpoint -> episodes. Every view I of the train rooms is
+an example; its 8 targets are the scores of the views one step forward, then facing h', where
+the step is free (:func:`~esd_lib.agent.lookahead.lookahead_targets`). The loss over a batch B is
+the mean squared error over the valid targets:
+
+    L = sum_{I in B} sum_{h'} valid(I, h') (f(I)[h'] - score_ahead(I)[h'])^2 / sum valid
+
+Runs are resumable as IL's are (``run_dir/last.pt`` after every epoch, a finished run just loads);
+``run_dir/best.pt`` keeps the network whose agent reaches the best SoL / s_max on the validation
+starts passed in (the notebooks pass the train rooms' held-out "select" starts).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from esd_lib.agent.episodes import run_episodes
+from esd_lib.agent.lookahead import LookaheadNet, LookaheadPolicy, lookahead_targets
+from esd_lib.agent.policy import ObservationBank, PolicyConfig
+from esd_lib.config import LookaheadConfig
+from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
+from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
+from esd_lib.paper import T as HORIZON
+
+CHECKPOINT_FORMAT = 1
+
+
+def network_config(config: LookaheadConfig) -> PolicyConfig:
+    """The encoder settings of the network a run trains."""
+    return PolicyConfig(variant=config.variant, image_size=config.image_size)
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Mean of (pred - target)^2 over the valid entries; all (B, 8)."""
+    err = (pred - target) ** 2 * valid
+    return err.sum() / valid.sum().clamp(min=1)
+
+
+def agent_sol(net: LookaheadNet, worlds, starts, margin: float) -> float:
+    """Mean SoL / s_max of the look-ahead agent from ``starts`` (N, 2) (world index, viewpoint)."""
+    if len(starts) == 0:
+        return float("nan")
+    return run_episodes(LookaheadPolicy(net, margin), worlds, starts, T=HORIZON).summary()["SoL/s_max"]
+
+
+def train_lookahead(train_worlds, val_worlds, val_starts, config: LookaheadConfig | None = None,
+                    run_dir: Path | str = "runs/lookahead") -> tuple[LookaheadNet, dict]:
+    """Train (or resume, or just load) a LookaheadNet; returns (best network, history)."""
+    config = LookaheadConfig() if config is None else config
+    try:
+        with torch_threads(config.threads):
+            return _train(train_worlds, val_worlds, np.asarray(val_starts, np.int64).reshape(-1, 2), config,
+                          Path(run_dir))
+    finally:
+        release_free_memory()
+
+
+def _train(train_worlds, val_worlds, val_starts, config: LookaheadConfig, run_dir: Path):
+    device = default_device(config.device)
+    run_key = {"config": config.run_key(), "rooms": [w.room_id for w in train_worlds],
+               "scores": [float(w.score.sum()) for w in train_worlds],
+               "inputs": sorted({w.segmentation_source for w in train_worlds})}
+    seed_everything(config.seed)
+    net = LookaheadNet(network_config(config)).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    history = {"epoch": [], "train_loss": [], "val_SoL/s_max": [], "seconds": []}
+    start_epoch, best = 0, -float("inf")
+    meta = resume_training(run_dir, run_key, net, opt, device)
+    if meta is not None:
+        history, start_epoch, best = meta["history"], meta["epoch"], meta["best"]
+    if start_epoch < config.epochs:
+        bank = ObservationBank(train_worlds, config.variant, config.image_size, device)
+        parts = [lookahead_targets(w) for w in train_worlds]
+        target = torch.from_numpy(np.concatenate([d for d, _ in parts]))
+        valid = torch.from_numpy(np.concatenate([v for _, v in parts])).float()
+        keys = np.flatnonzero(valid.sum(1).numpy() > 0)  # views with at least one free step ahead
+        per_epoch = min(len(keys), config.views_per_epoch or len(keys))
+        steps = -(-per_epoch // config.batch)
+        meta_base = {"format": CHECKPOINT_FORMAT, "run_key": run_key, "lookahead_config": dataclasses.asdict(config),
+                     "policy_config": net.config.to_dict()}
+        bar = tqdm(total=(config.epochs - start_epoch) * steps, desc=f"look-ahead {config.variant}",
+                   disable=not config.progress)
+        for epoch in range(start_epoch, config.epochs):
+            t0, losses = time.perf_counter(), []
+            net.train()
+            order = np.random.default_rng([config.seed, epoch]).permutation(keys)[:per_epoch]  # resumable draw
+            for i in range(0, len(order), config.batch):
+                idx = order[i:i + config.batch]
+                loss = masked_mse(net(bank.rows(idx)), target[idx].to(device), valid[idx].to(device))
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                if config.grad_clip:
+                    torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
+                opt.step()
+                losses.append(loss.item())
+                bar.update()
+                bar.set_postfix(epoch=epoch + 1, loss=f"{losses[-1]:.4f}")
+            sol = agent_sol(net.eval(), val_worlds, val_starts, config.margin)
+            history["epoch"].append(epoch + 1)
+            history["train_loss"].append(float(np.mean(losses)))
+            history["val_SoL/s_max"].append(sol)
+            history["seconds"].append(time.perf_counter() - t0)
+            meta = {**meta_base, "epoch": epoch + 1, "history": history}
+            score = sol if np.isfinite(sol) else -history["train_loss"][-1]
+            if score > best:
+                best = score
+                save_training(run_dir / "best.pt", net, {**meta, "best": best})
+            save_training(run_dir / "last.pt", net, {**meta, "best": best}, opt)
+            (run_dir / "history.json").write_text(json.dumps(history, indent=1))
+        bar.close()
+    return load_lookahead(run_dir / "best.pt", device), history
+
+
+def load_lookahead(path: Path | str, device=None) -> LookaheadNet:
+    """A trained LookaheadNet from its checkpoint (weights only), in eval mode."""
+    state, meta = load_checkpoint(path, device)
+    net = LookaheadNet(PolicyConfig.from_dict(meta["policy_config"]))
+    net.load_state_dict(state["model"])
+    return net.to(default_device(device)).eval()
