@@ -7,9 +7,12 @@ The agent is *Learned look-ahead* (:mod:`esd_lib.agent.lookahead`): look around,
 neighbouring view its network predicts best, back if it is worse, STOP. Variants change one ingredient
 of the run configuration's ``lookahead`` settings (input, epochs) or the training rooms (rooms the
 generator makes beyond the paper's ids, never val/test ones); the acting margin is chosen per variant
-on the selection starts among ``--margins``. Every variant stands beside *Look around* on the same
-starts: the paired room-clustered difference with its 95 % interval (``esd_lib.evaluation.statistics``).
-The row called "Learned (kit recipe)" is the variant with the best selection SoL/s_max.
+on the selection starts among ``--margins``, and every variant is judged on the preset's own train
+rooms' selection starts. Two rows bound the design: the plan with the true scores ahead (privileged:
+what a perfect network would reach) and with random predictions (a network that learned nothing).
+Every variant stands beside *Look around* on the same starts: the paired room-clustered difference
+with its 95 % interval (``esd_lib.evaluation.statistics``). The row called "Learned (kit recipe)" is
+the variant with the best selection SoL/s_max.
 """
 from __future__ import annotations
 
@@ -23,8 +26,8 @@ import numpy as np
 import torch
 
 from esd_lib.agent.episodes import run_episodes
-from esd_lib.agent.lookahead import LookaheadPolicy
-from esd_lib.agent.yardsticks import LookAroundClimbPolicy, LookAroundPolicy
+from esd_lib.agent.lookahead import LookaheadPolicy, look_ahead, lookahead_targets
+from esd_lib.agent.yardsticks import LookAroundClimbPolicy, LookAroundPolicy, PlannedPolicy
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.statistics import paired_difference
@@ -67,21 +70,31 @@ def main() -> None:
     test_worlds = load_worlds(base, "valtest")
     test = evaluation_starts(test_worlds, "test")
     reference = {"test": run_episodes(LookAroundPolicy(), test_worlds, test)}
+    base_train = load_worlds(base, "train")
+    select = evaluation_starts(base_train, "select")  # every variant is judged on the same selection starts
+    look = run_episodes(LookAroundPolicy(), base_train, select)
     rows = {"Look around": {"test": figures(reference["test"], reference["test"])},
             "Look around + climb": {"test": figures(run_episodes(LookAroundClimbPolicy(), test_worlds, test),
                                                     reference["test"])}}
+    # what the look-ahead design can reach: the true scores ahead (privileged), and random guesses
+    truth = {id(w): lookahead_targets(w)[0] for w in test_worlds}
+    rng = np.random.default_rng(0)
+    guess = {id(w): rng.random((w.num_viewpoints, 8)).astype(np.float32) for w in test_worlds}
+    for name, table in (("look-ahead with the true scores ahead (privileged)", truth),
+                        ("look-ahead with random predictions", guess)):
+        policy = PlannedPolicy(lambda w, v, t=table: look_ahead(w, v, t[id(w)]), name)
+        rows[name] = {"test": figures(run_episodes(policy, test_worlds, test), reference["test"])}
     for name, overrides in VARIANTS.items():
         if args.only and name not in args.only:
             continue
         config = load_config(args.preset, overrides + ["lookahead.progress=false"])
         train_worlds = load_worlds(config, "train")
-        select = evaluation_starts(train_worlds, "select")
         t0 = time.perf_counter()
         folder = REPO / "runs" / f"agent_study_{args.preset}" / name.replace(" ", "_").replace(",", "")
-        net, history = train_lookahead(train_worlds, train_worlds, select, config.lookahead, run_dir=folder)
+        net, history = train_lookahead(train_worlds, train_worlds, evaluation_starts(train_worlds, "select"),
+                                       config.lookahead, run_dir=folder)
         seconds = time.perf_counter() - t0
-        look = run_episodes(LookAroundPolicy(), train_worlds, select)
-        by_margin = {m: figures(run_episodes(LookaheadPolicy(net, m), train_worlds, select), look)
+        by_margin = {m: figures(run_episodes(LookaheadPolicy(net, m), base_train, select), look)
                      for m in args.margins}
         margin = max(args.margins, key=lambda m: (by_margin[m]["SoL/s_max"], -by_margin[m]["NoS"]))
         row = {"overrides": overrides, "train_rooms": len(train_worlds), "margin": margin,
