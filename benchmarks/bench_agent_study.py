@@ -9,7 +9,7 @@ of the run configuration's ``lookahead`` settings (input, epochs) or the trainin
 generator makes beyond the paper's ids, never val/test ones); the acting margin is chosen per variant
 on the selection starts among ``--margins``, and every variant is judged on the preset's own train
 rooms' selection starts. Two rows bound the design: the plan with the true scores ahead (privileged:
-what a perfect network would reach) and with random predictions (a network that learned nothing).
+what a perfect network would reach) and stepping to a random neighbour (a network that learned nothing).
 Every variant stands beside *Look around* on the same starts: the paired room-clustered difference
 with its 95 % interval (``esd_lib.evaluation.statistics``). The row called "Learned (kit recipe)" is
 the variant with the best selection SoL/s_max.
@@ -79,9 +79,10 @@ def main() -> None:
     # what the look-ahead design can reach: the true scores ahead (privileged), and random guesses
     truth = {id(w): lookahead_targets(w)[0] for w in test_worlds}
     rng = np.random.default_rng(0)
-    guess = {id(w): rng.random((w.num_viewpoints, 8)).astype(np.float32) for w in test_worlds}
+    # random predictions above every score: the agent always steps, to a neighbour drawn at random
+    guess = {id(w): 10 + rng.random((w.num_viewpoints, 8)).astype(np.float32) for w in test_worlds}
     for name, table in (("look-ahead with the true scores ahead (privileged)", truth),
-                        ("look-ahead with random predictions", guess)):
+                        ("look-ahead stepping to a random neighbour", guess)):
         policy = PlannedPolicy(lambda w, v, t=table: look_ahead(w, v, t[id(w)]), name)
         rows[name] = {"test": figures(run_episodes(policy, test_worlds, test), reference["test"])}
     for name, overrides in VARIANTS.items():
