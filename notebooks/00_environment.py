@@ -61,8 +61,11 @@ run_dir = run_folder(run_dir)
 
 # %%
 rooms = [load_room(r) for r in tour_rooms]
-fig, axes = plt.subplots(1, len(rooms), figsize=(5 * len(rooms), 5))
-for ax, room in zip(np.atleast_1d(axes), rooms):
+nrows = -(-len(rooms) // 2)  # two maps a row: the labels stay at 8 pt in a notebook column (about 850 px)
+fig, axes = plt.subplots(nrows, 2, figsize=(8.5, 4.4 * nrows), squeeze=False)
+for ax in axes.flat[len(rooms):]:
+    ax.axis("off")
+for ax, room in zip(axes.flat, rooms):
     plot_room_map(room, ax=ax)
 fig.tight_layout()
 for room in rooms:
@@ -86,7 +89,8 @@ for room in rooms:
     p = int(np.argmin(np.linalg.norm(room.reachable_positions() - centre, axis=1)))
     chosen = centres[room.room_id] = views[p * 8:(p + 1) * 8]
     frames = render(room, chosen, size=image_size)
-    show_views(frames["rgb"], frames["class_ids"], [f"{room.room_id} {int(h)}°" for h in chosen[:, 2]], legend=True);
+    show_views(frames["rgb"], frames["class_ids"], [f"{room.room_id} {int(h)}°" for h in chosen[:, 2]], legend=True,
+               ncols=4, size=2.1);  # 4 a row: 8.4 in, readable in a notebook column
 
 # %% [markdown]
 # ## Poor and rich viewpoints
@@ -107,7 +111,8 @@ for v in range(len(views)):
     counts[v] = int(((n >= 0.01 * inst.shape[1]) & ~structural[ids]).sum())
 order = np.argsort(counts, kind="stable")
 pick = np.concatenate([order[:4], order[-4:]])
-show_views(frames["rgb"][pick], frames["class_ids"][pick], [f"{counts[i]} objects" for i in pick], legend=True);
+show_views(frames["rgb"][pick], frames["class_ids"][pick], [f"{counts[i]} objects" for i in pick], legend=True,
+           ncols=4, size=2.1);
 plt.figure(figsize=(5, 3))
 plt.hist(counts, bins=np.arange(counts.max() + 2) - 0.5)
 plt.xlabel("objects covering >= 1% of the view")
@@ -161,16 +166,17 @@ write_perception(run_dir, "segmentation", seg)
 views = load_views(test_rooms[0], spec)
 predicted = load_predicted_classes(test_rooms[0], spec)
 pick = np.linspace(0, len(views) - 1, 6).astype(int)
-fig, axes = plt.subplots(3, len(pick), figsize=(2.1 * len(pick), 7.2))
+handles = segmentation_legend(np.stack([predicted[pick], views.class_ids[pick]]))
+legend_h = 0.2 * -(-len(handles) // 5) + 0.1  # inches for the legend's rows, below the views
+fig, axes = plt.subplots(3, len(pick), figsize=(8.5, 4.6 + legend_h))
 for j, v in enumerate(pick):
     for i, (img, name) in enumerate([(views.rgb[v], "RGB"), (colorize_segmentation(predicted[v]), "predicted"),
                                      (colorize_segmentation(views.class_ids[v]), "exact")]):
         axes[i, j].imshow(img, interpolation="nearest")
         axes[i, j].axis("off")
         axes[i, j].set_title(f"v{v} {name}", fontsize=8)
-fig.legend(handles=segmentation_legend(np.stack([predicted[pick], views.class_ids[pick]])), loc="lower center",
-           ncol=6, frameon=False, bbox_to_anchor=(0.5, -0.08))
-fig.tight_layout()
+fig.legend(handles=handles, loc="lower center", ncol=5, frameon=False, bbox_to_anchor=(0.5, 0))
+fig.tight_layout(rect=(0, legend_h / fig.get_figheight(), 1, 1))
 assert seg["pixel_accuracy"] > 0.8, seg["pixel_accuracy"]
 
 # %% [markdown]

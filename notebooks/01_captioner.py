@@ -13,8 +13,8 @@
 #
 # The paper uses an off-the-shelf image captioner $\mathcal{U}$ and judges each viewpoint by how well
 # its caption $\mathcal{U}(\boldsymbol I)$ agrees with what a detector finds in $\boldsymbol I$. The method only makes
-# sense when the captioner is *imperfect in realistic ways*: it repeats "a white wall", names a couch
-# that is not there, misses small things. So the kit's $\mathcal{U}$ is a real learned model, a small
+# sense when the captioner is *imperfect in realistic ways*: it says the same few words of a bare wall,
+# names a couch that is not there, misses small things. So the kit's $\mathcal{U}$ is a real learned model, a small
 # Show-and-Tell network (Vinyals et al. 2015): a CNN encodes the image, its embedding is the first
 # input of an LSTM that then emits one word per step,
 #
@@ -70,7 +70,7 @@ room_id = config.rooms("train")[2]
 views = load_views(room_id, spec)
 refs = references_for_views(views, load_room(room_id), n=5)
 pick = np.linspace(0, len(views) - 1, 8).astype(int)
-show_views(views.rgb[pick], titles=[f"v{v}" for v in pick], ncols=8, size=2.2);
+show_views(views.rgb[pick], titles=[f"v{v}" for v in pick], ncols=4, size=2.1);  # 8.4 in: a notebook column
 for v in pick:
     print(f"v{v:<5d}", " | ".join(refs[v][:2]))
 
@@ -154,11 +154,15 @@ for c in mine[:4]:
 # %% [markdown]
 # ## Captions on good and bad views
 #
-# Rich views (many objects) get captions that name real objects of the view most of the time; bare
-# walls get poor ones ("a white wall"). The score of notebook 02 exploits exactly this difference.
+# The six richest views of a val/test room (most objects) and its six barest, with their captions;
+# the sentence below the list counts what the captions name. The score of notebook 02 exploits this
+# difference.
 
 # %%
+from collections import Counter
+
 from esd_lib.captions.contents import view_contents
+from esd_lib.scoring.matching import noun_terms
 
 room_id = config.rooms("valtest")[1]
 views = load_views(room_id, spec)
@@ -167,9 +171,16 @@ counts = np.array([len(view_contents(views.class_ids[v], views.instance_ids[v], 
                    for v in range(len(views))])
 rich, bare = np.argsort(-counts, kind="stable")[:6], np.argsort(counts, kind="stable")[:6]
 captions = caption_images(shipped, views.rgb[np.concatenate([rich, bare])])
-show_views(views.rgb[np.concatenate([rich, bare])], titles=list(captions), ncols=6, size=2.4);
+show_views(views.rgb[np.concatenate([rich, bare])], titles=list(captions), ncols=4, size=2.1);
 for v, c in zip(np.concatenate([rich, bare]), captions):
     print(f"{'rich' if v in rich else 'bare'} v{v:<5d} {counts[v]} objects: {c}")
+# object nouns as the score reads them (walls, floors, doors and windows are not objects)
+names_object = [bool(noun_terms(c, config.score)) for c in captions]
+rich_named, bare_named = sum(names_object[:len(rich)]), sum(names_object[len(rich):])
+bare_said = Counter(captions[len(rich):]).most_common(1)[0]
+print(f"\n{rich_named} of the {len(rich)} rich views' captions name an object, {bare_named} of the {len(bare)} bare "
+      f"views' do; the barest views are most often called {bare_said[0]!r} ({bare_said[1]} of {len(bare)})")
+assert rich_named > bare_named, (rich_named, bare_named)
 
 # %% [markdown]
 # ## Typical mistakes

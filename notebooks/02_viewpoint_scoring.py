@@ -40,9 +40,10 @@ import dataclasses
 
 import matplotlib.pyplot as plt
 import numpy as np
+from IPython.display import Markdown, display
 from scipy.optimize import linear_sum_assignment
 
-from esd_lib.app.plots import draw_matching, plot_room_map, use_style, wrap
+from esd_lib.app.plots import best_per_position, clipped_scale, draw_matching, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
 from esd_lib.evaluation.perception import (
     MIN_VISIBLE_PIXELS,
@@ -193,29 +194,45 @@ for name, reading in (("richness-led", readings[RICHNESS_LED]), ("default", conf
     s = rescore(world.scores, reading)["score"]
     top = np.argsort(-s, kind="stable")[:5]
     fig_rows.append((name, top, s))
-fig, axes = plt.subplots(2, 5, figsize=(15, 7.4))
+fig, axes = plt.subplots(2, 5, figsize=(8.5, 6.2))  # a notebook column wide: titles stay at 8 pt
 for row, (name, top, s) in enumerate(fig_rows):
     for ax, v in zip(axes[row], top):
         ax.imshow(views.rgb[v])
         ax.axis("off")
-        ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max\n" + wrap(str(world.scores.captions[v]), 30), fontsize=8)
+        ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max\n" + wrap(str(world.scores.captions[v]), 22), fontsize=8)
 fig.tight_layout(h_pad=2.5)  # room for three-line titles between the rows
 
 # %% [markdown]
 # ## Score heatmaps over the rooms
 #
-# Each grid cell shows the best score over its 8 headings, **relative to its room's $s_{max}$**, on
-# one colour scale for all rooms; the star is the best viewpoint $(x^*, z^*, \phi^*)$ with its heading.
+# Each grid cell shows the best score over its 8 headings, **relative to its room's $s_{max}$**;
+# the star is the best viewpoint $(x^*, z^*, \phi^*)$ with its heading. Most cells are close to 1,
+# so the colour scale is clipped to the range the cells take (the same for all rooms; cells below
+# its bottom take its lowest colour), which shows where in a room the good headings are.
 
 # %%
-fig, axes = plt.subplots(1, len(worlds), figsize=(4.6 * len(worlds), 4.6), squeeze=False)
-for ax, w in zip(axes[0], worlds):
-    rel = (w.score / w.s_max).reshape(-1, 8).max(axis=1)
-    plot_room_map(w.room, ax=ax, values=rel, vmin=0.0, vmax=1.0, best=w.viewpoint(w.best), label_objects=False,
-                  colorbar_label="best score / s_max")
+best_rel = [best_per_position(w.score) / w.s_max for w in worlds]
+lo, hi = clipped_scale(best_rel)
+ncols = 2  # two maps a row: the figure fits a notebook column (about 850 px) at 8-pt text
+nrows = -(-len(worlds) // ncols)
+fig, axes = plt.subplots(nrows, ncols, figsize=(8.5, 4.1 * nrows), squeeze=False)
+for ax in axes.flat[len(worlds):]:
+    ax.axis("off")
+for ax, w, rel in zip(axes.flat, worlds, best_rel):
+    plot_room_map(w.room, ax=ax, values=rel, vmin=lo, vmax=hi, best=w.viewpoint(w.best), label_objects=False,
+                  colorbar_label="best heading's score / s_max", extend="min", legend=ax is axes[0, 0])
 fig.tight_layout()
+share = np.concatenate(best_rel)
+turn_share, turn_band = float((share >= 0.9).mean()), float((share >= 0.95).mean())
+per_room = ", ".join(f"{w.room_id} {(r >= 0.9).mean():.0%}" for w, r in zip(worlds, best_rel))
+display(Markdown(
+    f"**Turning on the spot is nearly enough.** At {turn_share:.0%} of the val/test rooms' positions "
+    f"({per_room}) one of the 8 headings scores at least 0.9 s_max, and at {turn_band:.0%} one is in the "
+    f"target band [0.95 s_max, s_max]: an agent that only turns and keeps its best view (Look around, "
+    f"notebook 06) reaches 0.9 s_max from most starts, and walking is needed for the last tenth, to the band, "
+    f"most of all from the darker cells."))
+assert 0 < turn_share <= 1
 
-# %% [markdown]
 # ## Score distribution over the run's rooms
 #
 # Per category: $s_{max}$, the share of viewpoints in the target band (the demonstrations'
@@ -235,12 +252,30 @@ for cat, vals in by_cat.items():
     assert a[:, 2].mean() < 0.9, f"{cat}: the median viewpoint is nearly as good as the best"
 
 # %% [markdown]
+# ## What $\lambda$ weighs
+#
+# The two terms do not span the same range: sim runs from 0 to 1, while the richness term
+# $|\mathcal O(\boldsymbol I)| / N$ is bounded by how many of the $N$ detectable classes one view
+# can hold. Measured on every viewpoint of the run's rooms:
+
+# %%
+all_sim = np.concatenate([w.scores.sim for w in train_worlds + worlds])
+all_rich = np.concatenate([w.scores.richness for w in train_worlds + worlds])
+lam = config.score.lam
+print(f"sim: median {np.median(all_sim):.3f}, max {all_sim.max():.3f}; richness |O|/N: median {np.median(all_rich):.3f}, "
+      f"max {all_rich.max():.3f} (at most {round(all_rich.max() * N)} of N = {N} classes in one view)")
+print(f"with lambda = {lam:g}: a view's richness bonus is at most {lam * all_rich.max():.3f}, "
+      f"{lam * all_rich.max() / max(all_sim.max(), 1e-9):.0%} of sim's largest value, so sim (a right caption) "
+      f"decides first and richness ranks the views whose captions are right")
+assert all_sim.max() <= 1 + 1e-9 and lam * all_rich.max() < all_sim.max()
+
+# %% [markdown]
 # ## Takeaway
 #
 # The score is a matching plus a richness bonus, and the paper's formula leaves its readings open.
 # Measured, dividing the matched total by the caption's nouns (with one term per class, walls and
-# doors left out on both sides, and $\lambda = 1$) puts only views with right captions and many
-# visible objects in the target band; the table above is the evidence, and `perception.json` in
+# doors left out on both sides, and the $\lambda$ measured above) puts only views with right
+# captions and many visible objects in the target band; the table above is the evidence, and `perception.json` in
 # the run folder keeps it.
 #
 # ## Exercises

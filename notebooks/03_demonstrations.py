@@ -43,7 +43,7 @@ from esd_lib.agent.actions import NUM_ACTIONS
 from esd_lib.agent.demonstrations import check_demonstrations, load_demonstrations
 from esd_lib.agent.navigation import nav_graph, rollout
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import best_per_position, plot_room_map, use_style
+from esd_lib.app.plots import best_per_position, clipped_scale, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
 from esd_lib.pipeline import load_worlds, run_folder
 
@@ -63,10 +63,11 @@ print(f"{len(train_worlds)} train rooms, {sum(w.num_viewpoints for w in train_wo
 # %%
 world = train_worlds[0]
 graph = nav_graph(world.room)
-fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4.5))
+fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 4.4))
 im = a0.imshow(graph.distances, cmap="magma")
-plt.colorbar(im, ax=a0, label="steps")
-a0.set_title(f"Floyd-Warshall distances, {world.room_id} ({graph.num_positions} positions)")
+plt.colorbar(im, ax=a0, label="fewest moves between the two positions")
+a0.set(xlabel="to position", ylabel="from position")
+a0.set_title(wrap(f"Floyd-Warshall distances, {world.room_id} ({graph.num_positions} positions)", 44))
 p0 = int(np.argmin(np.linalg.norm(world.room.reachable_positions() - world.room.reachable_positions().mean(0), axis=1)))
 plot_room_map(world.room, ax=a1, values=graph.distances[p0], cmap="magma_r", label_objects=False,
               colorbar_label=f"steps from position {p0}")
@@ -118,14 +119,18 @@ def target_band(score, gamma):
 
 gamma = config.demos.gamma
 shown = train_worlds[::max(1, len(train_worlds) // 4)][:4]
-fig, axes = plt.subplots(1, len(shown), figsize=(5 * len(shown), 5.6), squeeze=False)
-for ax, w in zip(axes[0], shown):
+# most positions have a heading near s_max: a colour scale clipped to the data shows the differences
+lo, hi = clipped_scale([best_per_position(w.score) / w.s_max for w in shown])
+fig, axes = plt.subplots(-(-len(shown) // 2), 2, figsize=(8.5, 4.3 * -(-len(shown) // 2)), squeeze=False)
+for ax in axes.flat[len(shown):]:
+    ax.axis("off")
+for ax, w in zip(axes.flat, shown):
     band = target_band(w.score, gamma)
     assert np.array_equal(band, w.targets(gamma))
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
                   targets=w.viewpoint(band)[:, :2], best=w.viewpoint(w.best), label_objects=False,
-                  colorbar_label="best score / s_max", legend=ax is axes[0, 0])
-    ax.set_title(f"{w.room_id}: {len(band)} of {w.num_viewpoints} viewpoints in the band")
+                  colorbar_label="best heading's score / s_max", legend=ax is axes[0, 0])
+    ax.set_title(wrap(f"{w.room_id}: {len(band)} of {w.num_viewpoints} viewpoints in the band", 40))
 fig.tight_layout()
 sizes = [len(w.targets(gamma)) for w in train_worlds]
 print(f"band size per train room: min {min(sizes)}, median {int(np.median(sizes))}, max {max(sizes)} viewpoints")
@@ -145,13 +150,14 @@ graph = nav_graph(w.room)
 rng = np.random.default_rng(3)
 far = [int(v) for v in rng.permutation(w.num_viewpoints) if graph.viewpoint_distance(int(v), w.best) >= 5][:1]
 start = far[0] if far else 0
-fig, axes = plt.subplots(1, 2, figsize=(11, 5.8))
+lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)
+fig, axes = plt.subplots(1, 2, figsize=(10, 5.4))
 for ax, expert in zip(axes, ("face-motion", "keep-heading")):
     actions = graph.shortest_actions(start, w.best, expert)
     path = rollout(w.room, start, actions)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
                   trajectory=w.viewpoint(path), target=w.viewpoint(w.best), label_objects=False,
-                  legend=expert == "face-motion")
+                  colorbar_label="best heading's score / s_max", legend=expert == "face-motion")
     ax.set_title(f"{expert}: {len(actions) - 1} move{'s' * (len(actions) != 2)} + STOP")
     print(f"{expert:12s}:", "; ".join(describe_action(a) for a in actions))
 fig.tight_layout()
@@ -172,21 +178,21 @@ print(f"{len(demos)} demonstrations ({config.demos.expert} expert), {demos.lengt
       f"{demos.lengths.mean():.2f} (max {demos.lengths.max()}), {len(demos) // len(train_worlds)} per room; "
       f"{turning:.0%} turn before their last move")
 w = train_worlds[0]
-fig, axes = plt.subplots(1, 3, figsize=(15, 5.8))
+lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)
+fig, axes = plt.subplots(2, 2, figsize=(8.5, 8.8))  # three maps and the length histogram
+axes = axes.ravel()
 in_room = np.nonzero(demos.world_index == 0)[0]
 by_length = in_room[np.argsort(demos.lengths[in_room], kind="stable")]
 for ax, i in zip(axes, by_length[[-1, len(by_length) // 2, 0]]):  # the longest, a median one, the shortest
     views, acts = demos.trajectory(i)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
                   trajectory=w.viewpoint(views), target=w.viewpoint(demos.target[i]), label_objects=False,
-                  legend=ax is axes[0])
+                  colorbar_label="best heading's score / s_max", legend=ax is axes[0])
     ax.set_title(f"demonstration {i}: {len(acts) - 1} move{'s' * (len(acts) != 2)} + STOP")
     print(f"demonstration {i}:", "; ".join(describe_action(a) for a in acts))
-fig.tight_layout()
-plt.figure(figsize=(5, 3))
-plt.hist(demos.lengths, bins=np.arange(demos.lengths.max() + 2) - 0.5)
-plt.xlabel("steps (STOP included)")
-plt.ylabel("demonstrations");
+axes[3].hist(demos.lengths, bins=np.arange(demos.lengths.max() + 2) - 0.5)
+axes[3].set(xlabel="steps (STOP included)", ylabel="demonstrations", title="all demonstrations' lengths")
+fig.tight_layout();
 
 # %% [markdown]
 # ## The draw, written out

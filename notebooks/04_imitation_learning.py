@@ -49,7 +49,7 @@ import torch
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank, load_policy
-from esd_lib.app.plots import best_per_position, plot_room_map, use_style
+from esd_lib.app.plots import best_per_position, clipped_scale, plot_room_map, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
@@ -286,12 +286,13 @@ w = val_worlds[w_idx]
 starts = evaluation_starts(val_worlds, "val")
 starts = starts[starts[:, 0] == w_idx][:3]
 ep = run_episodes(main, val_worlds, starts)
-fig, axes = plt.subplots(1, len(starts), figsize=(5 * len(starts), 5.6), squeeze=False)
+lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)  # most cells are near 1: spend the colours there
+fig, axes = plt.subplots(1, len(starts), figsize=(3.7 * len(starts), 4.8), squeeze=False)
 for i, ax in enumerate(axes[0]):
     traj = ep.trajectory(i)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=0, vmax=1,
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
                   trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,
-                  colorbar_label="best score / s_max", legend=i == 0)
+                  colorbar_label="best heading's score / s_max", legend=i == 0)
     ax.set_title(f"NoS {ep.nos[i]}, SoL {ep.sol[i] / w.s_max:.2f} s_max")
     print(f"start v{starts[i, 1]}: ends at {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()

@@ -50,7 +50,7 @@ import torch
 
 from esd_lib.agent.episodes import StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import load_policy
-from esd_lib.app.plots import plot_room_map, use_style
+from esd_lib.app.plots import best_per_position, clipped_scale, plot_room_map, run_styles, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
@@ -220,18 +220,21 @@ for job in jobs:
 # rises above it.
 
 # %%
-fig, axes = plt.subplots(1, 3, figsize=(16, 3.8))
+# one colour, line style and marker per run (the method's colour first), so no two curves look alike
+styles = run_styles([f"{m} s{seed}" for m, seed in runs], {f"{m} s{seed}": method_colour(m) for m, seed in runs})
+fig, axes = plt.subplots(2, 2, figsize=(8.5, 6.2))
+axes = axes.ravel()
 for (method, seed), h in runs.items():
-    c = method_colour(method)
-    style = "--" if "Adam" in method else "-"
-    axes[0].plot(h["update"], h["mean_return"], color=c, ls=style, alpha=0.8, label=f"{method} s{seed}")
-    axes[1].plot(h["update"], h["baseline"], color=c, ls=style, label=f"{method} s{seed}")
-    axes[2].plot(h["val_update"], h["val_SoL/s_max"], color=c, ls=style, marker="o", label=f"{method} s{seed}")
+    st = styles[f"{method} s{seed}"]
+    axes[0].plot(h["update"], h["mean_return"], color=st["color"], ls=st["ls"], alpha=0.8)
+    axes[1].plot(h["update"], h["baseline"], color=st["color"], ls=st["ls"])
+    axes[2].plot(h["val_update"], h["val_SoL/s_max"], **st, ms=4, label=f"{method} s{seed}")
 il_start = run_episodes(load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0])), train_worlds, select)
-axes[2].axhline(il_start.summary()["SoL/s_max"], color=method_colour("IL (RGB+Segm.)"), ls=":", label="IL start")
+axes[2].axhline(il_start.summary()["SoL/s_max"], color="k", lw=1, ls=":", label="IL start")
 for ax, title in zip(axes, ["mean return G_0 per update", "moving-average baseline b_0", "SoL / s_max, selection starts"]):
     ax.set(title=title, xlabel="update")
-axes[2].legend(loc="center left", bbox_to_anchor=(1.0, 0.5))
+axes[3].axis("off")  # the fourth panel holds the legend, so the curves keep the full width
+axes[3].legend(*axes[2].get_legend_handles_labels(), loc="center", frameon=False)
 fig.tight_layout()
 assert all(np.isfinite(h["mean_return"]).all() for h in runs.values())
 
@@ -249,14 +252,15 @@ after = load_policy(best_checkpoint(run_dir, "IL+RL (RGB+Segm.)", seed))
 w = val_worlds[0]
 starts = evaluation_starts(val_worlds, "val")
 starts = starts[starts[:, 0] == 0][:2]
-fig, axes = plt.subplots(2, len(starts), figsize=(5 * len(starts), 10.5), squeeze=False)
+lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)  # most cells are near 1: spend the colours there
+fig, axes = plt.subplots(2, len(starts), figsize=(4.25 * len(starts), 9), squeeze=False)
 same = True
 for row, (name, pol) in enumerate([("IL", before), ("IL+RL", after)]):
     ep = run_episodes(pol, val_worlds, starts)
     for i in range(len(starts)):
-        plot_room_map(w.room, ax=axes[row, i], values=(w.score / w.s_max).reshape(-1, 8).max(1), vmin=0, vmax=1,
+        plot_room_map(w.room, ax=axes[row, i], values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi,
                       trajectory=w.viewpoint(ep.trajectory(i)), best=w.viewpoint(w.best), label_objects=False,
-                      legend=row == 0 and i == 0)
+                      colorbar_label="best heading's score / s_max", extend="min", legend=row == 0 and i == 0)
         axes[row, i].set_title(f"{name}: NoS {ep.nos[i]}, SoL {ep.sol[i] / w.s_max:.2f} s_max")
     if row == 0:
         first = [ep.trajectory(i) for i in range(len(starts))]
@@ -277,17 +281,16 @@ print("fine-tuning left these episodes unchanged" if same else "fine-tuning chan
 
 # %%
 budget = json.loads((REPO / "benchmarks" / "results" / "rl_budget.json").read_text())
-fig, ax = plt.subplots(figsize=(9, 3.8))
+styles = run_styles(list(budget["recipes"]))
+fig, ax = plt.subplots(figsize=(8.5, 4.6))
 for name, row in budget["recipes"].items():
-    ax.plot(row["val_update"], row["val_SoL/s_max"], marker="o", ms=3, color=method_colour(
-        "IL+RL (RGB+Segm.)" if row["from"] == "IL" else "RL (RGB+Segm.)"),
-        ls="-" if "paper" in name else "--" if "entropy" in name else ":", label=name)
+    ax.plot(row["val_update"], row["val_SoL/s_max"], ms=4, **styles[name], label=name)
     print(f"{name:34s} {row['seconds_per_update']:.2f} s/update, best at update {row['best_update']:3d}: "
           f"selection {max(row['val_SoL/s_max']):.3f} (update 0: {row['val_SoL/s_max'][0]:.3f}), "
           f"test {row['test_SoL/s_max_of_best']:.3f}")
 ax.axvline(config.rl.updates, color="k", lw=0.8, ls=":", label=f"this run's rl.updates = {config.rl.updates}")
 ax.set(xlabel="update", ylabel="SoL / s_max, selection starts", title=f"REINFORCE budget ({budget['preset']} preset)")
-ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5))
+ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)  # below the curves
 fig.tight_layout()
 print(f"test starts: Stay {budget['baselines']['Stay']:.3f}, Random {budget['baselines']['Random']:.3f}")
 paper_curve = budget["recipes"]["IL+RL, paper recipe (SGD 1e-3)"]["val_SoL/s_max"]

@@ -55,7 +55,7 @@ from matplotlib.patches import Patch
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import plot_room_map, use_style, wrap
+from esd_lib.app.plots import best_per_position, clipped_scale, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
@@ -252,19 +252,28 @@ rel = ep.sol / ep.s_max
 success = np.flatnonzero(rel >= 0.95)
 picks = {"success": success[np.argmax(ep.nos[success])] if len(success) else int(np.argmax(rel)),
          "failure": int(np.argmin(rel)), "longest walk": int(np.argmax(ep.nos))}
-fig, axes = plt.subplots(1, len(picks), figsize=(8.5, 3.6), squeeze=False)
-for ax, (kind, i) in zip(axes[0], picks.items()):
+# most positions have a heading near s_max: a scale clipped to the data shows where they do not
+best_rel = [best_per_position(w.score) / w.s_max for w in test_worlds]
+lo, hi = clipped_scale(best_rel)
+fig, axes = plt.subplots(-(-len(picks) // 2), 2, figsize=(8.5, 4.2 * -(-len(picks) // 2)), squeeze=False)
+for ax in axes.flat[len(picks):]:
+    ax.axis("off")
+for ax, (kind, i) in zip(axes.flat, picks.items()):
     w = test_worlds[int(ep.world_index[i])]
     traj = ep.trajectory(i)
-    plot_room_map(w.room, ax=ax, values=(w.score / w.s_max).reshape(-1, 8).max(1), vmin=0, vmax=1,
-                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False, legend=False,
-                  colorbar_label="best heading's score / s_max")
+    plot_room_map(w.room, ax=ax, values=best_rel[int(ep.world_index[i])], vmin=lo, vmax=hi,
+                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,
+                  legend=ax is axes[0, 0], colorbar_label="best heading's score / s_max", extend="min")
     ax.set_title(wrap(f"{kind}: {w.room_id}, SoL {rel[i]:.2f} s_max, NoS {ep.nos[i]} "
-                      f"(Look around {around_ep.sol[i] / w.s_max:.2f})", 30), fontsize=8)
+                      f"(Look around {around_ep.sol[i] / w.s_max:.2f})", 44))
     steps = [describe_action(int(a)) for a in ep.actions[i][ep.step_mask[i]]]
     print(f"{kind}: " + ("; ".join(steps) or "stop at once"))
     print(f"   first view: {str(w.scores.captions[traj[0]])!r} -> last view: {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()
+turn_share = float((np.concatenate(best_rel) >= 0.9).mean())
+display(Markdown(f"At {turn_share:.0%} of the test rooms' positions one of the 8 headings already scores at least "
+                 f"0.9 s_max (the colour scale starts at {lo:.2f}): turning on the spot is nearly enough, which is why "
+                 f"Look around ({results['Look around']['SoL/s_max']:.3f}) is the row a learned agent has to beat."))
 
 # %% [markdown]
 # ## The checks this table must pass, and the paper's orderings

@@ -48,7 +48,7 @@ import numpy as np
 from IPython.display import Markdown, display
 
 from esd_lib.agent.episodes import run_episodes
-from esd_lib.app.plots import draw_regions, use_style
+from esd_lib.app.plots import draw_regions, use_style, wrap
 from esd_lib.captions.describers import Description, Region
 from esd_lib.captions.references import references_for_views
 from esd_lib.captions.regions import join_sentences, room_targets, target_corpus
@@ -212,24 +212,28 @@ rich = [i for i, regs in enumerate(corpus.regions) if len(regs) >= 2]
 f1 = np.array([region_f1(list(outputs["dense"][i].regions), corpus.regions[i]) for i in rich])
 order = np.argsort(-f1, kind="stable")
 picks = [rich[i] for i in order[:3]] + [rich[i] for i in order[::-1][:3]]
-fig, axes = plt.subplots(2, 6, figsize=(18, 6.6))
+# three views a row, each above its true regions; numbered boxes with their phrases listed below
+fig, axes = plt.subplots(4, 3, figsize=(8.5, 14))
 for c, i in enumerate(picks):
     tag = "good" if c < 3 else "bad"
-    draw_regions(axes[0, c], corpus.images[i], outputs["dense"][i].regions,
+    row, col = 2 * (c // 3), c % 3
+    draw_regions(axes[row, col], corpus.images[i], outputs["dense"][i].regions,
                  f"{tag}: {corpus.index[i][0]}/{corpus.index[i][1]}, F1 {f1[list(rich).index(i)]:.2f}")
-    draw_regions(axes[1, c], corpus.images[i], corpus.regions[i], "true regions", colour="#7fe7ff")
+    draw_regions(axes[row + 1, col], corpus.images[i], corpus.regions[i], "true regions", colour="#7fe7ff")
 fig.tight_layout()
 
 # %%
 pf1 = np.array([noun_f1(outputs["paragraph"][i].caption, corpus.regions[i]) for i in rich])
 order = np.argsort(-pf1, kind="stable")
 picks = [rich[i] for i in order[:3]] + [rich[i] for i in order[::-1][:3]]
-fig, axes = plt.subplots(1, 6, figsize=(18, 4.2))
-for c, (ax, i) in enumerate(zip(axes, picks)):
+fig, axes = plt.subplots(2, 3, figsize=(8.5, 7.4))  # three a row: 8-pt text in a notebook column
+for c, (ax, i) in enumerate(zip(axes.flat, picks)):
     ax.imshow(corpus.images[i], interpolation="nearest")
-    ax.set_axis_off()
+    ax.set_xticks([])
+    ax.set_yticks([])
     ax.set_title(f"{'good' if c < 3 else 'bad'} (noun F1 {pf1[list(rich).index(i)]:.2f})", fontsize=9)
-    ax.text(0, 70, "\n".join(s.strip() for s in outputs["paragraph"][i].caption.split(". ")), fontsize=7, va="top")
+    sentences = [wrap(s.strip(), 40) for s in outputs["paragraph"][i].caption.split(". ")]
+    ax.set_xlabel("\n".join(sentences), fontsize=8, loc="left")
 fig.tight_layout()
 print("a bad paragraph beside one of its references:")
 i = picks[-1]

@@ -494,7 +494,7 @@ def _05_4(answer, init, worlds, starts, config):
           "esd_lib.evaluation.caption_metrics.ALL_METRICS against the metrics the notebook keeps with meteor=false")
 def _06_1(answer):
     if load_config("quick", ["meteor=false"]).meteor:
-        raise RuntimeError("meteor=false no longer turns METEOR off: the check needs updating")
+        raise RuntimeError("meteor=false leaves METEOR in the table: the check and the setting disagree")
     kept = tuple(m for m in ALL_METRICS if m != "METEOR")  # as notebooks 06 and 08 choose them
     lost = set(ALL_METRICS) - set(kept)
     if set(answer) == lost:

@@ -21,12 +21,44 @@ _SHELL = {CLASS_ID["Floor"], CLASS_ID["Ceiling"], CLASS_ID["Wall"]}
 #: Colours of the parts of a trajectory.
 PATH_COLOUR, HEADING_COLOUR, TARGET_COLOUR = "#d62728", "#1f1f1f", "#ff7f0e"
 
+#: Line styles and markers of :func:`run_styles`: runs stay apart in grey-scale prints and where hues are close.
+LINE_STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (8, 2)), (0, (1, 1)), (0, (3, 1, 1, 1)))
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
 
 def use_style() -> None:
     """The series' figure style: readable fonts (ticks and legends 8 pt or more), light grids."""
     mpl.rcParams.update({"font.size": 10, "axes.titlesize": 10, "axes.labelsize": 9, "xtick.labelsize": 8,
                          "ytick.labelsize": 8, "legend.fontsize": 8, "figure.dpi": 100, "axes.grid": False,
                          "savefig.bbox": "tight"})
+
+
+def run_styles(names, colours=None) -> dict:
+    """``{name: {"color", "ls", "marker"}}`` with a different colour, line style and marker for each
+    run, in the order given: ``colours[name]`` (e.g. the method's colour) where it is not taken
+    yet, else the next unused colour of matplotlib's tab10. Pass the result as ``**style``."""
+    colours = colours or {}
+    palette = [mpl.colors.to_hex(c) for c in plt.get_cmap("tab10").colors]
+    used, out = set(), {}
+    for i, name in enumerate(dict.fromkeys(names)):
+        c = colours.get(name)
+        if c is None or c in used:
+            c = next((p for p in palette if p not in used), palette[i % len(palette)])
+        used.add(c)
+        out[name] = {"color": c, "ls": LINE_STYLES[i % len(LINE_STYLES)], "marker": MARKERS[i % len(MARKERS)]}
+    return out
+
+
+def clipped_scale(values, step: float = 0.05, percentile: float = 2.0) -> tuple[float, float]:
+    """``(vmin, vmax)``: a colour scale clipped to the data, from its ``percentile``-th percentile
+    rounded down to ``step`` to its maximum rounded up. When most values crowd near the top (a
+    room's best headings nearly all reach s_max), [0, 1] paints everything one colour; this scale
+    spends the colours where the data are. Values below vmin take the lowest colour: draw the
+    colour bar with ``extend="min"``."""
+    v = np.concatenate([np.ravel(x) for x in values]) if isinstance(values, (list, tuple)) else np.ravel(values)
+    lo = np.floor(np.percentile(v, percentile) / step) * step
+    hi = np.ceil(v.max() / step) * step
+    return float(lo), float(max(hi, lo + step))
 
 
 def wrap(text: str, width: int = 28) -> str:
@@ -37,12 +69,14 @@ def wrap(text: str, width: int = 28) -> str:
 # --------------------------------------------------------------------------- room maps
 def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", vmin=None, vmax=None, trajectory=None,
                   targets=None, best=None, target=None, label_objects=True, title=None, colorbar_label=None,
-                  legend=True):
+                  legend=True, extend="neither"):
     """Floor plan of ``room``: furniture footprints, reachable grid points, optional overlays.
 
     Args:
         values: optional (P,) number per reachable position, drawn as coloured grid cells on the
-            colour scale [vmin, vmax] (give both to compare panels).
+            colour scale [vmin, vmax] (give both to compare panels; :func:`clipped_scale` fits
+            them to the data), with a colour bar labelled ``colorbar_label`` (``extend="min"``
+            marks values below vmin).
         trajectory: optional (T, 3) viewpoints (x, z, heading): see :func:`draw_trajectory`.
         targets: optional (M, 2) positions to ring (e.g. the target band).
         best: optional viewpoint (x, z, heading) drawn as a star with its heading.
@@ -61,7 +95,7 @@ def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", vmin=None, v
         ax.scatter(pos[:, 0], pos[:, 1], s=4, c="#3a6ea5", zorder=3)
     else:
         sc = ax.scatter(pos[:, 0], pos[:, 1], s=28, c=values, cmap=cmap, vmin=vmin, vmax=vmax, marker="s", zorder=3)
-        plt.colorbar(sc, ax=ax, fraction=0.046, pad=0.02, label=colorbar_label)
+        plt.colorbar(sc, ax=ax, fraction=0.046, pad=0.02, label=colorbar_label, extend=extend)
     if label_objects:
         _label_furniture(ax, room)
     handles = []
@@ -93,7 +127,11 @@ def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", vmin=None, v
 def _label_furniture(ax, room: Room, fontsize: int = 8) -> None:
     """Class names at the furniture's centres, biggest first, leaving out any that would overlap."""
     placed = []  # (x0, z0, x1, z1) of the labels drawn so far, in metres
-    char_w, line_h = 0.075 * fontsize / 8, 0.16 * fontsize / 8  # about 8 pt text on a 5-inch map of a 5 m room
+    # metres per inch of this map (equal aspect: the tighter side decides), to size the labels in metres
+    fig_w, fig_h = ax.figure.get_size_inches()
+    box = ax.get_position()
+    per_inch = max((room.width + 0.4) / (box.width * fig_w), (room.depth + 0.4) / (box.height * fig_h))
+    char_w, line_h = 0.6 * fontsize / 72 * per_inch, 1.5 * fontsize / 72 * per_inch
     items = []
     for inst, cls in enumerate(room.instance_class):
         b = room.boxes[room.box_instance == inst]
@@ -162,12 +200,17 @@ def segmentation_legend(class_ids, ax=None, ncol: int = 4, min_pixels: int = 1):
 
 def show_views(rgb, class_ids=None, titles=None, ncols=8, size=1.8, wrap_at=24, legend=False):
     """A grid of first-person views; with ``class_ids`` each RGB is followed by its segmentation
-    (and, with ``legend``, one class legend for all of them). Titles are wrapped, not cut."""
+    (and, with ``legend``, one class legend for all of them, in a strip of its own below the
+    views). Titles are wrapped, not cut."""
     n = len(rgb)
     cols = min(n, ncols)
     rows = int(np.ceil(n / ncols)) * (2 if class_ids is not None else 1)
     lines = max((wrap(t, wrap_at).count("\n") + 1 for t in titles), default=0) if titles is not None else 0
-    fig, axes = plt.subplots(rows, cols, figsize=(size * cols, (size + 0.16 * lines) * rows), squeeze=False)
+    handles = segmentation_legend(np.asarray(class_ids)) if legend and class_ids is not None else []
+    legend_cols = max(1, min(len(handles), int(size * cols / 1.3)))  # about 1.3 in per 8-pt class name
+    legend_h = (0.2 * -(-len(handles) // legend_cols) + 0.1) if handles else 0.0  # inches
+    fig, axes = plt.subplots(rows, cols, figsize=(size * cols, (size + 0.16 * lines) * rows + legend_h),
+                             squeeze=False)
     for ax in axes.flat:
         ax.axis("off")
     for i in range(n):
@@ -178,11 +221,9 @@ def show_views(rgb, class_ids=None, titles=None, ncols=8, size=1.8, wrap_at=24, 
             axes[r, c].set_title(wrap(titles[i], wrap_at), fontsize=8)
         if class_ids is not None:
             axes[r + 1, c].imshow(colorize_segmentation(class_ids[i]), interpolation="nearest")
-    if legend and class_ids is not None:
-        handles = segmentation_legend(np.asarray(class_ids))
-        fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), frameon=False,
-                   bbox_to_anchor=(0.5, -0.02 - 0.03 * (len(handles) // 6)))
-    fig.tight_layout()
+    if handles:
+        fig.legend(handles=handles, loc="lower center", ncol=legend_cols, frameon=False, bbox_to_anchor=(0.5, 0))
+    fig.tight_layout(rect=(0, legend_h / fig.get_figheight(), 1, 1))  # the legend's strip stays clear of the views
     return fig
 
 
@@ -231,21 +272,37 @@ def plot_score_curves(history: dict, keys, ax=None, xlabel="epoch", title=None):
     return ax
 
 
-def draw_regions(ax, image: np.ndarray, regions, title: str | None = None, fontsize: int = 7, colour="#ffd400"):
+def draw_regions(ax, image: np.ndarray, regions, title: str | None = None, fontsize: int = 8, colour="#ffd400"):
     """Show uint8 (S, S, 3) ``image`` with dense-captioning regions drawn on it.
 
     ``regions``: (box (x0, y0, x1, y1) pixels, phrase, confidence) tuples (or Regions / TrueRegions,
-    whose ``phrases[0]`` is used); each box is outlined and labelled "phrase (confidence)".
+    whose ``phrases[0]`` is used); each box is outlined and numbered at its top-left corner (a
+    number moved aside where another sits), and the numbered "phrase (confidence)" lines are
+    listed under the image: phrases of nearby boxes never cover each other or the view.
     """
     ax.imshow(image, interpolation="nearest")
-    for r in regions:
+    fig_w, _ = ax.figure.get_size_inches()
+    px_per_inch = image.shape[1] / (ax.get_position().width * fig_w)
+    tag = 1.5 * fontsize / 72 * px_per_inch  # a one- or two-digit number's box, in image pixels
+    placed, lines = [], []
+    for k, r in enumerate(regions, 1):
         box, text, conf = (r.box, r.phrases[0], None) if hasattr(r, "phrases") else tuple(r)
         x0, y0, x1, y1 = box
         ax.add_patch(Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, lw=1.5, ec=colour))
-        label = text if conf is None else f"{text} ({conf:.2f})"
-        ax.text(x0, y0 - 1, label, fontsize=fontsize, color="k", va="bottom",
-                bbox=dict(boxstyle="square,pad=0.1", fc=colour, ec="none", alpha=0.85))
+        tx, ty = float(x0), float(y0)
+        for _ in range(8):  # step right past the numbers already there, then down a row
+            if not any(abs(tx - px) < tag and abs(ty - py) < tag for px, py in placed):
+                break
+            tx += tag
+            if tx > image.shape[1] - tag:
+                tx, ty = float(x0), ty + tag
+        placed.append((tx, ty))
+        ax.text(tx, ty, str(k), fontsize=fontsize, color="k", ha="left", va="top", zorder=5,
+                bbox=dict(boxstyle="square,pad=0.1", fc=colour, ec="none", alpha=0.9))
+        lines.append(f"{k} {text}" if conf is None else f"{k} {text} ({conf:.2f})")
     ax.set_xticks([])
     ax.set_yticks([])
+    width = int(ax.get_position().width * fig_w * 72 / (0.55 * fontsize))  # characters across the image
+    ax.set_xlabel("\n".join(wrap(line, width) for line in lines) or "(no regions)", fontsize=fontsize, loc="left")
     if title:
-        ax.set_title(wrap(title, 40), fontsize=fontsize + 1)
+        ax.set_title(wrap(title, width), fontsize=fontsize + 1)
