@@ -194,13 +194,13 @@ for name, reading in (("richness-led", readings[RICHNESS_LED]), ("default", conf
     s = rescore(world.scores, reading)["score"]
     top = np.argsort(-s, kind="stable")[:5]
     fig_rows.append((name, top, s))
-fig, axes = plt.subplots(2, 5, figsize=(8.5, 6.2))  # a notebook column wide: titles stay at 8 pt
+fig, axes = plt.subplots(2, 5, figsize=(8.5, 5.2))  # a notebook column wide: titles stay at 8 pt
 for row, (name, top, s) in enumerate(fig_rows):
     for ax, v in zip(axes[row], top):
         ax.imshow(views.rgb[v])
         ax.axis("off")
         ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max\n" + wrap(str(world.scores.captions[v]), 22), fontsize=8)
-fig.tight_layout(h_pad=2.5)  # room for three-line titles between the rows
+fig.tight_layout(h_pad=1.5)  # room for the four-line titles between the rows
 
 # %% [markdown]
 # ## Score heatmaps over the rooms

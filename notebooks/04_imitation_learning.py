@@ -49,7 +49,7 @@ import torch
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank, load_policy
-from esd_lib.app.plots import best_per_position, clipped_scale, plot_room_map, use_style
+from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, run_styles, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
@@ -245,18 +245,20 @@ for job, out in zip(jobs, done):
 # %%
 stay = run_episodes(StayPolicy(), train_worlds, select).summary()
 rand = run_episodes(RandomPolicy(), train_worlds, select, greedy=False, seed=0).summary()
-fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+# one colour and marker per run (the method's colour first); solid: train loss, dashed: held-out
+styles = run_styles([f"{m} s{seed}" for m, seed in histories],
+                    {f"{m} s{seed}": method_colour(m) for m, seed in histories})
+fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.6))
 for (method, seed), h in histories.items():
-    c = method_colour(method)
-    axes[0].plot(h["epoch"], h["train_loss"], marker="o", color=c, label=f"{method} s{seed} train")
-    axes[0].plot(h["epoch"], h["val_loss"], ls="--", color=c, label=f"{method} s{seed} held-out")
-    axes[1].plot(h["epoch"], h["val_SoL/s_max"], marker="o", color=c, label=f"{method} s{seed}")
-for name, s in (("Stay", stay), ("Random", rand)):
-    axes[1].axhline(s["SoL/s_max"], color=method_colour(name), ls=":", label=name)
-axes[0].set(xlabel="epoch", ylabel="cross-entropy")
+    st = styles[f"{method} s{seed}"]
+    axes[0].plot(h["epoch"], h["train_loss"], marker=st["marker"], ms=4, color=st["color"])
+    axes[0].plot(h["epoch"], h["val_loss"], ls="--", color=st["color"])
+    axes[1].plot(h["epoch"], h["val_SoL/s_max"], ms=4, **st, label=f"{method} s{seed}")
+for name, s, ls in (("Stay", stay, ":"), ("Random", rand, "-.")):
+    axes[1].axhline(s["SoL/s_max"], color=method_colour(name), ls=ls, lw=1, label=name)
+axes[0].set(xlabel="epoch", ylabel="cross-entropy", title="solid: train, dashed: held-out")
 axes[1].set(xlabel="epoch", ylabel="SoL / s_max, selection starts")
-for ax in axes:
-    ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5))
+fig.legend(*axes[1].get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0), ncol=3, frameon=False)
 fig.tight_layout()
 
 # %% [markdown]
@@ -287,8 +289,8 @@ starts = evaluation_starts(val_worlds, "val")
 starts = starts[starts[:, 0] == w_idx][:3]
 ep = run_episodes(main, val_worlds, starts)
 lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)  # most cells are near 1: spend the colours there
-fig, axes = plt.subplots(1, len(starts), figsize=(3.7 * len(starts), 4.8), squeeze=False)
-for i, ax in enumerate(axes[0]):
+fig, axes = map_grid([w.room] * len(starts))
+for i, ax in enumerate(axes):
     traj = ep.trajectory(i)
     plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
                   trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,

@@ -55,7 +55,7 @@ from matplotlib.patches import Patch
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import best_per_position, clipped_scale, plot_room_map, use_style, wrap
+from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
@@ -255,17 +255,15 @@ picks = {"success": success[np.argmax(ep.nos[success])] if len(success) else int
 # most positions have a heading near s_max: a scale clipped to the data shows where they do not
 best_rel = [best_per_position(w.score) / w.s_max for w in test_worlds]
 lo, hi = clipped_scale(best_rel)
-fig, axes = plt.subplots(-(-len(picks) // 2), 2, figsize=(8.5, 4.2 * -(-len(picks) // 2)), squeeze=False)
-for ax in axes.flat[len(picks):]:
-    ax.axis("off")
-for ax, (kind, i) in zip(axes.flat, picks.items()):
+fig, axes = map_grid([test_worlds[int(ep.world_index[i])].room for i in picks.values()])
+for ax, (kind, i) in zip(axes, picks.items()):
     w = test_worlds[int(ep.world_index[i])]
     traj = ep.trajectory(i)
     plot_room_map(w.room, ax=ax, values=best_rel[int(ep.world_index[i])], vmin=lo, vmax=hi,
                   trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,
-                  legend=ax is axes[0, 0], colorbar_label="best heading's score / s_max", extend="min")
+                  legend=ax is axes[0], colorbar_label="best heading's score / s_max", extend="min")
     ax.set_title(wrap(f"{kind}: {w.room_id}, SoL {rel[i]:.2f} s_max, NoS {ep.nos[i]} "
-                      f"(Look around {around_ep.sol[i] / w.s_max:.2f})", 44))
+                      f"(Look around {around_ep.sol[i] / w.s_max:.2f})", 34))
     steps = [describe_action(int(a)) for a in ep.actions[i][ep.step_mask[i]]]
     print(f"{kind}: " + ("; ".join(steps) or "stop at once"))
     print(f"   first view: {str(w.scores.captions[traj[0]])!r} -> last view: {str(w.scores.captions[traj[-1]])!r}")

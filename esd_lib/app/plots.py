@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
+from matplotlib.transforms import offset_copy
 
 from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL, Room, segmentation_palette
 
@@ -114,7 +115,10 @@ def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", vmin=None, v
         _arrow(ax, best[0], best[1], best[2], "k")
         handles.append(Line2D([], [], marker="*", ls="", color="gold", mec="k", ms=12, label="best viewpoint"))
     if legend and handles:
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0, -0.12), ncol=3, frameon=False)
+        # below the x-axis label at a distance in points: the same gap for flat and tall rooms
+        below = offset_copy(ax.transAxes, fig=ax.figure, y=-34, units="points")
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0, 0), bbox_transform=below, ncol=3,
+                  frameon=False)
     ax.set_xlim(-0.2, room.width + 0.2)
     ax.set_ylim(-0.2, room.depth + 0.2)
     ax.set_aspect("equal")
@@ -122,6 +126,21 @@ def plot_room_map(room: Room, ax=None, values=None, cmap="viridis", vmin=None, v
     ax.set_ylabel("z (m)")
     ax.set_title(title or f"{room.room_id} ({room.category.replace('_', ' ')})")
     return ax
+
+
+def map_grid(rooms, ncols: int = 2, width: float = 8.5, extra_h: float = 1.3):
+    """``(fig, axes)`` for floor plans of ``rooms``, ``ncols`` a row in a figure ``width`` inches
+    wide (8.5: a notebook column at 100 dpi, so 8-pt text stays 8 pt), each row as tall as its
+    flattest-to-tallest room needs plus ``extra_h`` inches for the title, axis labels and a legend;
+    the unused panels are switched off. ``axes`` is flat, one per room."""
+    n = max(1, len(rooms))
+    nrows = -(-n // ncols)
+    map_w = width / ncols - 1.4  # less the colour bar and the z label
+    aspect = max((r.depth + 0.4) / (r.width + 0.4) for r in rooms) if len(rooms) else 1.0
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width, nrows * (map_w * aspect + extra_h)), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    return fig, axes.flat[:n]
 
 
 def _label_furniture(ax, room: Room, fontsize: int = 8) -> None:
