@@ -148,7 +148,7 @@ policy_note = ("<b style='color:#b00020'>stand-in policy</b> (a tiny IL trained 
 # ## Your turn
 #
 # Try to find the star before the policy does: which views make the captioner name what the
-# detector sees, and which only earn "a white wall"? Press **Stop** when you think you are there,
+# detector sees, and which only earn a caption of walls and floor? Press **Stop** when you think you are there,
 # and compare with the policy in the summary.
 
 # %%
