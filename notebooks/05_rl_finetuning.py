@@ -242,7 +242,9 @@ assert all(np.isfinite(h["mean_return"]).all() for h in runs.values())
 # ## Before and after
 #
 # The same validation starts of a val/test room, greedy, with the IL policy and its REINFORCE
-# fine-tuning: where does fine-tuning send the agent?
+# fine-tuning: where does fine-tuning send the agent? Of the room's validation starts, the two
+# drawn are those where the two policies go different ways, else those where either walks at all
+# (an episode that stops at once shows nothing).
 
 # %%
 seed = seeds[0]
@@ -251,7 +253,14 @@ before = load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seed))
 after = load_policy(best_checkpoint(run_dir, "IL+RL (RGB+Segm.)", seed))
 w = val_worlds[0]
 starts = evaluation_starts(val_worlds, "val")
-starts = starts[starts[:, 0] == 0][:2]
+starts = starts[starts[:, 0] == 0]
+episodes = [run_episodes(pol, val_worlds, starts) for pol in (before, after)]
+differ = [i for i in range(len(starts)) if episodes[0].trajectory(i) != episodes[1].trajectory(i)]
+walk = [i for i in range(len(starts)) if max(episodes[0].nos[i], episodes[1].nos[i]) > 0 and i not in differ]
+shown = (differ + walk + list(range(len(starts))))[:2]
+print(f"{len(differ)} of the room's {len(starts)} validation starts go different ways after fine-tuning; "
+      f"{len(walk)} more walk at all; drawn: starts {[int(starts[i, 1]) for i in shown]}")
+starts = starts[shown]
 lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)  # most cells are near 1: spend the colours there
 fig, axes = plt.subplots(2, len(starts), figsize=(4.25 * len(starts), 9), squeeze=False)
 same = True
