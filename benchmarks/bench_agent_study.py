@@ -101,7 +101,8 @@ def main() -> None:
         row = {"overrides": overrides, "train_rooms": len(train_worlds), "margin": margin,
                "selection": by_margin[margin], "selection_by_margin": {str(m): f for m, f in by_margin.items()},
                "test": figures(run_episodes(LookaheadPolicy(net, margin), test_worlds, test), reference["test"]),
-               "train_seconds": round(seconds, 1), "epochs": history["epoch"][-1] if history["epoch"] else None}
+               "train_seconds": round(sum(history["seconds"]), 1), "seconds_this_run": round(seconds, 1),
+               "epochs": history["epoch"][-1] if history["epoch"] else None}
         rows[name] = row
         print(json.dumps({"variant": name, **{k: row[k] for k in ("margin", "selection", "test", "train_seconds")}}),
               flush=True)
