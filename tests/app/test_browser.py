@@ -449,3 +449,63 @@ def test_manual_agent_notebook_in_a_real_browser(tmp_path):
     assert seen["dirty_after_open"] is False, seen
     assert seen["script_unchanged_by_save"], "saving in JupyterLab changed the committed .py"
     assert seen["saved_ipynb_outputs"] > 0, seen  # the save did happen, into the .ipynb
+
+
+# Every executed notebook of a run, as a student opens it: no MathJax error, and no figure shrunk
+# so far that 8 pt text (11 px at matplotlib's 100 dpi) falls below 8 px on screen.
+MIN_FIGURE_SCALE = 8 / 11
+RENDER_JS = """() => {
+    const panel = '.jp-NotebookPanel:not(.lm-mod-hidden) ';
+    const images = Array.from(document.querySelectorAll(panel + '.jp-OutputArea-output img'));
+    return {
+        math: document.querySelectorAll(panel + 'mjx-container').length,
+        math_errors: Array.from(document.querySelectorAll(panel + 'mjx-merror'))
+            .map((e) => e.getAttribute('data-mjx-error') || e.textContent).slice(0, 5),
+        figures: images.filter((i) => i.naturalWidth > 0)
+            .map((i) => ({natural: i.naturalWidth, shown: i.clientWidth})),
+    };
+}"""
+
+
+def open_executed_notebooks(folder: Path, tmp: Path, window=(1280, 800)) -> dict:
+    """Open each executed notebook of ``folder`` in JupyterLab; what each shows (see RENDER_JS)."""
+    from playwright.sync_api import sync_playwright
+
+    chromium = ensure_chromium()
+    root = tmp / "executed"
+    root.mkdir()
+    for nb in sorted(folder.glob("[0-9][0-9]_*.ipynb")):
+        shutil.copy(nb, root / nb.name)
+    seen = {}
+    with jupyter_lab(root, tmp) as (base, token, _), sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(chromium), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": window[0], "height": window[1]})
+            page.set_default_timeout(60_000)
+            for nb in sorted(root.glob("*.ipynb")):
+                page.goto(f"{base}/lab/tree/{nb.name}?reset&token={token}")  # reset: only this notebook open
+                page.wait_for_selector(".jp-NotebookPanel:not(.lm-mod-hidden) .jp-Cell", state="attached",
+                                       timeout=120_000)
+                _open_file_browser(page)
+                page.wait_for_timeout(4000)  # MathJax typesets after the cells are drawn
+                seen[nb.stem] = page.evaluate(RENDER_JS)
+        finally:
+            browser.close()
+    return seen
+
+
+def test_executed_notebooks_show_no_mathjax_error_and_readable_figures(tmp_path):
+    folder = Path(os.environ.get("ESD_EXECUTED_NOTEBOOKS") or REPO / "runs" / "quick" / "notebooks")
+    if not any(folder.glob("[0-9][0-9]_*.ipynb")):
+        pytest.skip(f"no executed notebooks in {folder}: run `make reproduce` first (CI does)")
+    seen = open_executed_notebooks(folder, tmp_path)
+    print(json.dumps({k: {"math": v["math"], "math_errors": v["math_errors"], "figures": len(v["figures"]),
+                          "narrowest_scale": min((f["shown"] / f["natural"] for f in v["figures"]), default=None)}
+                      for k, v in seen.items()}, indent=1))
+    assert len(seen) >= 9, sorted(seen)
+    assert sum(v["math"] for v in seen.values()) > 0, "no formula rendered at all: the check would be blind"
+    errors = {k: v["math_errors"] for k, v in seen.items() if v["math_errors"]}
+    assert not errors, f"MathJax errors: {errors}"
+    small = {k: [f for f in v["figures"] if f["shown"] < MIN_FIGURE_SCALE * f["natural"]] for k, v in seen.items()}
+    small = {k: v for k, v in small.items() if v}
+    assert not small, f"figures shown below {MIN_FIGURE_SCALE:.2f} of their size (text under 8 px): {small}"
