@@ -118,7 +118,9 @@ def snapshot_figure(model: StepperModel, human_px: int = 256):
     """One figure of the app's state: the agent's view (the render, before the policy resizes it),
     the human view, the segmentation with a legend of the classes in view, and the map; the
     caption and score in the title. The figure is returned open (a notebook shows it as a plain image)."""
-    fig, axes = plt.subplots(1, 4, figsize=(12.5, 4.4), gridspec_kw={"width_ratios": [1, 1, 1, 1.25]})
+    # 2 x 2 in 8.5 inches: a notebook column shows it at its size, so 8 pt text stays 8 pt
+    fig, axes = plt.subplots(2, 2, figsize=(8.5, 8.6))
+    axes = axes.reshape(-1)
     v = model.viewpoint
     rgb = model.rgb()
     seen_px = f"; the policy reads {model.policy.config.image_size} px" if model.policy is not None else ""
@@ -135,6 +137,6 @@ def snapshot_figure(model: StepperModel, human_px: int = 256):
     t = model.score_terms()
     state = "stopped" if model.terminated else "out of steps" if model.truncated else "running"
     fig.suptitle(wrap(f"{model.room_id}, viewpoint {v}, step {model.steps} ({state}): \"{model.caption()}\" "
-                      f"score {t['score']:.3f} = {t['percent']:.0f}% of s_max {t['s_max']:.3f}", 120), fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.93))  # keep the panel titles below the figure's title
+                      f"score {t['score']:.3f} = {t['percent']:.0f}% of s_max {t['s_max']:.3f}", 90), fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))  # keep the panel titles below the figure's title
     return fig  # a notebook's inline backend saves with bbox_inches="tight": the legends below stay in
