@@ -26,6 +26,8 @@ lint: setup
 	$(VENV)/bin/ruff check .
 
 notebooks: setup  # make (or bring up to date) the git-ignored notebooks/NN_name.ipynb from the committed .py
+	$(PY) -c "from esd_lib.reproduce import notebook_series, write_ipynb; \
+	[write_ipynb(p, p.parent) for p in notebook_series() if not p.with_suffix('.ipynb').exists()]"  # with language_info
 	$(VENV)/bin/jupytext --sync notebooks/[0-9][0-9]_*.py
 
 lab: notebooks  # JupyterLab on the series; saving writes the .ipynb (ignored) and the .py (its text only)
