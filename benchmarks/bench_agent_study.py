@@ -37,7 +37,7 @@ from esd_lib.pipeline import load_worlds
 from esd_lib.train.lookahead import train_lookahead
 
 VARIANTS = {  # name -> overrides of the run configuration
-    "look-ahead, RGB+Segm.": [],
+    "look-ahead, RGB+Segm.": ["lookahead.variant=rgb+segm"],
     "look-ahead, RGB": ["lookahead.variant=rgb"],
     "look-ahead, Segm.": ["lookahead.variant=segm"],
     "look-ahead, half the epochs": ["lookahead.epochs=4"],

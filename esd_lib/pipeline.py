@@ -6,7 +6,8 @@ Every notebook starts from the same three parameters (``preset``, ``overrides``,
     run_dir = run_folder(run_dir)                    # absolute, against the repository root
     train_worlds = load_worlds(config, "train")      # renders, scores, worlds (cached)
 
-and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:`best_checkpoint`.
+and finds each learned method's checkpoints with :func:`checkpoint_dir` / :func:`best_checkpoint`,
+its trained policy with :func:`load_method_policy`.
 """
 from __future__ import annotations
 
@@ -22,17 +23,20 @@ from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.env import check_arguments as check_env_arguments
 from esd_lib.agent.episodes import all_starts
+from esd_lib.agent.lookahead import LookaheadPolicy
+from esd_lib.agent.policy import load_policy
 from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.captions.task_describers import describer_by_name
 from esd_lib.config import SEGMENTATIONS, RLConfig, RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.core.cluster import dask_client, require_distributed
-from esd_lib.evaluation.methods import IL_ROWS, LEARNED_METHODS, REGISTRY
+from esd_lib.evaluation.methods import IL_ROWS, LEARNED_METHODS, LOOKAHEAD_ROWS, REGISTRY
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.renders.segmentation import ensure_predicted_classes, predictions_path, segmenter_sha256
 from esd_lib.renders.views import build_views
 from esd_lib.train.il import train_il
+from esd_lib.train.lookahead import load_lookahead, train_lookahead
 from esd_lib.train.rl import literature_recipe, train_rl
 
 #: checkpoint folder of each learned method under ``run_dir/checkpoints/`` (from the methods' registry)
@@ -146,10 +150,20 @@ def best_checkpoint(run_dir: Path | str, method: str, seed: int) -> Path:
         if not (isinstance(score, (int, float)) and math.isfinite(score)):  # never validated: last.pt is the result
             return last
         raise FileNotFoundError(f"{best} is missing, but {last} records a best validation score of {score:.4g}: "
-                                f"rerun the notebook that trains {method!r} (04 for IL, 05 for RL) to retrain it "
-                                "rather than evaluate the last epoch")
+                                f"rerun the notebook that trains {method!r} (04 for IL and look-ahead, 05 for RL) "
+                                "to retrain it rather than evaluate the last epoch")
     raise FileNotFoundError(f"no checkpoint of {method!r} seed {seed} in {folder}: run the notebook that trains it "
-                            "(04 for IL, 05 for RL) with the same run_dir")
+                            "(04 for IL and look-ahead, 05 for RL) with the same run_dir")
+
+
+def load_method_policy(run_dir: Path | str, method: str, seed: int, config: RunConfig):
+    """The trained policy of a learned method from its best checkpoint, ready for
+    :func:`~esd_lib.agent.episodes.run_episodes`: a NavPolicy, or for the kit recipe a
+    LookaheadPolicy acting with the run's ``lookahead.margin``."""
+    path = best_checkpoint(run_dir, method, seed)
+    if REGISTRY[method].training == "lookahead":
+        return LookaheadPolicy(load_lookahead(path), config.lookahead.margin, name=method)
+    return load_policy(path)
 
 
 def make_env(preset: str | RunConfig | None = None, split: str = "train", overrides=(),
@@ -205,9 +219,10 @@ def rl_selection(run_dir: Path | str, method: str, seed: int) -> dict:
 # ----------------------------------------------------------------------------- training jobs
 @dataclass(frozen=True)
 class TrainingJob:
-    """One training run of a notebook, independent of the others: an IL variant (notebook 04) or a
-    REINFORCE run (notebook 05) of one method and seed. A job rebuilds its worlds from the caches,
-    so it runs the same in the notebook's kernel or in a dask worker process."""
+    """One training run of a notebook, independent of the others: an IL variant or the kit recipe's
+    look-ahead regression (notebook 04), or a REINFORCE run (notebook 05) of one method and seed. A
+    job rebuilds its worlds from the caches, so it runs the same in the notebook's kernel or in a
+    dask worker process."""
 
     method: str
     """The method (a learned row of :data:`esd_lib.evaluation.methods.REGISTRY`)."""
@@ -226,8 +241,8 @@ class TrainingJob:
 
 
 def il_jobs(config: RunConfig, run_dir: Path | str) -> list[TrainingJob]:
-    """Notebook 04's jobs: every IL row for every seed of the run."""
-    return [TrainingJob(m, s, config, str(run_dir)) for m in IL_METHODS for s in config.seeds]
+    """Notebook 04's jobs: every IL row, then the kit recipe's look-ahead, for every seed of the run."""
+    return [TrainingJob(m, s, config, str(run_dir)) for m in (*IL_METHODS, *LOOKAHEAD_ROWS) for s in config.seeds]
 
 
 def rl_jobs(config: RunConfig, run_dir: Path | str) -> list[TrainingJob]:
@@ -256,6 +271,9 @@ def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, pr
         demos = load_demonstrations(worlds, job.config.demos)
         il = dataclasses.replace(job.config.il, variant=m.variant, seed=job.seed, progress=progress)
         _, history = train_il(worlds, demos, worlds, select, il, run_dir=job.folder)
+    elif m.training == "lookahead":
+        lookahead = dataclasses.replace(job.config.lookahead, seed=job.seed, progress=progress)
+        _, history = train_lookahead(worlds, worlds, select, lookahead, run_dir=job.folder)
     else:
         rl = dataclasses.replace(job.rl or job.config.rl, seed=job.seed, progress=progress)
         _, history = train_rl(worlds, all_starts(worlds, "train"), worlds, select, rl, run_dir=job.folder,

@@ -28,6 +28,10 @@
 # The checkpoint kept (`best.pt`) is the epoch with the best SoL / s_max of greedy episodes from the
 # **train rooms' held-out starts** (one grid position in 16, never a demonstration start), so
 # choosing it never looks at the val/test starts that notebook 06 reports.
+#
+# Beyond the paper, the same notebook trains the kit's own agent, *Learned (kit recipe)*: a network
+# that predicts the scores one step ahead, so that after looking around the agent can walk to a view
+# its start cannot show (last section).
 
 # %% tags=["parameters"]
 preset = "quick"
@@ -48,16 +52,19 @@ import torch
 
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, run_episodes
+from esd_lib.agent.lookahead import lookahead_targets
 from esd_lib.agent.policy import NavPolicy, ObservationBank, load_policy
+from esd_lib.agent.yardsticks import LookAroundPolicy
 from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, run_styles, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
-from esd_lib.evaluation.methods import method_colour
+from esd_lib.evaluation.methods import REGISTRY, method_colour
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import (
     IL_METHODS,
     best_checkpoint,
     il_jobs,
+    load_method_policy,
     load_worlds,
     load_worlds_by_segmentation,
     predict_segmentations,
@@ -66,6 +73,7 @@ from esd_lib.pipeline import (
     segmentation_of,
 )
 from esd_lib.train.il import IGNORE, assert_loss_fell, batch_logits, batch_loss, make_batch, policy_config
+from esd_lib.train.lookahead import masked_mse
 
 use_style()
 config = load_config(preset, overrides)
@@ -221,8 +229,8 @@ del bank, batch, kit_net  # train_il builds its own bank
 # %% [markdown]
 # ## Training the variants
 #
-# One model class, parameterised by its input. Each IL row and seed is an independent training
-# job (`esd_lib.pipeline.TrainingJob`): with `workers = 1` they run here one after the other, with
+# One model class, parameterised by its input. Each IL row and seed (and the kit recipe's
+# look-ahead, last section) is an independent training job (`esd_lib.pipeline.TrainingJob`): with `workers = 1` they run here one after the other, with
 # `workers = N` as tasks of a local dask cluster of N single-threaded processes (each job trains on
 # one torch thread with its own seed, so the weights are the same either way). The learned
 # segmenter's predictions are built first, once, so the jobs share them. The curves show the
@@ -231,7 +239,7 @@ del bank, batch, kit_net  # train_il builds its own bank
 # %%
 for w in worlds.get("learned", []):
     w.prepare_images()  # build the segmenter's predictions into the cache (not into memory)
-jobs = il_jobs(config, run_dir)  # every IL row x seed, each an independent training job
+jobs = il_jobs(config, run_dir)  # every IL row (and the kit recipe) x seed, each an independent training job
 done = run_training_jobs(jobs, workers, scheduler, worlds_of=lambda job: worlds[segmentation_of(job.method, config)])
 histories = {}
 for job, out in zip(jobs, done):
@@ -246,10 +254,11 @@ for job, out in zip(jobs, done):
 stay = run_episodes(StayPolicy(), train_worlds, select).summary()
 rand = run_episodes(RandomPolicy(), train_worlds, select, greedy=False, seed=0).summary()
 # one colour and marker per run (the method's colour first); solid: train loss, dashed: held-out
-styles = run_styles([f"{m} s{seed}" for m, seed in histories],
-                    {f"{m} s{seed}": method_colour(m) for m, seed in histories})
+il_histories = {k: h for k, h in histories.items() if REGISTRY[k[0]].training == "il"}
+styles = run_styles([f"{m} s{seed}" for m, seed in il_histories],
+                    {f"{m} s{seed}": method_colour(m) for m, seed in il_histories})
 fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.6))
-for (method, seed), h in histories.items():
+for (method, seed), h in il_histories.items():
     st = styles[f"{method} s{seed}"]
     axes[0].plot(h["epoch"], h["train_loss"], marker=st["marker"], ms=4, color=st["color"])
     axes[0].plot(h["epoch"], h["val_loss"], ls="--", color=st["color"])
@@ -357,6 +366,56 @@ for name in ("twice the demonstrations", "twice the epochs"):
     gain = rows[name]["select_SoL/s_max"] - rows["preset"]["select_SoL/s_max"]
     print(f"{name}: {gain:+.3f} on selection, {rows[name]['train_seconds'] / rows['preset']['train_seconds']:.1f}x "
           "the training time")
+
+# %% [markdown]
+# ## Beyond the paper: the kit's own agent, learned look-ahead
+#
+# Looking around (7 turns, keep the best of the 8 headings) needs no learning and reaches most of
+# $s_{max}$ (notebook 06). What it cannot do is judge the positions next to it. *Learned (kit
+# recipe)* adds one network $f$ that reads the view $\boldsymbol I$ of heading $d$ (the policy's
+# encoder: ResNet on the image, mean bag of words) and predicts the score of each heading $h'$ of the
+# viewpoint one step forward,
+#
+# $$f(\boldsymbol I)_{h'} \approx s\big(\mathrm{forward}(\boldsymbol I), h'\big),\qquad h' = 0, \dots, 7,$$
+#
+# trained on the train rooms' score tables by the mean squared error over the steps that are free
+# ($m_{I,h'} = 1$):
+#
+# $$L = \frac{\sum_{I \in B} \sum_{h'} m_{I,h'} \big(f(\boldsymbol I)_{h'} - s_{I,h'}\big)^2}{\sum_{I, h'} m_{I,h'}}.$$
+#
+# An episode looks around, makes the one move-and-turn to the candidate predicted best if it beats
+# the best view seen, and goes back if the view reached is worse. It only ever ends at a view it
+# has seen, so on every start it ends at least as high as Look around: checked below on the
+# selection starts (train rooms). Its input and epochs were chosen on those starts by
+# `benchmarks/bench_agent_study.py`.
+
+# %%
+kit = "Learned (kit recipe)"
+kit_worlds = worlds[segmentation_of(kit, config)]
+target, valid = lookahead_targets(kit_worlds[0])
+pred = torch.zeros(len(target), 8)
+by_hand = float((((pred - torch.from_numpy(target)) ** 2) * torch.from_numpy(valid)).sum() / valid.sum())
+assert abs(by_hand - float(masked_mse(pred, torch.from_numpy(target), torch.from_numpy(valid).float()))) < 1e-6
+print(f"{kit_worlds[0].room_id}: {valid.mean():.0%} of the (view, heading ahead) pairs are free steps; "
+      f"predicting 0 everywhere costs L = {by_hand:.4f}")
+kit_history = histories[(kit, seeds[0])]
+kit_ep = run_episodes(load_method_policy(run_dir, kit, seeds[0], config), kit_worlds, select)
+around_ep = run_episodes(LookAroundPolicy(), kit_worlds, select)
+assert (kit_ep.sol >= around_ep.sol - 1e-6).all(), "the look-ahead must never end below Look around"
+walked = np.array([kit_ep.trajectory(i)[-1] // 8 != kit_ep.trajectory(i)[0] // 8 for i in range(len(kit_ep.sol))])
+gain = (kit_ep.sol - around_ep.sol) / kit_ep.s_max
+print(f"{kit} on the selection starts: SoL/s_max {kit_ep.summary()['SoL/s_max']:.4f} vs Look around "
+      f"{around_ep.summary()['SoL/s_max']:.4f}; it ends at another position from {walked.mean():.0%} of the "
+      f"starts, gaining {gain[walked].mean() if walked.any() else 0.0:+.4f} s_max there (NoS {kit_ep.nos.mean():.1f})")
+fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.2))
+axes[0].plot(kit_history["epoch"], kit_history["train_loss"], marker="o", ms=4, color=method_colour(kit))
+axes[0].set(xlabel="epoch", ylabel="masked MSE of the scores ahead", title="look-ahead regression, train")
+axes[1].plot(kit_history["epoch"], kit_history["val_SoL/s_max"], marker="o", ms=4, color=method_colour(kit),
+             label=kit)
+axes[1].axhline(around_ep.summary()["SoL/s_max"], color=method_colour("Look around"), ls=":", label="Look around")
+axes[1].set(xlabel="epoch", ylabel="SoL / s_max, selection starts")
+axes[1].legend(fontsize=8)
+fig.tight_layout()
 
 # %% [markdown]
 # ## Takeaway

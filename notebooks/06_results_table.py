@@ -53,7 +53,6 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from esd_lib.agent.episodes import run_episodes
-from esd_lib.agent.policy import load_policy
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, use_style, wrap
 from esd_lib.config import load_config
@@ -79,7 +78,7 @@ from esd_lib.evaluation.table import (
 )
 from esd_lib.pipeline import (
     METHOD_DIRS,
-    best_checkpoint,
+    load_method_policy,
     load_worlds_by_segmentation,
     rl_selection,
     run_folder,
@@ -111,7 +110,7 @@ print(f"{len(test_worlds)} val/test rooms: {len(starts['test'])} test starts, {l
 runs = baseline_runs(test_worlds, seeds)
 for method in METHOD_DIRS:
     for seed in seeds:
-        runs.append(Run(method, load_policy(best_checkpoint(run_dir, method, seed)),
+        runs.append(Run(method, load_method_policy(run_dir, method, seed, config),
                         worlds[segmentation_of(method, config)], seed))
 results = evaluate_runs(runs, starts, metrics=metrics)
 random_run = next(r for r in runs if r.method == "Random")
@@ -244,7 +243,7 @@ display(Markdown("\n".join(stands) + f"\n\nThe best learned row, {best_learned},
 # do not show.
 
 # %%
-policy = load_policy(best_checkpoint(run_dir, best_learned, seeds[0]))
+policy = load_method_policy(run_dir, best_learned, seeds[0], config)
 test_starts = starts["test"]
 ep = run_episodes(policy, worlds[segmentation_of(best_learned, config)], test_starts)
 around_ep = run_episodes(REGISTRY["Look around"].policy(), test_worlds, test_starts)
@@ -272,6 +271,72 @@ turn_share = float((np.concatenate(best_rel) >= 0.9).mean())
 display(Markdown(f"At {turn_share:.0%} of the test rooms' positions one of the 8 headings already scores at least "
                  f"0.9 s_max (the colour scale starts at {lo:.2f}): turning on the spot is nearly enough, which is why "
                  f"Look around ({results['Look around']['SoL/s_max']:.3f}) is the row a learned agent has to beat."))
+
+# %% [markdown]
+# ## The kit's own agent: a walk to a view its start cannot show
+#
+# *Learned (kit recipe)* (trained in notebook 04) looks around, then makes one move to the
+# neighbouring view its network predicts best, and comes back if that view is worse. It ends at a
+# view it has seen, so it can never end below Look around on a start (asserted); whatever it gains
+# comes from the starts where it walked. The episode drawn is the test start where walking gained
+# most over Look around.
+
+# %%
+kit = "Learned (kit recipe)"
+kit_worlds = worlds[segmentation_of(kit, config)]
+kit_ep = run_episodes(load_method_policy(run_dir, kit, seeds[0], config), kit_worlds, test_starts)
+assert (kit_ep.sol >= around_ep.sol - 1e-6).all(), "the look-ahead must never end below Look around"
+ends = np.array([kit_ep.trajectory(i)[-1] for i in range(len(test_starts))])
+walked = ends // 8 != test_starts[:, 1] // 8
+gain = (kit_ep.sol - around_ep.sol) / kit_ep.s_max
+kit_cmp = compare(results, kit, "Look around")
+print(f"{kit}: ends at another position from {walked.mean():.1%} of the {len(test_starts)} test starts; there it "
+      f"gains {gain[walked].mean() if walked.any() else 0.0:+.4f} s_max on average over Look around "
+      f"(better on {(gain[walked] > 1e-9).mean() if walked.any() else 0.0:.0%} of them). Over all starts: {kit_cmp}")
+ok = kit_cmp.diff >= 0.02 and kit_cmp.low > 0 and results[kit]["NoS"] <= 10
+print(f"{'reached' if ok else 'MISSED'}: the target >= Look around + 0.02 (interval above 0) at NoS <= 10 "
+      f"(NoS here {results[kit]['NoS']:.2f}; the target is set for the paper preset's three seeds)")
+if walked.any() and (gain[walked] > 1e-9).any():
+    i = int(np.flatnonzero(walked)[np.argmax(gain[walked])])
+    w = kit_worlds[int(kit_ep.world_index[i])]
+    traj = kit_ep.trajectory(i)
+    fig, axes = map_grid([w.room])
+    rel_w = best_per_position(w.score) / w.s_max
+    lo_w, hi_w = clipped_scale([rel_w])
+    plot_room_map(w.room, ax=axes[0], values=rel_w, vmin=lo_w, vmax=hi_w, trajectory=w.viewpoint(traj),
+                  best=w.viewpoint(w.best), label_objects=False, legend=True,
+                  colorbar_label="best heading's score / s_max", extend="min")
+    axes[0].set_title(wrap(f"{w.room_id}: {kit} {kit_ep.sol[i] / w.s_max:.2f} s_max, Look around "
+                           f"{around_ep.sol[i] / w.s_max:.2f} s_max (NoS {kit_ep.nos[i]})", 40))
+    fig.tight_layout()
+    print("; ".join(describe_action(int(a)) for a in kit_ep.actions[i][kit_ep.step_mask[i]]))
+    print(f"   best of the start's 8 headings: {str(w.scores.captions[around_ep.trajectory(i)[-1]])!r}\n"
+          f"   the view it walked to:          {str(w.scores.captions[traj[-1]])!r}")
+
+# %% [markdown]
+# How the recipe was chosen: `benchmarks/bench_agent_study.py` trains each variant on the train
+# rooms, picks the one with the best selection SoL / s_max, and reports each variant's paired
+# difference against Look around on the test starts (a committed study of this preset, not this
+# run). Two rows bound the design: the plan with the true scores ahead (a perfect network) and
+# stepping to a random neighbour (a network that learned nothing).
+
+# %%
+study_path = REPO / "benchmarks" / "results" / f"agent_study_{config.name}.json"
+if study_path.exists():
+    study = json.loads(study_path.read_text())
+    rows = {n: r["test"] for n, r in study["rows"].items() if n != "Look around"}
+    fig, ax = plt.subplots(figsize=(8.5, 0.45 * len(rows) + 1.2))
+    y = np.arange(len(rows))[::-1]
+    diffs = np.array([r["over_look_around"] for r in rows.values()])
+    lows, highs = np.array([r["interval"] for r in rows.values()]).T
+    ax.errorbar(diffs, y, xerr=[diffs - lows, highs - diffs], fmt="o", color="k", capsize=3)
+    ax.axvline(0, color=method_colour("Look around"), ls=":")
+    ax.set_yticks(y)
+    ax.set_yticklabels([n + (" (chosen)" if n == study["chosen"] else "") for n in rows], fontsize=8)
+    ax.set_xlabel(f"SoL / s_max over Look around, {study['test_starts']} test starts (95 % paired interval)")
+    fig.tight_layout()
+else:
+    print(f"no committed study for the {config.name!r} preset ({study_path.name}): run benchmarks/bench_agent_study.py")
 
 # %% [markdown]
 # ## The checks this table must pass, and the paper's orderings

@@ -8,7 +8,8 @@ from esd_lib.pipeline import TrainingJob, il_jobs, run_training_jobs
 
 TINY = ["train_per_category=1", "valtest_per_category=1", "render.size=16", "segmentation=oracle", "seeds=0",
         "demos.per_room=6", "il.epochs=2", "il.image_size=16", "il.hidden=16", "il.batch_trajectories=4",
-        "il.progress=false"]
+        "il.progress=false", "lookahead.epochs=2", "lookahead.image_size=16", "lookahead.views_per_epoch=256",
+        "lookahead.progress=false"]
 
 
 @pytest.fixture(scope="module")
@@ -45,10 +46,31 @@ def test_parallel_jobs_give_the_weights_of_the_serial_order(tiny, tmp_path):
 
 def test_jobs_of_notebook_04_and_bad_worker_counts(tiny, tmp_path):
     jobs = il_jobs(tiny, tmp_path)
-    assert [j.method for j in jobs] == ["IL (RGB)", "IL (Segm.)", "IL (RGB+Segm.)", "IL (RGB+oracle Segm.)"]
+    assert [j.method for j in jobs] == ["IL (RGB)", "IL (Segm.)", "IL (RGB+Segm.)", "IL (RGB+oracle Segm.)",
+                                        "Learned (kit recipe)"]
     assert jobs[0].folder == tmp_path / "checkpoints" / "il_rgb" / "seed0"
     with pytest.raises(ValueError, match="workers must be >= 1"):
         run_training_jobs(jobs, workers=0)
+
+
+def test_kit_recipe_trains_as_a_job_and_never_ends_below_look_around(tiny, tmp_path):
+    from esd_lib.agent.episodes import run_episodes
+    from esd_lib.agent.lookahead import LookaheadPolicy
+    from esd_lib.agent.yardsticks import LookAroundPolicy
+    from esd_lib.evaluation.table import evaluation_starts
+    from esd_lib.pipeline import load_method_policy, load_worlds
+
+    job = TrainingJob("Learned (kit recipe)", 0, tiny, str(tmp_path))
+    out = run_training_jobs([job], workers=1)[0]
+    assert out["history"]["epoch"] == [1, 2] and (job.folder / "best.pt").exists()
+    assert job.folder == tmp_path / "checkpoints" / "kit_lookahead" / "seed0"
+    policy = load_method_policy(tmp_path, "Learned (kit recipe)", 0, tiny)
+    assert isinstance(policy, LookaheadPolicy)
+    worlds = load_worlds(tiny, "train")
+    starts = evaluation_starts(worlds, "select")
+    kit, around = run_episodes(policy, worlds, starts), run_episodes(LookAroundPolicy(), worlds, starts)
+    assert (kit.sol >= around.sol - 1e-6).all()
+    assert kit.nos.max() <= 10  # 7 turns, at most one step out and one back, STOP not counted
 
 
 def test_segmenter_on_dask_workers_predicts_what_the_serial_loop_does(tiny, tmp_path, monkeypatch):

@@ -21,7 +21,7 @@ from esd_lib.agent.yardsticks import (
 )
 
 KINDS = ("baseline", "yardstick", "learned", "oracle")
-TRAININGS = ("none", "il", "rl", "il+rl")
+TRAININGS = ("none", "il", "rl", "il+rl", "lookahead")
 
 
 @dataclass(frozen=True)
@@ -35,11 +35,13 @@ class Method:
     colour: str
     """Its colour in every figure."""
     training: str = "none"
-    """How the policy is made: "none", "il" (notebook 04), "rl" (from scratch, 05) or "il+rl" (05)."""
+    """How the policy is made: "none", "il" (notebook 04), "rl" (from scratch, 05), "il+rl" (05) or
+    "lookahead" (the look-ahead regression of :mod:`esd_lib.train.lookahead`, notebook 04)."""
     folder: str | None = None
     """Checkpoint folder under ``run_dir/checkpoints/`` (learned rows)."""
     variant: str | None = None
-    """Policy input of a learned row: "rgb", "segm" or "rgb+segm"."""
+    """Policy input of a learned row: "rgb", "segm" or "rgb+segm" (None: the run configuration's
+    ``lookahead.variant``, for the kit recipe)."""
     segmentation: str | None = None
     """Where a learned row's Segm. input comes from: None (the run's ``segmentation``) or "oracle"."""
     in_paper: bool = False
@@ -67,6 +69,8 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
     Method("IL+RL (RGB+Segm.)", "learned", "#cb181d", "il+rl", "il+rl_rgb+segm", "rgb+segm", in_paper=True),
     Method("IL+RL (RGB+Segm.), entropy + Adam", "learned", "#e377c2", "il+rl", "il+rl_rgb+segm_tuned", "rgb+segm",
            in_table=False),
+    # beyond the paper: the best agent the kit trains (benchmarks/bench_agent_study.py chose it)
+    Method("Learned (kit recipe)", "learned", "#2ca02c", "lookahead", "kit_lookahead"),
     Method("Best within one move (privileged)", "yardstick", "#bcbd22", privileged=True,
            policy=BestWithinOneMovePolicy),
     Method("Nearest band (privileged)", "yardstick", "#9467bd", privileged=True, policy=NearestBandPolicy),
@@ -83,6 +87,8 @@ UNTRAINED_METHODS = tuple(m.name for m in REGISTRY.values() if m.policy is not N
 LEARNED_METHODS = tuple(m.name for m in REGISTRY.values() if m.kind == "learned")
 #: The imitation-learning rows (notebook 04).
 IL_ROWS = tuple(m.name for m in REGISTRY.values() if m.training == "il")
+#: The rows trained by look-ahead regression (notebook 04).
+LOOKAHEAD_ROWS = tuple(m.name for m in REGISTRY.values() if m.training == "lookahead")
 
 
 def method(name: str) -> Method:
