@@ -10,6 +10,10 @@ generator makes beyond the paper's ids, never val/test ones); the acting margin 
 on the selection starts among ``--margins``, and every variant is judged on the preset's own train
 rooms' selection starts. Two rows bound the design: the plan with the true scores ahead (privileged:
 what a perfect network would reach) and stepping to a random neighbour (a network that learned nothing).
+A margin of -1 means "always make the step" (the agent comes back when the view reached is worse).
+What limits the design is measured too (``diagnostics``): how well the score of a view predicts the
+score one step forward (the correlation of neighbouring views' scores), and how well the chosen
+variant's network predicts the scores ahead on the test rooms (correlation and R^2).
 Every variant stands beside *Look around* on the same starts: the paired room-clustered difference
 with its 95 % interval (``esd_lib.evaluation.statistics``). The row called "Learned (kit recipe)" is
 the variant with the best selection SoL/s_max.
@@ -26,7 +30,7 @@ import numpy as np
 import torch
 
 from esd_lib.agent.episodes import run_episodes
-from esd_lib.agent.lookahead import LookaheadPolicy, look_ahead, lookahead_targets
+from esd_lib.agent.lookahead import LookaheadPolicy, look_ahead, lookahead_targets, predict_lookahead
 from esd_lib.agent.yardsticks import LookAroundClimbPolicy, LookAroundPolicy, PlannedPolicy
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
@@ -57,11 +61,35 @@ def figures(episodes, reference) -> dict:
             "verdict": d.verdict}
 
 
+def score_field(worlds, net=None) -> dict:
+    """How predictable the scores one step ahead are in ``worlds``: the correlation of a view's score
+    with the score of the same heading one step forward, and (with ``net``) the correlation and R^2
+    of the network's predictions with the true scores ahead, all in units of each room's s_max."""
+    here, ahead, pred, true = [], [], [], []
+    for w in worlds:
+        target, valid = lookahead_targets(w)
+        v = np.arange(w.num_viewpoints)
+        same = valid[v, v % 8]  # the forward step is free: compare with the same heading there
+        here.append(w.score[same] / w.s_max)
+        ahead.append(target[v, v % 8][same] / w.s_max)
+        if net is not None:
+            pred.append(predict_lookahead(net, w)[valid] / w.s_max)
+            true.append(target[valid] / w.s_max)
+    out = {"corr_score_here_vs_one_step_forward": round(float(np.corrcoef(np.concatenate(here),
+                                                                          np.concatenate(ahead))[0, 1]), 3)}
+    if net is not None:
+        p, t = np.concatenate(pred), np.concatenate(true)
+        out.update({"prediction_corr": round(float(np.corrcoef(p, t)[0, 1]), 3),
+                    "prediction_R2": round(float(1 - ((p - t) ** 2).mean() / t.var()), 3)})
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--only", nargs="+", default=None, help="variant names to run")
-    parser.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.05, 0.1])
+    parser.add_argument("--margins", type=float, nargs="+", default=[-1.0, 0.0, 0.05],
+                        help="acting margins to choose from on the selection starts (-1: always step)")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -85,6 +113,7 @@ def main() -> None:
                         ("look-ahead stepping to a random neighbour", guess)):
         policy = PlannedPolicy(lambda w, v, t=table: look_ahead(w, v, t[id(w)]), name)
         rows[name] = {"test": figures(run_episodes(policy, test_worlds, test), reference["test"])}
+    nets = {}
     for name, overrides in VARIANTS.items():
         if args.only and name not in args.only:
             continue
@@ -103,16 +132,18 @@ def main() -> None:
                "test": figures(run_episodes(LookaheadPolicy(net, margin), test_worlds, test), reference["test"]),
                "train_seconds": round(sum(history["seconds"]), 1), "seconds_this_run": round(seconds, 1),
                "epochs": history["epoch"][-1] if history["epoch"] else None}
-        rows[name] = row
+        rows[name], nets[name] = row, net
         print(json.dumps({"variant": name, **{k: row[k] for k in ("margin", "selection", "test", "train_seconds")}}),
               flush=True)
     learned = [n for n in rows if "selection" in rows[n]]
     chosen = max(learned, key=lambda n: rows[n]["selection"]["SoL/s_max"]) if learned else None
+    diagnostics = {"train rooms": score_field(base_train),
+                   "test rooms": score_field(test_worlds, nets.get(chosen))}  # the chosen network's predictions
     result = {"preset": args.preset, "test_starts": int(len(test)), "chosen": chosen,
-              "Learned (kit recipe)": rows[chosen] if chosen else None, "rows": rows}
+              "Learned (kit recipe)": rows[chosen] if chosen else None, "rows": rows, "diagnostics": diagnostics}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1) + "\n")
-    print(json.dumps({"chosen": chosen, "out": str(out)}))
+    print(json.dumps({"chosen": chosen, "diagnostics": diagnostics, "out": str(out)}))
 
 
 if __name__ == "__main__":
