@@ -496,11 +496,13 @@ PRESETS: dict[str, RunConfig] = {
     # A few rooms, minutes. Its two imitation choices (band targets nearest to the start, K = 16
     # trajectories per optimiser step) win on the train rooms' selection starts of
     # benchmarks/bench_il_study.py (benchmarks/results/il_study.json); the paper preset keeps the paper's.
-    # Its look-ahead input (RGB) wins on the same starts in benchmarks/bench_agent_study.py
-    # (benchmarks/results/agent_study_quick.json); the paper preset's study ran the default only.
+    # Its look-ahead recipe (RGB input, margin -1: always make the step) wins on the same starts in
+    # benchmarks/bench_agent_study.py (benchmarks/results/agent_study_quick.json); the paper preset's
+    # study ran the default input at margin 0 only.
     "quick": RunConfig(name="quick", train_per_category=2, valtest_per_category=1, seeds=(0,),
                        demos=DemoConfig(per_room=60, target="nearest"), il=ILConfig(epochs=12, batch_trajectories=16),
-                       rl=RLConfig(updates=60, episodes_per_update=32), lookahead=LookaheadConfig(variant="rgb")),
+                       rl=RLConfig(updates=60, episodes_per_update=32),
+                       lookahead=LookaheadConfig(variant="rgb", margin=-1.0)),
     # The paper's rooms and protocol: targets drawn uniformly from the band, K = 100 (the defaults).
     "paper": RunConfig(name="paper"),
 }
