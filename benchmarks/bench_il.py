@@ -46,9 +46,9 @@ from esd_lib.agent.navigation import nav_graph
 from esd_lib.agent.policy import VARIANT_CHANNELS, NavPolicy, ObservationBank, PolicyConfig
 from esd_lib.agent.splits import start_split
 from esd_lib.agent.world import load_world
-from esd_lib.captions.describers import default_describer
 from esd_lib.config import ILConfig, load_config
 from esd_lib.core.runtime import seed_everything
+from esd_lib.describers.registry import default_describer
 from esd_lib.sim import load_room
 from esd_lib.train.il import batch_loss, make_batch
 

@@ -18,10 +18,10 @@ import json
 import resource
 import time
 
-from esd_lib.captions.describers import default_describer
 from esd_lib.config import DetectorConfig, RenderSpec
+from esd_lib.describers.registry import default_describer
+from esd_lib.perception.detector import detect_views
 from esd_lib.renders.views import load_views
-from esd_lib.scoring.detector import detect_views
 from esd_lib.scoring.scored_views import score_views
 from esd_lib.sim import CATEGORY_RANGES, ROOM_IDS, load_room
 
@@ -30,7 +30,7 @@ class _TimedDescriber:
     """Wraps a describer to measure the time spent captioning."""
 
     def __init__(self, inner):
-        self.inner, self.name, self.key, self.seconds = inner, inner.name, inner.key, 0.0
+        self.inner, self.name, self.key, self.dense, self.seconds = inner, inner.name, inner.key, inner.dense, 0.0
 
     def describe(self, images):
         start = time.perf_counter()

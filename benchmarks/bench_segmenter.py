@@ -20,7 +20,7 @@ from pathlib import Path
 import torch
 
 from esd_lib.config import load_config
-from esd_lib.renders.segmentation import DEFAULT_SEGMENTER, cached_segmenter, predict_classes, segmenter_sha256
+from esd_lib.perception.segmentation import DEFAULT_SEGMENTER, cached_segmenter, predict_classes, segmenter_sha256
 from esd_lib.renders.views import build_views, load_views
 
 

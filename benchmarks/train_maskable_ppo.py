@@ -28,7 +28,7 @@ import torch
 from sb3_contrib import MaskablePPO
 
 import esd_lib  # noqa: F401 - registers ESD-v0
-from esd_lib.renders.segmentation import DEFAULT_SEGMENTER
+from esd_lib.perception.segmentation import DEFAULT_SEGMENTER
 
 
 def main() -> None:

@@ -5,9 +5,12 @@ The packages follow the data flow, each stage importing only from the stages bef
     paper, core         the paper's constants; cache files, checkpoints, devices and seeds
     sim                 room -> viewpoints -> renders (procedural rooms, torch ray caster, backends)
     config              the run configuration: every setting of every stage, presets
+    lexicon             caption words and nouns, class names <-> nouns, structural classes, label terms
     renders             the render cache: every viewpoint of a room rendered once
-    captions            descriptions U(I): words, reference captions, the captioner, describers
-    scoring             detections O(I), word vectors, matching -> scores of every viewpoint
+    annotations         ground truth made from renders: view contents, reference captions, regions
+    describers          descriptions U(I): the Describer interface, Show and Tell, dense, paragraph
+    perception          detections O(I) (the simulated detector) and the learned segmenter
+    scoring             word vectors, matching -> scores of every viewpoint
     agent               actions, navigation, worlds, demonstrations, the policy, episodes, ESD-v0
     train               imitation learning and REINFORCE
     evaluation          caption metrics and the results table

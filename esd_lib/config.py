@@ -123,7 +123,7 @@ DEFAULT_CONFUSIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """How the simulated detector errs (:mod:`esd_lib.scoring.detector`). Areas are fractions of the image."""
+    """How the simulated detector errs (:mod:`esd_lib.perception.detector`). Areas are fractions of the image."""
 
     min_pixels: int = 10
     """An object with fewer visible pixels is never detected (>= 1)."""

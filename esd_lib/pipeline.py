@@ -23,14 +23,14 @@ from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.env import check_arguments as check_env_arguments
 from esd_lib.agent.episodes import all_starts
 from esd_lib.agent.world import RoomWorld, load_world
-from esd_lib.captions.task_describers import describer_by_name
 from esd_lib.config import SEGMENTATIONS, RLConfig, RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.core.cluster import dask_client, require_distributed
+from esd_lib.describers.registry import describer_by_name
 from esd_lib.evaluation.methods import IL_ROWS, LEARNED_METHODS, REGISTRY
 from esd_lib.evaluation.table import evaluation_starts
-from esd_lib.renders.segmentation import ensure_predicted_classes, predictions_path, segmenter_sha256
+from esd_lib.perception.segmentation import ensure_predicted_classes, predictions_path, segmenter_sha256
 from esd_lib.renders.views import build_views
 from esd_lib.train.il import train_il
 from esd_lib.train.rl import literature_recipe, train_rl
@@ -76,7 +76,7 @@ def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str
 
 def predict_segmentations(config: RunConfig, split: str, workers: int = 1, scheduler: str | None = None) -> int:
     """Run the learned segmenter over every viewpoint of the ``split`` rooms not predicted yet, and
-    cache the class maps (:func:`esd_lib.renders.segmentation.load_predicted_classes`); returns how
+    cache the class maps (:func:`esd_lib.perception.segmentation.load_predicted_classes`); returns how
     many rooms it predicted.
 
     The paper preset's 100 train rooms take about 14 s each on one core, so with ``workers > 1``

@@ -41,8 +41,8 @@ import numpy as np
 from esd_lib.app.plots import colorize_segmentation, plot_room_map, segmentation_legend, show_views, use_style
 from esd_lib.config import load_config
 from esd_lib.evaluation.perception import segmentation_figures, write_perception
+from esd_lib.perception.segmentation import load_predicted_classes
 from esd_lib.pipeline import run_folder
-from esd_lib.renders.segmentation import load_predicted_classes
 from esd_lib.renders.views import build_views, load_views
 from esd_lib.sim import CLASS_NAMES, STRUCTURAL, load_room, render
 
@@ -216,7 +216,7 @@ check("00.2", answer, room=rooms[0], viewpoints=centres[rooms[0].room_id], size=
 # %% [markdown]
 # **3.** Write the segmenter's per-class IoU yourself from `predicted` and `views.class_ids` (the
 # first val/test room above), as a function `class_iou(predicted, exact) -> {class name: IoU}`; the
-# check compares it with `esd_lib.renders.segmentation`. Is the class with the lowest IoU one of the
+# check compares it with `esd_lib.perception.segmentation`. Is the class with the lowest IoU one of the
 # hardest classes printed above, and why might it be hard at 64 px?
 
 # %%

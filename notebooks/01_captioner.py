@@ -39,14 +39,12 @@ import json
 
 import numpy as np
 
+from esd_lib.annotations.corpus import caption_corpus, mistakes
+from esd_lib.annotations.references import references_for_views
 from esd_lib.app.plots import plot_score_curves, show_views
-from esd_lib.captions.corpus import caption_corpus, mistakes
-from esd_lib.captions.describers import DEFAULT_CAPTIONER
-from esd_lib.captions.files import load_captioner
-from esd_lib.captions.model import CaptionerConfig, caption_images
-from esd_lib.captions.references import references_for_views
-from esd_lib.captions.training import assert_loss_fell, train_captioner
 from esd_lib.config import load_config
+from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, CaptionerConfig, caption_images, load_captioner
+from esd_lib.describers.show_and_tell_training import assert_loss_fell, train_captioner
 from esd_lib.evaluation.caption_metrics import caption_metrics
 from esd_lib.pipeline import run_folder
 from esd_lib.renders.views import build_views, load_views
@@ -126,7 +124,7 @@ assert table["shipped weights"]["CIDEr"] > table["small run (this notebook)"]["C
 import torch
 import torch.nn.functional as F
 
-from esd_lib.captions.model import BOS_ID, EOS_ID, PAD_ID
+from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID
 
 
 @torch.no_grad()
@@ -161,7 +159,7 @@ for c in mine[:4]:
 # %%
 from collections import Counter
 
-from esd_lib.captions.contents import view_contents
+from esd_lib.annotations.contents import view_contents
 from esd_lib.scoring.matching import noun_terms
 
 room_id = config.rooms("valtest")[1]

@@ -48,21 +48,21 @@ import numpy as np
 from IPython.display import Markdown, display
 
 from esd_lib.agent.episodes import run_episodes
+from esd_lib.annotations.references import references_for_views
+from esd_lib.annotations.regions import join_sentences, room_targets, target_corpus
 from esd_lib.app.plots import draw_regions, use_style, wrap
-from esd_lib.captions.describers import Description, Region
-from esd_lib.captions.references import references_for_views
-from esd_lib.captions.regions import join_sentences, room_targets, target_corpus
-from esd_lib.captions.task_describers import describer_by_name
-from esd_lib.captions.words import caption_nouns
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
+from esd_lib.describers.interface import Description, Region
+from esd_lib.describers.registry import describer_by_name
 from esd_lib.evaluation.caption_metrics import ALL_METRICS, caption_metrics_many
 from esd_lib.evaluation.dense_metrics import dense_ap, text_match, whole_view_baseline
 from esd_lib.evaluation.table import baseline_runs, evaluate_runs, evaluation_starts
+from esd_lib.lexicon import caption_nouns
+from esd_lib.perception.detector import Detection
 from esd_lib.pipeline import load_worlds, run_folder
 from esd_lib.renders.views import load_spec_room, load_views
 from esd_lib.scoring import vectors
-from esd_lib.scoring.detector import Detection
 from esd_lib.scoring.matching import box_iou, dense_weights, noun_terms
 from esd_lib.scoring.scored_views import rescore, score_description
 from esd_lib.sim import CLASS_ID
@@ -115,7 +115,7 @@ print(f"paragraph nouns W(U(I)) = {noun_terms(paragraph, config.score)} (k = 1; 
 # ## 2 · What each describer says, measured on its own task
 #
 # Every `stride`-th view of the val/test rooms (never seen in training), with the targets each task
-# is trained on (`esd_lib/captions/regions.py`, from the renderer's instance segmentation): the view's
+# is trained on (`esd_lib/annotations/regions.py`, from the renderer's instance segmentation): the view's
 # **true regions** (every object instance covering ≥ 1 % of the image, its tight box and 3 reference
 # phrases) and **3 reference paragraphs**; the captioner's 5 reference captions for comparison.
 #

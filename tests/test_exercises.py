@@ -16,17 +16,17 @@ import torch
 
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank
+from esd_lib.annotations.regions import target_corpus
 from esd_lib.app.exercises import EXERCISES, check, judge
 from esd_lib.app.stepper import StepperModel
-from esd_lib.captions.describers import DEFAULT_CAPTIONER
-from esd_lib.captions.files import load_captioner
-from esd_lib.captions.regions import target_corpus
-from esd_lib.captions.task_describers import DenseDescriber, describer_by_name
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import save_training
+from esd_lib.describers.dense import DenseDescriber
+from esd_lib.describers.registry import describer_by_name
+from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, load_captioner
+from esd_lib.perception.segmentation import load_predicted_classes
 from esd_lib.pipeline import load_worlds
-from esd_lib.renders.segmentation import load_predicted_classes
 from esd_lib.renders.views import load_views
 from esd_lib.scoring import vectors
 from esd_lib.sim import load_room

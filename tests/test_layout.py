@@ -11,8 +11,12 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "esd_lib"
 
 #: Layers in data-flow order: a module may import from its own layer and the layers before it.
-LAYERS = ["paper", "core", "sim", "config", "renders", "captions", "scoring", "agent", "train", "evaluation", "app",
-          "pipeline", "reproduce", "__main__"]
+LAYERS = ["paper", "core", "sim", "config", "lexicon", "renders", "annotations", "describers", "perception", "scoring",
+          "agent", "train", "evaluation", "app", "pipeline", "reproduce", "__main__"]
+#: The most modules (``__init__.py`` included) a package may hold: past it, it is two packages.
+MAX_MODULES = 10
+#: Packages over the limit, and why (strict xfail: once one is split, its entry must go).
+OVER_THE_LIMIT = {"esd_lib/agent": "agent/ (11 modules) is edited in a parallel branch; it is split there"}
 #: Third-party packages that are optional extras: the only imports allowed inside functions.
 OPTIONAL = {"transformers", "ai2thor", "dask", "distributed", "sb3_contrib", "stable_baselines3"}
 
@@ -101,13 +105,28 @@ def test_no_writes_into_other_objects_private_fields(path):
                     f"{path.name}:{node.lineno}: writes {ast.unparse(target)}, a private field of another object"
 
 
-@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
-def test_long_modules_say_why(path):
-    text = path.read_text()
-    lines = text.count("\n")
-    if lines > 420:
-        doc = ast.get_docstring(ast.parse(text)) or ""
-        assert "longer than" in doc.lower(), f"{path.name} has {lines} lines and its docstring does not say why"
+def packages():
+    return [pytest.param(p, marks=pytest.mark.xfail(reason=OVER_THE_LIMIT[str(p.relative_to(PACKAGE.parent))],
+                                                    strict=True))
+            if str(p.relative_to(PACKAGE.parent)) in OVER_THE_LIMIT else p
+            for p in sorted({p.parent for p in modules()})]
+
+
+@pytest.mark.parametrize("package", packages(), ids=lambda p: str(p.relative_to(PACKAGE.parent)))
+def test_packages_hold_at_most_ten_modules(package):
+    count = len(list(package.glob("*.py")))
+    where = package.relative_to(PACKAGE.parent)
+    assert count <= MAX_MODULES, f"{where} holds {count} modules (at most {MAX_MODULES}, __init__.py included): " \
+                                 "split it by task"
+
+
+def test_every_package_is_a_stage_of_the_data_flow():
+    """Each folder of the kit is a package (has ``__init__.py``) and a layer of :data:`LAYERS`."""
+    for folder in (p for p in PACKAGE.iterdir() if p.is_dir() and p.name != "__pycache__"):
+        assert (folder / "__init__.py").exists(), f"{folder.name}/ has no __init__.py"
+        assert folder.name in LAYERS, f"{folder.name}/ is not a layer of LAYERS"
+    for path in PACKAGE.glob("*.py"):
+        assert path.stem in LAYERS or path.stem == "__init__", f"{path.name} is not a layer of LAYERS"
 
 
 def test_every_noqa_says_why():
@@ -123,7 +142,8 @@ def test_every_noqa_says_why():
 
 def test_the_packages_read_as_the_data_flow():
     stages = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
-    assert stages == {"core", "sim", "renders", "captions", "scoring", "agent", "train", "evaluation", "app"}
+    assert stages == {"core", "sim", "renders", "annotations", "describers", "perception", "scoring", "agent", "train",
+                      "evaluation", "app"}
     doc = ast.get_docstring(ast.parse((PACKAGE / "__init__.py").read_text()))
     names = [re.split(r"\s{2,}", line.strip())[0] for line in doc.splitlines() if line.startswith("    ")]
     order = [w.strip(",") for w in " ".join(names).split()]

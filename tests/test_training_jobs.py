@@ -54,8 +54,8 @@ def test_jobs_of_notebook_04_and_bad_worker_counts(tiny, tmp_path):
 def test_segmenter_on_dask_workers_predicts_what_the_serial_loop_does(tiny, tmp_path, monkeypatch):
     import numpy as np
 
+    from esd_lib.perception.segmentation import load_predicted_classes
     from esd_lib.pipeline import predict_segmentations
-    from esd_lib.renders.segmentation import load_predicted_classes
 
     rooms = tiny.rooms("train")
     for workers, cache in ((1, tmp_path / "serial"), (2, tmp_path / "parallel")):

@@ -3,9 +3,9 @@ import numpy as np
 
 from esd_lib.agent.navigation import transition_table
 from esd_lib.agent.world import RoomWorld, default_bow_vocabulary
-from esd_lib.captions.describers import Description
-from esd_lib.captions.words import label_words
 from esd_lib.config import RenderSpec
+from esd_lib.describers.interface import Description
+from esd_lib.lexicon import label_words
 from esd_lib.scoring.scored_views import RoomScores
 from esd_lib.sim import CLASS_ID, CLASS_NAMES, NUM_CLASSES, STRUCTURAL, Room, load_room, render, room_category
 
@@ -48,6 +48,7 @@ class MeanColourDescriber:
     a sink', dark ones 'a white wall'. Real enough to give every room a spread of scores."""
 
     name = "mean-colour"
+    dense = False  # regions, when asked for, are optional: scored as dense where a view has them
 
     def __init__(self, key="mean-colour-v1", regions=False):
         self.key, self.regions, self.calls = key, regions, 0

@@ -10,7 +10,7 @@ Kept words (in GloVe's order, which is roughly by frequency):
 * the ``--top`` most frequent purely alphabetic words (default 30,000), and
 * every word the kit's vocabularies use, wherever it ranks: the words of ``CLASS_NAMES`` split
   from CamelCase (raw and singular), every word of the noun lexicon and stop-word list of
-  :mod:`esd_lib.captions.words`, their regular plurals, and the common caption words below.
+  :mod:`esd_lib.lexicon`, their regular plurals, and the common caption words below.
 
 The matrix is stored as float16 (cosines change by about 1e-3) with ``np.save`` (no pickle;
 the output is byte-for-byte reproducible). Run: ``python tools/make_vectors.py``.
@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from esd_lib.captions import words as text
-from esd_lib.captions.words import label_words
+from esd_lib import lexicon as text
 from esd_lib.core.cache import REPO, file_sha256
+from esd_lib.lexicon import label_words
 from esd_lib.scoring.vectors import DEFAULT_DIR, DEFAULT_STEM
 from esd_lib.sim.classes import CLASS_NAMES
 

@@ -16,12 +16,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from esd_lib.captions.corpus import caption_corpus, mistakes
-from esd_lib.captions.describers import DEFAULT_CAPTIONER
-from esd_lib.captions.files import save_captioner
-from esd_lib.captions.model import CaptionerConfig, caption_images
-from esd_lib.captions.training import train_captioner
+from esd_lib.annotations.corpus import caption_corpus, mistakes
 from esd_lib.config import load_config
+from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, CaptionerConfig, caption_images, save_captioner
+from esd_lib.describers.show_and_tell_training import train_captioner
 from esd_lib.evaluation.caption_metrics import caption_metrics
 from esd_lib.renders.views import build_views
 

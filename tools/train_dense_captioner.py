@@ -20,10 +20,10 @@ from pathlib import Path
 
 import torch
 
-from esd_lib.captions.dense import DenseConfig, dense_regions, save_dense, train_dense
-from esd_lib.captions.regions import target_corpus
+from esd_lib.annotations.regions import target_corpus
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
+from esd_lib.describers.dense import DenseConfig, dense_regions, save_dense, train_dense
 from esd_lib.evaluation.dense_metrics import dense_ap, whole_view_baseline
 
 DEFAULT_OUT = REPO / "data" / "dense_captioner" / "dense_captioner.pt"

@@ -18,12 +18,11 @@ from pathlib import Path
 
 import torch
 
-from esd_lib.captions.describers import DEFAULT_CAPTIONER
-from esd_lib.captions.files import load_captioner
-from esd_lib.captions.paragraph import ParagraphConfig, paragraph_texts, save_paragraph, train_paragraph
-from esd_lib.captions.regions import join_sentences, target_corpus
+from esd_lib.annotations.regions import join_sentences, target_corpus
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
+from esd_lib.describers.paragraph import ParagraphConfig, paragraph_texts, save_paragraph, train_paragraph
+from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, load_captioner
 from esd_lib.evaluation.caption_metrics import caption_metrics
 
 DEFAULT_OUT = REPO / "data" / "paragraph" / "paragraph.pt"

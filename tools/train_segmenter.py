@@ -26,7 +26,7 @@ from tqdm.auto import tqdm
 
 from esd_lib.config import load_config
 from esd_lib.core.cache import file_sha256
-from esd_lib.renders.segmentation import (
+from esd_lib.perception.segmentation import (
     DEFAULT_SEGMENTER,
     SegmenterConfig,
     confusion_matrix,
@@ -35,7 +35,7 @@ from esd_lib.renders.segmentation import (
     predict_classes,
     save_segmenter,
 )
-from esd_lib.renders.segmentation_training import train_segmenter
+from esd_lib.perception.segmentation_training import train_segmenter
 from esd_lib.renders.views import build_views, load_views
 from esd_lib.sim import CLASS_NAMES
 
@@ -136,7 +136,7 @@ def write_report(path: Path, report: dict, weights: Path) -> None:
     lines = [
         "# Segmenter training report",
         "",
-        "The kit's stand-in for the paper's PSPNet: `esd_lib.renders.segmentation.Segmenter`, a small "
+        "The kit's stand-in for the paper's PSPNet: `esd_lib.perception.segmentation.Segmenter`, a small "
         f"fully-convolutional net (4 encoder stages, residual blocks at 1/8 resolution: {c['context_blocks']}, "
         "a pyramid pooling module with "
         f"{'/'.join(map(str, c['ppm_bins']))} bins, a decoder with a skip from each stage), "

@@ -15,11 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from esd_lib.agent.navigation import nav_graph, transition_table
-from esd_lib.captions.references import COCO_NAMES, SCENE_WORDS
-from esd_lib.captions.words import bag_of_words, singularize
 from esd_lib.config import SEGMENTATIONS, DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.core.cache import LazyArray, cache_root, load_npz_member
-from esd_lib.renders.segmentation import ensure_predicted_classes, load_predicted_classes, segmenter_sha256
+from esd_lib.lexicon import COCO_NAMES, SCENE_WORDS, bag_of_words, singularize
+from esd_lib.perception.segmentation import ensure_predicted_classes, load_predicted_classes, segmenter_sha256
 from esd_lib.renders.views import build_views, load_spec_room, views_key
 from esd_lib.scoring.scored_views import RoomScores, ScoreBand, load_scores
 from esd_lib.sim import Room
@@ -139,7 +138,7 @@ def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detecto
 
     The room comes from ``spec.backend`` (procedural by default, or e.g. AI2-THOR); its scores
     from :func:`esd_lib.scoring.scored_views.load_scores` with ``detector`` and ``score``; the
-    agent's segmentation from the learned segmenter ("learned", :mod:`esd_lib.renders.segmentation`)
+    agent's segmentation from the learned segmenter ("learned", :mod:`esd_lib.perception.segmentation`)
     or the renderer's exact class map ("oracle").
     """
     if segmentation not in SEGMENTATIONS:

@@ -33,16 +33,16 @@ from esd_lib.agent.navigation import nav_graph
 from esd_lib.agent.policy import ObservationBank, load_policy
 from esd_lib.agent.yardsticks import look_around
 from esd_lib.app.plots import best_per_position
-from esd_lib.captions.describers import Description
-from esd_lib.captions.model import caption_images
-from esd_lib.captions.task_describers import DenseDescriber
-from esd_lib.captions.words import caption_nouns
 from esd_lib.config import ScoreConfig, load_config
 from esd_lib.core.runtime import seed_everything, torch_threads
+from esd_lib.describers.dense import DenseDescriber
+from esd_lib.describers.interface import Description
+from esd_lib.describers.show_and_tell import caption_images
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
 from esd_lib.evaluation.perception import MIN_VISIBLE_PIXELS, is_grounded
+from esd_lib.lexicon import caption_nouns
 from esd_lib.paper import T
-from esd_lib.renders.segmentation import confusion_matrix, metrics_from_confusion
+from esd_lib.perception.segmentation import confusion_matrix, metrics_from_confusion
 from esd_lib.scoring.matching import dense_weights, noun_terms, object_terms
 from esd_lib.scoring.scored_views import rescore, score_description
 from esd_lib.sim import CLASS_NAMES, Camera, load_room, render
@@ -156,7 +156,7 @@ def _00_3(answer, predicted, exact):
         return False, f"classes differ: missing {sorted(set(kit) - set(mine))}, extra {sorted(set(mine) - set(kit))}"
     bad = [k for k in kit if abs(mine[k] - kit[k]) > 1e-6]
     if bad:
-        return False, f"IoU differs from esd_lib.renders.segmentation for {bad[:5]}"
+        return False, f"IoU differs from esd_lib.perception.segmentation for {bad[:5]}"
     worst = min(kit, key=kit.get)
     return True, f"same as the library for all {len(kit)} classes; the hardest here is {worst} ({kit[worst]:.2f})"
 

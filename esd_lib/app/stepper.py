@@ -33,8 +33,8 @@ from esd_lib.agent.world import RoomWorld, load_world
 from esd_lib.agent.yardsticks import look_around
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import colorize_segmentation
-from esd_lib.captions.describers import default_describer
 from esd_lib.config import RenderSpec
+from esd_lib.describers.registry import default_describer
 from esd_lib.sim import CLASS_NAMES, get_backend, segmentation_palette
 
 HUMAN_VIEWS_KEPT = 128  # larger renders kept in memory (256 px: 0.2 MB each)

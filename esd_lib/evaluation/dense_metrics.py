@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from esd_lib.captions.words import caption_nouns, tokenize
+from esd_lib.lexicon import caption_nouns, tokenize
 from esd_lib.scoring.matching import box_iou
 
 IOU_THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7)
@@ -58,9 +58,9 @@ def dense_ap(predictions, truths, iou_thresholds=IOU_THRESHOLDS, criteria=TEXT_C
 
     Args:
         predictions: per view a list of (box (x0, y0, x1, y1) pixels, phrase, confidence) (or
-            :class:`~esd_lib.captions.describers.Region`).
+            :class:`~esd_lib.describers.interface.Region`).
         truths: per view a list of true regions with ``.box`` and ``.phrases``
-            (:class:`~esd_lib.captions.regions.TrueRegion`).
+            (:class:`~esd_lib.annotations.regions.TrueRegion`).
 
     Each prediction (most confident first, per view) takes the unmatched true region it overlaps
     most; it is a hit when that IoU >= t and its phrase passes the criterion. Returns

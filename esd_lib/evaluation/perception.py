@@ -21,19 +21,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from esd_lib.agent.episodes import random_baseline
 from esd_lib.agent.world import RoomWorld
-from esd_lib.captions.references import CATEGORY_NAMES, COCO_NAMES
-from esd_lib.captions.words import STRUCTURAL_NOUNS, caption_nouns
 from esd_lib.config import ScoreConfig
 from esd_lib.core.cache import atomic_write
 from esd_lib.evaluation.table import evaluation_starts
-from esd_lib.renders.segmentation import (
+from esd_lib.lexicon import STRUCTURAL_NOUNS, caption_nouns, noun_classes, object_classes
+from esd_lib.perception.segmentation import (
     DEFAULT_SEGMENTER,
     confusion_matrix,
     load_predicted_classes,
@@ -43,7 +41,6 @@ from esd_lib.renders.segmentation import (
 )
 from esd_lib.renders.stats import view_stats
 from esd_lib.renders.views import RoomViews, load_views
-from esd_lib.scoring.matching import label_term, object_classes
 from esd_lib.scoring.scored_views import rescore
 from esd_lib.sim import CLASS_ID, NUM_CLASSES, room_split
 
@@ -54,24 +51,6 @@ MIN_VISIBLE_PIXELS = 20
 
 #: A reading decided by richness almost alone: sim divided by max(n, m) of label words, lambda = 5.
 RICHNESS_LED = "max(n, m), words, lam=5"
-
-
-@lru_cache(maxsize=1)
-def noun_classes() -> dict[str, frozenset[int]]:
-    """Caption noun -> the classes it can name: the reference captions' names of each class, the
-    class's own label term, and a label's head noun ("table" names every kind of table)."""
-    table: dict[str, set[int]] = {}
-    for name, names in COCO_NAMES.items():
-        term = label_term(name)
-        for n in (*names, term, term.split()[-1]):
-            table.setdefault(n, set()).add(CLASS_ID[name])
-    for per_class in CATEGORY_NAMES.values():
-        for name, names in per_class.items():
-            for n in names:
-                table.setdefault(n, set()).add(CLASS_ID[name])
-    for noun, name in STRUCTURAL_NOUNS.items():
-        table.setdefault(noun, set()).add(CLASS_ID[name])
-    return {n: frozenset(c) for n, c in table.items()}
 
 
 @dataclasses.dataclass

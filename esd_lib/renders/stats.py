@@ -1,7 +1,7 @@
 """What each render shows of each object: visible pixels and tight boxes per instance.
 
-renders -> **view statistics** -> the detector O(I) (:mod:`esd_lib.scoring.detector`) and the
-reference captions (:mod:`esd_lib.captions.references`). By default structural pixels
+renders -> **view statistics** -> the detector O(I) (:mod:`esd_lib.perception.detector`) and the
+reference captions (:mod:`esd_lib.annotations.references`). By default structural pixels
 (floor, walls, windows, doors, ...) are not counted: they are not furniture.
 """
 from __future__ import annotations

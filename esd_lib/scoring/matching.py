@@ -42,24 +42,13 @@ import numpy as np
 from gensim.models import KeyedVectors
 from scipy.optimize import linear_sum_assignment
 
-from esd_lib.captions.words import STRUCTURAL_NOUNS, caption_nouns, label_words, require_text
 from esd_lib.config import NORMALISATIONS, ScoreConfig
+from esd_lib.lexicon import STRUCTURAL_NOUNS, caption_nouns, label_term, label_words, object_classes, require_text
 from esd_lib.scoring.vectors import cosine_matrix
-from esd_lib.sim.classes import CLASS_ID, CLASS_NAMES, OPENINGS, SHELL, STRUCTURAL
+from esd_lib.sim.classes import CLASS_ID, CLASS_NAMES
 
 
 # ----------------------------------------------------------------------------- terms
-def object_classes(config: ScoreConfig) -> frozenset[int]:
-    """Class ids that count as objects under ``config.structural`` (Void and light switches never)."""
-    extra = {"none": set(), "openings": OPENINGS, "all": OPENINGS | SHELL}[config.structural]
-    return frozenset(c for c in range(len(CLASS_NAMES)) if c not in STRUCTURAL or c in extra)
-
-
-def label_term(label: str) -> str:
-    """The term of a class label: "CoffeeTable" -> "coffee table"."""
-    return " ".join(label_words(label))
-
-
 def check_terms(name: str, terms) -> list[str]:
     """``terms`` as a list of non-empty strings; TypeError naming the argument for a string (not a list)
     or a non-string entry (None, NaN from a table's empty cell)."""

@@ -1,7 +1,7 @@
 """Scored viewpoints: for every viewpoint its caption U(I), detections O(I) and score(I).
 
 renders -> descriptions and detections -> scores. ``build_scores`` describes every cached view
-of a room with a :class:`~esd_lib.captions.describers.Describer`, detects its objects, and scores it:
+of a room with a :class:`~esd_lib.describers.interface.Describer`, detects its objects, and scores it:
 
     score(I) = sim(I, U(I)) + lambda * |O(I)| / N
 
@@ -18,22 +18,15 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from esd_lib.captions.describers import Description, Region
-from esd_lib.captions.task_describers import regions_array, regions_from_arrays, task_of
 from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.core.cache import CacheError, cache_root, check_npz, content_key, get_or_build, key_hash, load_npz
+from esd_lib.describers.interface import Description, Region, regions_array, regions_from_arrays
+from esd_lib.lexicon import object_classes
 from esd_lib.paper import GAMMA
+from esd_lib.perception.detector import Detection, PackedDetections, detect_views, pack_detections
 from esd_lib.renders.views import RoomViews, load_views, views_key
 from esd_lib.scoring import vectors as vec
-from esd_lib.scoring.detector import Detection, PackedDetections, detect_views, pack_detections
-from esd_lib.scoring.matching import (
-    dense_weights,
-    noun_terms,
-    object_classes,
-    object_terms,
-    resolved_n,
-    viewpoint_score,
-)
+from esd_lib.scoring.matching import dense_weights, noun_terms, object_terms, resolved_n, viewpoint_score
 from esd_lib.sim import get_backend
 
 SCORES_FORMAT = 2  # 2: object and noun terms (not words), every class detected
@@ -75,7 +68,7 @@ class RoomScores(ScoreBand):
         noun_terms: (V,) str, W(U(I)) joined by :data:`TERM_SEP`.
         sim, richness, score: float32 (V,); score = sim + richness.
         detections: per view, the detector's list of :class:`Detection` (``detections[v]``;
-            stored packed, see :class:`~esd_lib.scoring.detector.PackedDetections`).
+            stored packed, see :class:`~esd_lib.perception.detector.PackedDetections`).
     """
 
     room_id: str
@@ -155,7 +148,7 @@ def score_views(views: RoomViews, describer, detector: DetectorConfig = Detector
     descriptions = []
     for i in range(0, len(views), batch):
         descriptions.extend(describer.describe(views.rgb[i:i + batch]))
-    dense = True if task_of(describer) == "dense" else None  # None: dense where a description has regions
+    dense = True if describer.dense else None  # None: dense where a description has regions
     rows = [score_description(dets, desc, config, vectors, dense) for dets, desc in zip(detections, descriptions)]
     sim = np.array([r[0].sim for r in rows], dtype=np.float32)
     richness = np.array([r[0].richness for r in rows], dtype=np.float32)
@@ -219,7 +212,7 @@ def build_scores(room_ids, describer, spec: RenderSpec = RenderSpec(), detector:
         key = scores_key(rid, spec, describer, detector, config)
         paths[rid] = scores_path(rid, key, root)
         try:
-            check_npz(paths[rid], key, SCORE_ARRAYS + (REGION_ARRAYS if task_of(describer) == "dense" else ()))
+            check_npz(paths[rid], key, SCORE_ARRAYS + (REGION_ARRAYS if describer.dense else ()))
         except CacheError:
             _load_or_score(rid, describer, spec, detector, config, root)
     return paths

@@ -2,7 +2,8 @@
 import torch
 import torch.nn.functional as F
 
-from esd_lib.captions.model import BOS_ID, EOS_ID, PAD_ID, caption_images
+from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID
+from esd_lib.describers.show_and_tell import caption_images
 
 
 def ex_01_1(table):

@@ -1,9 +1,9 @@
 """Solutions of notebook 08's exercises (dense captioning and paragraphs)."""
 import numpy as np
 
-from esd_lib.captions.describers import Description
-from esd_lib.captions.task_describers import DenseDescriber
-from esd_lib.captions.words import caption_nouns
+from esd_lib.describers.dense import DenseDescriber
+from esd_lib.describers.interface import Description
+from esd_lib.lexicon import caption_nouns
 from esd_lib.scoring.matching import noun_terms
 from esd_lib.scoring.scored_views import score_description
 

@@ -420,7 +420,7 @@ def summarise(window: dict) -> dict:
 
 
 def test_manual_agent_notebook_in_a_real_browser(tmp_path):
-    from esd_lib.captions.describers import DEFAULT_CAPTIONER
+    from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER
 
     if not DEFAULT_CAPTIONER.exists():
         pytest.fail(f"notebook 07 needs the shipped captioner {DEFAULT_CAPTIONER}")

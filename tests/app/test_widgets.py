@@ -468,7 +468,7 @@ def test_summary_says_who_took_the_steps(worlds, tiny_policy):
 def test_dense_regions_and_paragraphs_are_shown(worlds):
     import dataclasses
 
-    from esd_lib.captions.describers import Region
+    from esd_lib.describers.interface import Region
 
     w = worlds[0]
     n = len(w.score)

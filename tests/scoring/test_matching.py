@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from esd_lib.captions.words import caption_noun_words
 from esd_lib.config import ScoreConfig
+from esd_lib.lexicon import caption_noun_words, object_classes
 from esd_lib.scoring import vectors
 from esd_lib.scoring.matching import (
     box_iou,
@@ -15,7 +15,6 @@ from esd_lib.scoring.matching import (
     match,
     match_similarity,
     noun_terms,
-    object_classes,
     object_terms,
     resolved_n,
     viewpoint_score,

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from gensim.models import KeyedVectors
 
-from esd_lib.captions.words import ALL_NOUNS, label_words
+from esd_lib.lexicon import ALL_NOUNS, label_words
 from esd_lib.scoring import vectors
 from esd_lib.scoring.vectors import cosine, cosine_matrix, load, load_default, word_vector
 from esd_lib.sim.classes import CLASS_NAMES

@@ -8,95 +8,41 @@ own, small enough to train on a CPU in minutes on 64x64 renders:
 * that image embedding is the LSTM's **first input only** (as in Show and Tell), then
   ``<bos>`` and the caption words follow; the LSTM outputs project to vocabulary logits.
 
-This module holds the vocabulary, the settings, the network and decoding (greedy or beam
-search, batched over images); training is in :mod:`esd_lib.captions.training` and the files in
-:mod:`esd_lib.captions.files`::
+This module holds the settings, the network, decoding (greedy or beam search, batched over
+images), the captioner's files and :class:`ShowAndTellDescriber`, the model as a
+:class:`~esd_lib.describers.interface.Describer`. The vocabulary and the greedy loop are the
+describers' shared text decoder (:mod:`esd_lib.describers.decoder`), the file layout their shared
+helper (:mod:`esd_lib.describers.files`); training is in
+:mod:`esd_lib.describers.show_and_tell_training`::
 
     caption_images(model, images[:4], method="beam")   # ['a bedroom with a bed', ...]
+    save_captioner("captioner.pt", model, report={"history": history})
+    model, meta = load_captioner("captioner.pt")
 """
 from __future__ import annotations
 
-from collections import Counter
-from dataclasses import asdict, dataclass, fields
-from typing import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from esd_lib.captions.words import tokenize
+from esd_lib.core.cache import REPO, content_key, file_sha256, key_hash
+from esd_lib.core.checkpoints import CheckpointError, state_dict_sha256
+from esd_lib.core.runtime import default_device
+from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary, greedy_ids, word_step
+from esd_lib.describers.files import JsonSettings, load_model_file, save_model_file
+from esd_lib.describers.interface import Description, as_images
 
-PAD, BOS, EOS, UNK = "<pad>", "<bos>", "<eos>", "<unk>"
-SPECIALS = (PAD, BOS, EOS, UNK)
-PAD_ID, BOS_ID, EOS_ID, UNK_ID = range(4)
-
-
-# ----------------------------------------------------------------------------- vocabulary
-class Vocabulary:
-    """Word <-> id table; ids 0..3 are ``<pad>``, ``<bos>``, ``<eos>``, ``<unk>``."""
-
-    def __init__(self, words: Sequence[str]):
-        words = list(words)
-        if tuple(words[:4]) != SPECIALS:
-            raise ValueError(f"a vocabulary must start with {SPECIALS}, got {words[:4]}")
-        if len(set(words)) != len(words):
-            raise ValueError("duplicate words in vocabulary")
-        self.words = words
-        self.index = {w: i for i, w in enumerate(words)}
-
-    @classmethod
-    def build(cls, captions: Iterable[str], min_count: int = 1) -> "Vocabulary":
-        """Words seen at least ``min_count`` times, most frequent first (ties alphabetical)."""
-        counts = Counter(w for c in captions for w in tokenize(c))
-        kept = sorted((w for w, n in counts.items() if n >= min_count), key=lambda w: (-counts[w], w))
-        return cls([*SPECIALS, *kept])
-
-    def __len__(self) -> int:
-        return len(self.words)
-
-    def __eq__(self, other) -> bool:
-        return isinstance(other, Vocabulary) and self.words == other.words
-
-    def encode(self, caption: str) -> list[int]:
-        """Word ids of ``caption`` (no ``<bos>``/``<eos>``); unknown words -> ``<unk>``."""
-        return [self.index.get(w, UNK_ID) for w in tokenize(caption)]
-
-    def decode(self, ids: Iterable[int]) -> str:
-        """The words of ``ids`` up to the first ``<eos>``, ``<pad>``/``<bos>`` skipped."""
-        out = []
-        for i in ids:
-            i = int(i)
-            if i == EOS_ID:
-                break
-            if i not in (PAD_ID, BOS_ID):
-                out.append(self.words[i])
-        return " ".join(out)
-
-    def to_json(self) -> list[str]:
-        return list(self.words)
-
-    @classmethod
-    def from_json(cls, words: list[str]) -> "Vocabulary":
-        return cls(words)
+#: The shipped captioner weights (made by ``tools/train_captioner.py``, see data/README.md).
+DEFAULT_CAPTIONER = REPO / "data" / "captioner" / "show_and_tell.pt"
+FILE_FORMAT = "esd-show-and-tell"
+FILE_VERSION = 2  # 2: the kit's checkpoint layout ("model" + "meta")
 
 
 # ----------------------------------------------------------------------------- config
-class JsonSettings:
-    """``to_json``/``from_json`` of a describer's settings dataclass, stored in its model file:
-    tuples are written as lists and read back as tuples; keys of fields dropped in later versions
-    are ignored."""
-
-    def to_json(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_json(cls, d: dict):
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: tuple(v) if isinstance(getattr(cls, k, None), tuple) else v
-                      for k, v in d.items() if k in names})
-
-
 @dataclass
 class CaptionerConfig(JsonSettings):
     """Hyperparameters of the captioner and its training (one place, cleanrl style)."""
@@ -129,7 +75,6 @@ class CaptionerConfig(JsonSettings):
     """seeds model initialisation, dropout, shuffling and reference sampling"""
     deterministic: bool = True
     """use torch's deterministic algorithms while training (cheap on CPU)"""
-
 
 
 # ----------------------------------------------------------------------------- model
@@ -196,17 +141,6 @@ class ShowAndTell(nn.Module):
         return word_step(self.embed, self.lstm, self.out, tokens, state)
 
 
-def word_step(embed: nn.Embedding, lstm: nn.LSTM, out: nn.Linear, tokens: torch.Tensor, state):
-    """One step of an embedding + LSTM + output word decoder (the captioner's and
-    :class:`esd_lib.captions.decoder.WordDecoder`'s): tokens (B,) -> (log-probabilities (B, V), state)."""
-    h, state = lstm(embed(tokens).unsqueeze(1), state)
-    logp = F.log_softmax(out(h[:, 0]), dim=-1)
-    # Never emit <pad> or <bos>: they are not words.
-    logp[:, PAD_ID] = -float("inf")
-    logp[:, BOS_ID] = -float("inf")
-    return logp, state
-
-
 def num_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
@@ -225,26 +159,6 @@ def check_images(images) -> torch.Tensor:
 
 
 # ----------------------------------------------------------------------------- decoding
-@torch.no_grad()
-def greedy_ids(model, images: torch.Tensor, max_len: int) -> torch.Tensor:
-    """Greedy word ids (B, <= max_len); after <eos> a row holds <pad>.
-
-    ``model`` is any decoder with ``start(inputs) -> state``, ``step(tokens, state)`` and
-    ``device`` (the captioner, or the word decoder of :mod:`esd_lib.captions.decoder`).
-    """
-    state = model.start(images)
-    b = len(images)
-    tokens = torch.full((b,), BOS_ID, dtype=torch.long, device=model.device)
-    done = torch.zeros(b, dtype=torch.bool, device=model.device)
-    out = []
-    for _ in range(max_len):
-        logp, state = model.step(tokens, state)
-        tokens = logp.argmax(dim=-1).masked_fill(done, PAD_ID)
-        out.append(tokens)
-        done |= tokens == EOS_ID
-        if done.all():
-            break
-    return torch.stack(out, dim=1)
 
 
 @torch.no_grad()
@@ -311,3 +225,60 @@ def caption_images(model: ShowAndTell, images, method: str = "greedy", batch: in
     if method == "beam":
         return beam_search(model, images, beam_size=beam_size, max_len=max_len, batch=batch)
     raise ValueError(f"method must be 'greedy' or 'beam', got {method!r}")
+
+
+# ----------------------------------------------------------------------------- files
+class CaptionerFileError(CheckpointError):
+    """A captioner file is missing, corrupt, or not a captioner file of this kit."""
+
+
+def save_captioner(path, model: ShowAndTell, report: dict | None = None, half: bool = True) -> Path:
+    """Write weights (float16 when ``half``) + vocabulary, settings and ``report`` to ``path`` atomically."""
+    return save_model_file(path, model, FILE_FORMAT, FILE_VERSION, report, half)
+
+
+def load_captioner(path, device=None) -> tuple[ShowAndTell, dict]:
+    """(model in eval mode on ``device``, metadata) of a file written by :func:`save_captioner`."""
+    return load_model_file(path, ShowAndTell, CaptionerConfig, FILE_FORMAT, FILE_VERSION,
+                           "python tools/train_captioner.py",
+                           CaptionerFileError, device)
+
+
+# ----------------------------------------------------------------------------- describer
+class ShowAndTellDescriber:
+    """The kit's Show-and-Tell captioner as a :class:`~esd_lib.describers.interface.Describer`.
+
+    ``source`` is a file written by :func:`save_captioner`, or a trained
+    :class:`ShowAndTell` model (its ``vocab`` is used unless ``vocab`` is given).
+    """
+
+    dense = False
+
+    def __init__(self, source, vocab: Vocabulary | None = None, method: str = "greedy",
+                 beam_size: int = 3, max_len: int | None = None, batch: int = 512, device=None):
+        if method not in ("greedy", "beam"):
+            raise ValueError(f"method must be 'greedy' or 'beam', got {method!r}")
+        if isinstance(source, torch.nn.Module):
+            self.model = source.to(default_device(device)) if device is not None else source
+            if vocab is not None:
+                self.model.vocab = vocab
+            # Hashed now: train the model further and wrap it again to get a new key.
+            weights = "state-" + state_dict_sha256(self.model)[:16]
+        else:
+            self.model, _ = load_captioner(source, device=device)
+            weights = "file-" + file_sha256(source)[:16]
+        self.model.eval()
+        self.method, self.beam_size, self.batch = method, beam_size, batch
+        self.max_len = max_len or self.model.config.max_len
+        self.name = "show-and-tell-" + ("greedy" if method == "greedy" else f"beam{beam_size}")
+        settings = {"method": method, "beam_size": beam_size if method == "beam" else None,
+                    "max_len": self.max_len, "vocab": self.model.vocab.to_json()}
+        self.key = f"{self.name}:{weights}:{key_hash(content_key(**settings), 16)}"
+
+    def describe(self, images) -> list[Description]:
+        captions = caption_images(self.model, as_images(images), method=self.method, batch=self.batch,
+                                      beam_size=self.beam_size, max_len=self.max_len)
+        return [Description(c) for c in captions]
+
+    def __repr__(self) -> str:
+        return f"ShowAndTellDescriber(name={self.name!r}, key={self.key!r})"

@@ -1,7 +1,7 @@
-"""Tests of esd_lib.captions.words: tokens, bag of words, lexicon nouns."""
+"""Tests of esd_lib.lexicon: tokens, bag of words, lexicon nouns."""
 import pytest
 
-from esd_lib.captions.words import STOP_WORDS, bag_of_words, caption_noun_words, caption_nouns, singularize, tokenize
+from esd_lib.lexicon import STOP_WORDS, bag_of_words, caption_noun_words, caption_nouns, singularize, tokenize
 
 
 def test_tokenize():
@@ -60,7 +60,7 @@ def test_scene_nouns_optional():
 
 
 def test_short_plurals():
-    from esd_lib.captions.words import caption_nouns, singularize
+    from esd_lib.lexicon import caption_nouns, singularize
 
     assert singularize("tvs") == "tv"
     assert caption_nouns("two tvs on a shelf") == ["tv", "shelf"]

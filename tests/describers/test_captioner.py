@@ -5,22 +5,19 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.captions.files import CaptionerFileError, load_captioner, save_captioner
-from esd_lib.captions.model import (
-    BOS_ID,
-    EOS_ID,
-    PAD_ID,
-    SPECIALS,
-    UNK_ID,
+from esd_lib.core.cache import file_sha256 as weights_sha256
+from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, SPECIALS, UNK_ID, Vocabulary
+from esd_lib.describers.show_and_tell import (
     CaptionerConfig,
+    CaptionerFileError,
     ShowAndTell,
-    Vocabulary,
     beam_search,
     caption_images,
     greedy_decode,
+    load_captioner,
+    save_captioner,
 )
-from esd_lib.captions.training import assert_loss_fell, encode_references, train_captioner
-from esd_lib.core.cache import file_sha256 as weights_sha256
+from esd_lib.describers.show_and_tell_training import assert_loss_fell, encode_references, train_captioner
 
 COLOURS = {"red": (220, 30, 30), "green": (30, 200, 40), "blue": (30, 40, 220)}
 TINY = CaptionerConfig(image_size=32, cnn_widths=(8, 16, 32), embed_size=32, hidden_size=64, dropout=0.0,

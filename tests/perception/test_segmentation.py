@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import torch
 
-import esd_lib.renders.segmentation as seg
+import esd_lib.perception.segmentation as seg
 from esd_lib.config import RenderSpec
 from esd_lib.core.checkpoints import save_checkpoint
-from esd_lib.renders.segmentation import (
+from esd_lib.perception.segmentation import (
     Segmenter,
     SegmenterConfig,
     SegmenterFileError,
@@ -21,7 +21,7 @@ from esd_lib.renders.segmentation import (
     segmentation_metrics,
     segmenter_sha256,
 )
-from esd_lib.renders.segmentation_training import class_weights, train_segmenter
+from esd_lib.perception.segmentation_training import class_weights, train_segmenter
 from esd_lib.renders.views import load_views
 from esd_lib.sim import CLASS_NAMES
 

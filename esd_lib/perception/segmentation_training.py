@@ -1,4 +1,4 @@
-"""Training the segmenter of :mod:`esd_lib.renders.segmentation`: weighted per-pixel cross-entropy.
+"""Training the segmenter of :mod:`esd_lib.perception.segmentation`: weighted per-pixel cross-entropy.
 
 Each class's loss weight is its pixel frequency in the training maps to the power
 ``-class_weight_power`` (inverse square root by default), normalised to a pixel-weighted mean of
@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
-from esd_lib.renders.segmentation import (
+from esd_lib.perception.segmentation import (
     NUM_SEG_CLASSES,
     Segmenter,
     SegmenterConfig,

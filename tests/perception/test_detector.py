@@ -1,4 +1,4 @@
-"""Tests of the simulated object detector (esd_lib.scoring.detector)."""
+"""Tests of the simulated object detector (esd_lib.perception.detector)."""
 from __future__ import annotations
 
 import io
@@ -10,8 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from esd_lib.config import DEFAULT_CONFUSIONS, DetectorConfig
-from esd_lib.renders.stats import view_stats
-from esd_lib.scoring.detector import (
+from esd_lib.perception.detector import (
     detect,
     detect_views,
     detection_probability,
@@ -20,6 +19,7 @@ from esd_lib.scoring.detector import (
     view_key_hash,
     view_uniforms,
 )
+from esd_lib.renders.stats import view_stats
 from esd_lib.sim import CLASS_ID, load_room, render
 from esd_lib.sim.classes import NEVER_OBJECTS
 

@@ -1,4 +1,16 @@
-"""Offline text processing of scene descriptions: tokens, bag of words, object nouns.
+"""The kit's lexicon: caption words and nouns, class names <-> caption nouns, structural classes,
+label terms.
+
+Everything that reads or writes a description in words uses this one table: the reference
+captions (:mod:`esd_lib.annotations.references` names each class by :data:`COCO_NAMES`), the
+describers' vocabulary (:func:`tokenize`), the score (:mod:`esd_lib.scoring.matching` matches the
+:func:`caption_nouns` of a description with the :func:`label_term` of each detected class that
+:func:`object_classes` counts), the agent's bag of words and the perception figures
+(:func:`noun_classes`). It is a top-level module placed right after :mod:`esd_lib.config` in the
+data flow: it needs the class table of :mod:`esd_lib.sim.classes` and the score's reading of
+structural classes (:class:`esd_lib.config.ScoreConfig`), so it cannot live in ``core`` (below
+``sim``), and every stage that reads it (annotations, describers, scoring, agent, evaluation)
+comes after it, so none of them has to import another stage for words.
 
 The paper extracts "all appeared noun words" of the description, W(U(I)), to match them with
 the detected object labels. A part-of-speech tagger (NLTK) needs data downloads that no PyPI
@@ -22,6 +34,10 @@ Conventions:
 from __future__ import annotations
 
 import re
+from functools import lru_cache
+
+from esd_lib.config import ScoreConfig
+from esd_lib.sim.classes import CLASS_ID, CLASS_NAMES, OPENINGS, SHELL, STRUCTURAL
 
 # ----------------------------------------------------------------------------- lexicon
 #: COCO's 80 categories and the synonyms captions use for them.
@@ -248,3 +264,69 @@ def label_words(label: str, singular: bool = True) -> list[str]:
     """
     words = [w.lower() for w in _CAMEL.findall(require_text("label", label))]
     return [singularize(w) for w in words] if singular else words
+
+
+# ----------------------------------------------------------------------------- class names <-> nouns
+#: COCO-style names of each class, most usual first (singular; plurals are made by rule).
+COCO_NAMES: dict[str, tuple[str, ...]] = {
+    "Painting": ("picture", "painting"), "Mirror": ("mirror",), "Curtains": ("curtains",),
+    "CounterTop": ("counter", "countertop"), "Cabinet": ("cabinet", "cupboard"),
+    "Fridge": ("refrigerator", "fridge"), "StoveBurner": ("stove", "stovetop"),
+    "Oven": ("oven",), "Sink": ("sink",), "Microwave": ("microwave",),
+    "Toaster": ("toaster",), "CoffeeMachine": ("coffee maker", "coffee machine"),
+    "DiningTable": ("dining table", "table"), "Chair": ("chair",), "Stool": ("stool",),
+    "GarbageCan": ("trash can", "garbage can"), "Kettle": ("kettle",), "Bowl": ("bowl",),
+    "Apple": ("apple",), "Sofa": ("couch", "sofa"), "ArmChair": ("armchair", "chair"),
+    "Television": ("tv", "television"), "TVStand": ("tv stand",),
+    "CoffeeTable": ("coffee table",), "SideTable": ("side table", "end table"),
+    "FloorLamp": ("lamp", "floor lamp"), "HousePlant": ("potted plant", "plant"),
+    "Shelf": ("shelf", "bookshelf"), "Ottoman": ("ottoman",), "Book": ("books",),
+    "Vase": ("vase",), "Laptop": ("laptop",), "Pillow": ("pillow",), "Bed": ("bed",),
+    "Dresser": ("dresser",), "Desk": ("desk",), "DeskLamp": ("lamp", "desk lamp"),
+    "AlarmClock": ("clock", "alarm clock"), "Toilet": ("toilet",),
+    "Bathtub": ("bathtub", "tub"), "ShowerCurtain": ("shower curtain",),
+    "Towel": ("towel",), "ToiletPaper": ("toilet paper",), "SoapBottle": ("soap", "soap bottle"),
+    "Window": ("window",), "Door": ("door",), "Wall": ("wall",), "Floor": ("floor",),
+}
+
+#: Names that depend on the room: a side table by a bed is a nightstand.
+CATEGORY_NAMES: dict[str, dict[str, tuple[str, ...]]] = {
+    "bedroom": {"SideTable": ("nightstand", "night stand")},
+    "kitchen": {"DiningTable": ("kitchen table", "dining table", "table")},
+}
+
+#: How captions name each room category.
+SCENE_WORDS: dict[str, str] = {
+    "kitchen": "kitchen", "living_room": "living room", "bedroom": "bedroom",
+    "bathroom": "bathroom",
+}
+
+
+# ----------------------------------------------------------------------------- structural classes, label terms
+def object_classes(config: ScoreConfig) -> frozenset[int]:
+    """Class ids that count as objects under ``config.structural`` (Void and light switches never)."""
+    extra = {"none": set(), "openings": OPENINGS, "all": OPENINGS | SHELL}[config.structural]
+    return frozenset(c for c in range(len(CLASS_NAMES)) if c not in STRUCTURAL or c in extra)
+
+
+def label_term(label: str) -> str:
+    """The term of a class label: "CoffeeTable" -> "coffee table"."""
+    return " ".join(label_words(label))
+
+
+@lru_cache(maxsize=1)
+def noun_classes() -> dict[str, frozenset[int]]:
+    """Caption noun -> the classes it can name: the reference captions' names of each class, the
+    class's own label term, and a label's head noun ("table" names every kind of table)."""
+    table: dict[str, set[int]] = {}
+    for name, names in COCO_NAMES.items():
+        term = label_term(name)
+        for n in (*names, term, term.split()[-1]):
+            table.setdefault(n, set()).add(CLASS_ID[name])
+    for per_class in CATEGORY_NAMES.values():
+        for name, names in per_class.items():
+            for n in names:
+                table.setdefault(n, set()).add(CLASS_ID[name])
+    for noun, name in STRUCTURAL_NOUNS.items():
+        table.setdefault(noun, set()).add(CLASS_ID[name])
+    return {n: frozenset(c) for n, c in table.items()}

@@ -19,7 +19,7 @@ switches: a few pixels at 64 px) are the weakest classes.
 
 This module holds the settings, the network, prediction, the metrics (exact, through a
 confusion matrix), the weights files and the per-room cache of predicted class maps; training
-is in :mod:`esd_lib.renders.segmentation_training`, the shipped weights are made by
+is in :mod:`esd_lib.perception.segmentation_training`, the shipped weights are made by
 ``python tools/train_segmenter.py`` (``data/segmenter/REPORT.md``)::
 
     classes = load_predicted_classes("FloorPlan26", load_config("paper").render)  # uint8 (V, S, S)

@@ -3,14 +3,14 @@
 The paper's third description task: U(I) is a paragraph of several sentences; the score takes
 its nouns exactly as a caption's (k = 1). The kit's paragraph model is small enough for a CPU:
 
-* the captioner's CNN (:func:`esd_lib.captions.model.conv_block`, 5 blocks) pools a 64 px view
+* the captioner's CNN (:func:`esd_lib.describers.show_and_tell.conv_block`, 5 blocks) pools a 64 px view
   to one vector, projected to the sentence RNN's input;
 * a **sentence RNN** (an LSTM cell fed that vector at every step) emits, per sentence s, a
   topic vector (the word decoder's first input) and a stop probability p(stop | s);
-* a **word decoder** (:class:`esd_lib.captions.decoder.WordDecoder`) writes sentence s from its
+* a **word decoder** (:class:`esd_lib.describers.decoder.WordDecoder`) writes sentence s from its
   topic vector, greedily.
 
-Trained with teacher forcing on the reference paragraphs of :mod:`esd_lib.captions.regions`
+Trained with teacher forcing on the reference paragraphs of :mod:`esd_lib.annotations.regions`
 (one at random per view and epoch): the words' cross-entropy plus ``stop_weight`` times the
 binary cross-entropy of the stop flags. Decoding stops after the first sentence whose
 p(stop) > 0.5 (or at ``max_sentences``)::
@@ -29,12 +29,16 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
-from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table
-from esd_lib.captions.files import load_model_file, save_model_file
-from esd_lib.captions.model import PAD_ID, JsonSettings, Vocabulary, check_images, conv_block, num_parameters
-from esd_lib.captions.regions import join_sentences
+from esd_lib.annotations.regions import join_sentences
+from esd_lib.core.cache import REPO, content_key, file_sha256, key_hash
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
+from esd_lib.describers.decoder import PAD_ID, Vocabulary, WordDecoder, decode_texts, token_table
+from esd_lib.describers.files import JsonSettings, load_model_file, save_model_file
+from esd_lib.describers.interface import Description
+from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
 
+#: The shipped weights (see data/README.md and the REPORT.md beside it).
+DEFAULT_PARAGRAPH = REPO / "data" / "paragraph" / "paragraph.pt"
 FILE_FORMAT = "esd-paragraph"
 FILE_VERSION = 1
 
@@ -249,7 +253,7 @@ def paragraph_sentences(model: ParagraphModel, images, batch: int = 256) -> list
 
 
 def paragraph_texts(model: ParagraphModel, images, batch: int = 256) -> list[str]:
-    """Greedy paragraphs as text: sentences joined by :func:`esd_lib.captions.regions.join_sentences`."""
+    """Greedy paragraphs as text: sentences joined by :func:`esd_lib.annotations.regions.join_sentences`."""
     return [join_sentences(p) for p in paragraph_sentences(model, images, batch)]
 
 
@@ -263,3 +267,25 @@ def load_paragraph(path, device=None) -> tuple[ParagraphModel, dict]:
     """(model in eval mode, metadata) of a file of :func:`save_paragraph`; CheckpointError otherwise."""
     return load_model_file(path, ParagraphModel, ParagraphConfig, FILE_FORMAT, FILE_VERSION,
                            "python tools/train_paragraph.py", device=device)
+
+
+
+# ----------------------------------------------------------------------------- describer
+class ParagraphDescriber:
+    """Paragraphs of a file written by :func:`save_paragraph`."""
+
+    dense = False
+
+    def __init__(self, path=DEFAULT_PARAGRAPH, batch: int = 256, device=None):
+        self.model, _ = load_paragraph(path, device=device)
+        self.batch = batch
+        self.name = "paragraph"
+        settings = {"decoding": "greedy", "max_sentences": self.model.config.max_sentences}
+        self.key = f"{self.name}:file-{file_sha256(path)[:16]}:{key_hash(content_key(**settings), 16)}"
+
+    def describe(self, images) -> list[Description]:
+        """uint8 (N, H, W, 3) -> N paragraph descriptions (no regions)."""
+        return [Description(t) for t in paragraph_texts(self.model, check_images(images), self.batch)]
+
+    def __repr__(self) -> str:
+        return f"ParagraphDescriber(key={self.key!r})"

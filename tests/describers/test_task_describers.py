@@ -3,24 +3,33 @@ import numpy as np
 import pytest
 import torch
 
-from esd_lib.captions.dense import DenseConfig, dense_regions, load_dense, nms, save_dense, train_dense
-from esd_lib.captions.describers import Describer, Description, Region
-from esd_lib.captions.model import SPECIALS, Vocabulary
-from esd_lib.captions.paragraph import (
+from esd_lib.annotations.regions import TrueRegion
+from esd_lib.config import ConfigError, DetectorConfig, RenderSpec, ScoreConfig, load_config
+from esd_lib.describers.decoder import SPECIALS, Vocabulary
+from esd_lib.describers.dense import (
+    DenseConfig,
+    DenseDescriber,
+    dense_regions,
+    load_dense,
+    nms,
+    save_dense,
+    train_dense,
+)
+from esd_lib.describers.interface import Describer, Description, Region
+from esd_lib.describers.paragraph import (
     ParagraphConfig,
+    ParagraphDescriber,
     ParagraphModel,
     load_paragraph,
     paragraph_texts,
     save_paragraph,
     train_paragraph,
 )
-from esd_lib.captions.regions import TrueRegion
-from esd_lib.captions.task_describers import DenseDescriber, ParagraphDescriber, describer_by_name
-from esd_lib.config import ConfigError, DetectorConfig, RenderSpec, ScoreConfig, load_config
+from esd_lib.describers.registry import describer_by_name
 from esd_lib.evaluation.dense_metrics import dense_ap, whole_view_baseline
+from esd_lib.perception.detector import Detection
 from esd_lib.reproduce import run_dir_of
 from esd_lib.scoring import vectors
-from esd_lib.scoring.detector import Detection
 from esd_lib.scoring.scored_views import MissingBoxesError, score_description, score_views, scores_key
 from esd_lib.sim import CLASS_ID
 
@@ -115,7 +124,7 @@ def test_dense_output_without_boxes_is_refused(tmp_path):
     assert terms.sim == 0.0
 
     class Boxless:
-        name, key, task = "boxless", "boxless-v1", "dense"
+        name, key, dense = "boxless", "boxless-v1", True
 
         def describe(self, images):
             return [Description("a bathroom with a toilet") for _ in images]

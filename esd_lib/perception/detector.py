@@ -19,7 +19,7 @@ it simulates a detector from it, with the imperfections a real one has:
 Boxes are exact (the tight box of the visible mask): the dense-captioning k(o, w) uses them
 as the detector's box. Every class is detected the same way, the room's own structure too
 (walls, floor, doors, windows): which classes count as objects is a reading of the score
-(``ScoreConfig.structural``, :func:`esd_lib.scoring.matching.object_classes`); only Void and
+(``ScoreConfig.structural``, :func:`esd_lib.lexicon.object_classes`); only Void and
 light switches are never detected. The noise of a view is a hash of
 (``config.seed``, a stable CRC-32 of the viewpoint key, instance id), so a view
 always yields the same detections and one object's fate does not depend on the others

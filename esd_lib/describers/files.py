@@ -1,28 +1,40 @@
-"""Captioner files: save and load the Show-and-Tell model of :mod:`esd_lib.captions.model`.
+"""The describer models' one settings/files helper: settings as JSON, and model files.
 
-A captioner file is a kit checkpoint (:mod:`esd_lib.core.checkpoints`): the weights (float16 by
-default) under ``"model"`` and JSON metadata (format, version, vocabulary, settings, training
-report). It loads with ``torch.load(weights_only=True)``; :func:`load_captioner` raises
-:class:`CaptionerFileError` for a missing, corrupt or foreign file. The file's SHA-256
-(:func:`esd_lib.core.cache.file_sha256`) keys everything derived from it::
+Each describer model (Show and Tell, the dense captioner, the paragraph model) keeps its
+hyperparameters in a dataclass with :class:`JsonSettings` and is saved with
+:func:`save_model_file`: a kit checkpoint (:mod:`esd_lib.core.checkpoints`) with the weights
+(float16 by default) under ``"model"`` and JSON metadata (format, version, vocabulary, settings,
+training report). It loads with ``torch.load(weights_only=True)``; :func:`load_model_file` raises
+the model's own error (a :class:`~esd_lib.core.checkpoints.CheckpointError`) for a missing,
+corrupt or foreign file. The file's SHA-256 (:func:`esd_lib.core.cache.file_sha256`) keys
+everything derived from it::
 
-    save_captioner("captioner.pt", model, report={"history": history})
+    save_captioner("captioner.pt", model, report={"history": history})   # esd_lib.describers.show_and_tell
     model, meta = load_captioner("captioner.pt")
 """
 from __future__ import annotations
 
+from dataclasses import asdict, fields
 from pathlib import Path
 
-from esd_lib.captions.model import CaptionerConfig, ShowAndTell, Vocabulary
 from esd_lib.core.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from esd_lib.core.runtime import default_device
-
-FILE_FORMAT = "esd-show-and-tell"
-FILE_VERSION = 2  # 2: the kit's checkpoint layout ("model" + "meta")
+from esd_lib.describers.decoder import Vocabulary
 
 
-class CaptionerFileError(CheckpointError):
-    """A captioner file is missing, corrupt, or not a captioner file of this kit."""
+class JsonSettings:
+    """``to_json``/``from_json`` of a describer's settings dataclass, stored in its model file:
+    tuples are written as lists and read back as tuples; keys of fields dropped in later versions
+    are ignored."""
+
+    def to_json(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_json(cls, d: dict):
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: tuple(v) if isinstance(getattr(cls, k, None), tuple) else v
+                      for k, v in d.items() if k in names})
 
 
 def save_model_file(path, model, file_format: str, version: int, report: dict | None = None,
@@ -66,15 +78,3 @@ def load_model_file(path, model_class, config_class, file_format: str, version: 
         detail = " ".join(str(err).split())  # one line
         raise error(f"{file_format} file {path} does not match its metadata: {detail}") from err
     return model.to(default_device(device)).eval(), meta
-
-
-def save_captioner(path, model: ShowAndTell, report: dict | None = None, half: bool = True) -> Path:
-    """Write weights (float16 when ``half``) + vocabulary, settings and ``report`` to ``path`` atomically."""
-    return save_model_file(path, model, FILE_FORMAT, FILE_VERSION, report, half)
-
-
-def load_captioner(path, device=None) -> tuple[ShowAndTell, dict]:
-    """(model in eval mode on ``device``, metadata) of a file written by :func:`save_captioner`."""
-    return load_model_file(path, ShowAndTell, CaptionerConfig, FILE_FORMAT, FILE_VERSION,
-                           "python tools/train_captioner.py",
-                           CaptionerFileError, device)

@@ -1,6 +1,6 @@
 """What a view shows, as a person would name it: the salient objects, their colours, the surfaces.
 
-renders -> **view contents** -> reference captions (:mod:`esd_lib.captions.references`). Computed
+renders -> **view contents** -> reference captions (:mod:`esd_lib.annotations.references`). Computed
 from the renderer's instance segmentation (:func:`esd_lib.renders.stats.view_stats`) and, for
 colour names, the RGB image.
 """

@@ -3,7 +3,7 @@
 The paper's second description task: U(I) is a set of regions (box, phrase, confidence C(w)) and
 the score weighs each pair by k(o, w) = IoU(BB(o), BB(w)) * C(w). The kit's dense captioner:
 
-* a CNN (3 stride-2 :func:`esd_lib.captions.model.conv_block` and one stride-1 context block) maps
+* a CNN (3 stride-2 :func:`esd_lib.describers.show_and_tell.conv_block` and one stride-1 context block) maps
   a 64 px view to an 8 x 8 grid of features (one cell = 8 x 8 pixels);
 * a **box head** (1 x 1 conv) gives, per cell and anchor size (:attr:`DenseConfig.anchors`
   pixels), an objectness logit and a box (centre offsets in the cell through a sigmoid,
@@ -11,7 +11,7 @@ the score weighs each pair by k(o, w) = IoU(BB(o), BB(w)) * C(w). The kit's dens
   cell of its centre and the anchor nearest its size;
 * a **recognition network**: bilinear RoI sampling (3 x 3 points of the feature grid and
   4 x 4 of the pixels, for colour) of each box, with the global feature and the box geometry,
-  gives a region vector, the first input of a :class:`~esd_lib.captions.decoder.WordDecoder`
+  gives a region vector, the first input of a :class:`~esd_lib.describers.decoder.WordDecoder`
   that writes the phrase.
 
 Training (:func:`train_dense`): objectness binary cross-entropy (positives weighted
@@ -31,12 +31,16 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
-from esd_lib.captions.decoder import WordDecoder, decode_texts, token_table, words_loss
-from esd_lib.captions.files import load_model_file, save_model_file
-from esd_lib.captions.model import JsonSettings, Vocabulary, check_images, conv_block, num_parameters
-from esd_lib.captions.regions import TrueRegion
+from esd_lib.annotations.regions import TrueRegion
+from esd_lib.core.cache import REPO, content_key, file_sha256, key_hash
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
+from esd_lib.describers.decoder import Vocabulary, WordDecoder, decode_texts, token_table, words_loss
+from esd_lib.describers.files import JsonSettings, load_model_file, save_model_file
+from esd_lib.describers.interface import Description, Region
+from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
 
+#: The shipped weights (see data/README.md and the REPORT.md beside it).
+DEFAULT_DENSE = REPO / "data" / "dense_captioner" / "dense_captioner.pt"
 FILE_FORMAT = "esd-dense-captioner"
 FILE_VERSION = 1
 STRIDE = 8  # pixels per grid cell
@@ -186,7 +190,7 @@ def dense_loss(model: DenseCaptioner, images: torch.Tensor, regions: list[list[T
 
 def train_dense(images, regions: list[list[TrueRegion]], config: DenseConfig | None = None, val=None,
                 device=None, progress: bool = True) -> tuple[DenseCaptioner, dict]:
-    """Train on uint8 (N, S, S, 3) images and their true regions (:func:`esd_lib.captions.regions.target_corpus`).
+    """Train on uint8 (N, S, S, 3) images and their true regions (:func:`esd_lib.annotations.regions.target_corpus`).
 
     ``val`` = (images, regions) adds per-epoch validation losses. Seeded by ``config.seed``.
     History: per epoch ``train_loss`` (sum of the three), ``objectness``, ``box``, ``phrase``,
@@ -314,3 +318,37 @@ def load_dense(path, device=None) -> tuple[DenseCaptioner, dict]:
     """(model in eval mode, metadata) of a file of :func:`save_dense`; CheckpointError otherwise."""
     return load_model_file(path, DenseCaptioner, DenseConfig, FILE_FORMAT, FILE_VERSION,
                            "python tools/train_dense_captioner.py", device=device)
+
+
+
+# ----------------------------------------------------------------------------- describer
+class DenseDescriber:
+    """Dense captions of a file written by :func:`save_dense`.
+
+    ``min_confidence``: regions below it are dropped (C(w) still weighs the rest);
+    ``max_regions``: at most this many per view after non-maximum suppression.
+    """
+
+    dense = True
+
+    def __init__(self, path=DEFAULT_DENSE, min_confidence: float = 0.4, max_regions: int = 6,
+                 batch: int = 256, device=None):
+        if not 0.0 <= min_confidence <= 1.0:
+            raise ValueError(f"min_confidence must lie in [0, 1], got {min_confidence!r}")
+        self.model, _ = load_dense(path, device=device)
+        self.min_confidence, self.max_regions, self.batch = min_confidence, max_regions, batch
+        self.name = "dense-captioner"
+        settings = {"min_confidence": min_confidence, "max_regions": max_regions}
+        self.key = f"{self.name}:file-{file_sha256(path)[:16]}:{key_hash(content_key(**settings), 16)}"
+
+    def describe(self, images) -> list[Description]:
+        """uint8 (N, H, W, 3) -> N descriptions with regions (boxes in the images' pixels)."""
+        out = []
+        for regs in dense_regions(self.model, check_images(images), self.min_confidence, self.max_regions,
+                                  batch=self.batch):
+            regions = [Region(box, text, conf) for box, text, conf in regs if text]
+            out.append(Description(", ".join(r.text for r in regions), regions))
+        return out
+
+    def __repr__(self) -> str:
+        return f"DenseDescriber(key={self.key!r})"

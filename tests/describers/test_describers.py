@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from esd_lib.captions.describers import Describer, Description, HFDescriber, Region, ShowAndTellDescriber
-from esd_lib.captions.files import save_captioner
-from esd_lib.captions.model import CaptionerConfig, greedy_decode
-from esd_lib.captions.training import train_captioner
+from esd_lib.describers.hf import HFDescriber
+from esd_lib.describers.interface import Describer, Description, Region
+from esd_lib.describers.show_and_tell import CaptionerConfig, ShowAndTellDescriber, greedy_decode, save_captioner
+from esd_lib.describers.show_and_tell_training import train_captioner
 
 CFG = CaptionerConfig(image_size=32, cnn_widths=(8, 16), embed_size=16, hidden_size=32, dropout=0.0,
                       min_word_count=1, max_len=6, lr=1e-2, batch_size=16, epochs=2, seed=0)

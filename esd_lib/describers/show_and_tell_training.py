@@ -18,17 +18,9 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
-from esd_lib.captions.model import (
-    BOS_ID,
-    EOS_ID,
-    PAD_ID,
-    CaptionerConfig,
-    ShowAndTell,
-    Vocabulary,
-    check_images,
-    num_parameters,
-)
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
+from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary
+from esd_lib.describers.show_and_tell import CaptionerConfig, ShowAndTell, check_images, num_parameters
 
 
 def encode_references(references: Sequence[Sequence[str]], vocab: Vocabulary, max_len: int):

@@ -13,7 +13,7 @@ between a real detector and a real captioner. Three kinds of view get three kind
 * **close-ups** of one object: "a close up of a refrigerator".
 
 Captions are lower case without a final period, and keep to nouns of the lexicon of
-:mod:`esd_lib.captions.words`, so :func:`esd_lib.captions.words.caption_nouns` parses them.
+:mod:`esd_lib.lexicon`, so :func:`esd_lib.lexicon.caption_nouns` parses them.
 """
 from __future__ import annotations
 
@@ -21,41 +21,8 @@ import zlib
 
 import numpy as np
 
-from esd_lib.captions.contents import ViewContents, ViewObject, batch_contents
-
-#: COCO-style names of each class, most usual first (singular; plurals are made by rule).
-COCO_NAMES: dict[str, tuple[str, ...]] = {
-    "Painting": ("picture", "painting"), "Mirror": ("mirror",), "Curtains": ("curtains",),
-    "CounterTop": ("counter", "countertop"), "Cabinet": ("cabinet", "cupboard"),
-    "Fridge": ("refrigerator", "fridge"), "StoveBurner": ("stove", "stovetop"),
-    "Oven": ("oven",), "Sink": ("sink",), "Microwave": ("microwave",),
-    "Toaster": ("toaster",), "CoffeeMachine": ("coffee maker", "coffee machine"),
-    "DiningTable": ("dining table", "table"), "Chair": ("chair",), "Stool": ("stool",),
-    "GarbageCan": ("trash can", "garbage can"), "Kettle": ("kettle",), "Bowl": ("bowl",),
-    "Apple": ("apple",), "Sofa": ("couch", "sofa"), "ArmChair": ("armchair", "chair"),
-    "Television": ("tv", "television"), "TVStand": ("tv stand",),
-    "CoffeeTable": ("coffee table",), "SideTable": ("side table", "end table"),
-    "FloorLamp": ("lamp", "floor lamp"), "HousePlant": ("potted plant", "plant"),
-    "Shelf": ("shelf", "bookshelf"), "Ottoman": ("ottoman",), "Book": ("books",),
-    "Vase": ("vase",), "Laptop": ("laptop",), "Pillow": ("pillow",), "Bed": ("bed",),
-    "Dresser": ("dresser",), "Desk": ("desk",), "DeskLamp": ("lamp", "desk lamp"),
-    "AlarmClock": ("clock", "alarm clock"), "Toilet": ("toilet",),
-    "Bathtub": ("bathtub", "tub"), "ShowerCurtain": ("shower curtain",),
-    "Towel": ("towel",), "ToiletPaper": ("toilet paper",), "SoapBottle": ("soap", "soap bottle"),
-    "Window": ("window",), "Door": ("door",), "Wall": ("wall",), "Floor": ("floor",),
-}
-
-#: Names that depend on the room: a side table by a bed is a nightstand.
-CATEGORY_NAMES: dict[str, dict[str, tuple[str, ...]]] = {
-    "bedroom": {"SideTable": ("nightstand", "night stand")},
-    "kitchen": {"DiningTable": ("kitchen table", "dining table", "table")},
-}
-
-#: How captions name each room category.
-SCENE_WORDS: dict[str, str] = {
-    "kitchen": "kitchen", "living_room": "living room", "bedroom": "bedroom",
-    "bathroom": "bathroom",
-}
+from esd_lib.annotations.contents import ViewContents, ViewObject, batch_contents
+from esd_lib.lexicon import CATEGORY_NAMES, COCO_NAMES, SCENE_WORDS
 
 #: Names already plural ("books", "curtains"): never take an article or a numeral.
 PLURAL_NAMES = frozenset({"books", "curtains"})

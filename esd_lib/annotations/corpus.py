@@ -1,7 +1,7 @@
 """The captioner's data and its shipped weights: renders paired with reference captions.
 
 renders -> reference captions -> (train) the Show-and-Tell captioner U. The references come
-from what each view really shows (``esd_lib.captions.references``), in COCO-style words, several per
+from what each view really shows (``esd_lib.annotations.references``), in COCO-style words, several per
 view. The captioner is trained on *train* rooms only; its report measures it on val/test rooms.
 """
 from __future__ import annotations
@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from esd_lib.captions.references import references_for_views
-from esd_lib.captions.words import caption_nouns
+from esd_lib.annotations.references import references_for_views
 from esd_lib.config import RenderSpec
+from esd_lib.lexicon import caption_nouns
 from esd_lib.renders.views import load_spec_room, load_views
 
 

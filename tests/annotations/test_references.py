@@ -1,4 +1,5 @@
-"""Tests of what a view shows (esd_lib.captions.contents) and its reference captions (captions.references)."""
+"""Tests of what a view shows (esd_lib.annotations.contents) and its reference captions
+(esd_lib.annotations.references)."""
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -6,16 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from esd_lib.captions.contents import colour_name, view_contents
-from esd_lib.captions.references import (
-    COCO_NAMES,
-    SCENE_WORDS,
-    plural,
-    reference_captions,
-    references_for_views,
-    view_kind,
-)
-from esd_lib.captions.words import OBJECT_NOUNS, caption_nouns
+from esd_lib.annotations.contents import colour_name, view_contents
+from esd_lib.annotations.references import plural, reference_captions, references_for_views, view_kind
+from esd_lib.lexicon import COCO_NAMES, OBJECT_NOUNS, SCENE_WORDS, caption_nouns
 from esd_lib.sim import CLASS_ID, CLASS_NAMES, STRUCTURAL, load_room, render
 
 S = 64

@@ -2,7 +2,7 @@
 
 renders -> **true regions** (dense captioning) and **reference paragraphs** (image paragraphing).
 Both come from the renderer's instance segmentation, like the reference captions of
-:mod:`esd_lib.captions.references`, and use their COCO-style names:
+:mod:`esd_lib.annotations.references`, and use their COCO-style names:
 
 * a :class:`TrueRegion` is one visible object instance (at least :data:`MIN_REGION_FRACTION` of
   the image): its tight box, class and a few reference phrases ("a blue couch", "a couch",
@@ -11,7 +11,7 @@ Both come from the renderer's instance segmentation, like the reference captions
   sentence about each further salient object with where it is ("there is a lamp on the left",
   "a blue chair is on the right"), sometimes the wall's colour last ("the wall is white").
 
-Deterministic given the view (:func:`esd_lib.captions.references.view_rng`)::
+Deterministic given the view (:func:`esd_lib.annotations.references.view_rng`)::
 
     regions = view_regions(views.class_ids[v], views.instance_ids[v], room.instance_class, room.category, views.rgb[v])
     paragraphs = reference_paragraphs(contents, regions, room.category, view_rng(room_id, v), n=3)
@@ -22,10 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from esd_lib.captions.contents import COLOURED, ViewContents, batch_contents, colour_name
-from esd_lib.captions.references import (
-    CATEGORY_NAMES,
-    COCO_NAMES,
+from esd_lib.annotations.contents import COLOURED, ViewContents, batch_contents, colour_name
+from esd_lib.annotations.references import (
     PLURAL_NAMES,
     WALL_THINGS,
     object_name,
@@ -33,7 +31,7 @@ from esd_lib.captions.references import (
     view_rng,
     with_article,
 )
-from esd_lib.captions.words import singularize, tokenize
+from esd_lib.lexicon import CATEGORY_NAMES, COCO_NAMES, singularize, tokenize
 from esd_lib.renders.stats import view_stats
 from esd_lib.renders.views import load_spec_room, load_views
 from esd_lib.sim import CLASS_NAMES
