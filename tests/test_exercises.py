@@ -12,7 +12,6 @@ import re
 
 import numpy as np
 import pytest
-import torch
 
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank
@@ -22,6 +21,7 @@ from esd_lib.app.stepper import StepperModel
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import save_training
+from esd_lib.core.runtime import seed_everything
 from esd_lib.describers.dense import DenseDescriber
 from esd_lib.describers.registry import describer_by_name
 from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, load_captioner
@@ -143,7 +143,7 @@ def test_04(capsys, quick, stand_ins):
     stem = "04_imitation_learning"
     demos = dataclasses.replace(quick.demos, per_room=4)
     assert_right(capsys, "04.1", {"worlds": stand_ins, "demos": demos}, stem)
-    torch.manual_seed(0)
+    seed_everything(0)
     net = NavPolicy(policy_config(quick.il))
     bank = ObservationBank(stand_ins[:1], quick.il.variant, quick.il.image_size)
     d = make_demonstrations(stand_ins[:1], demos)
@@ -158,7 +158,7 @@ def test_05(capsys, quick, stand_ins, tmp_path):
     assert_right(capsys, "05.1", {"budget": budget, "updates": quick.rl.updates}, stem)
     assert_right(capsys, "05.2", {"beta": quick.rl.beta}, stem)
     assert_right(capsys, "05.3", {"rho": quick.rl.rho}, stem)
-    torch.manual_seed(0)
+    seed_everything(0)
     net = NavPolicy(policy_config(quick.il))
     init = save_training(tmp_path / "init.pt", net, {"policy_config": net.config.to_dict()})
     config = dataclasses.replace(quick.rl, episodes_per_update=4)
@@ -181,7 +181,7 @@ def test_07(capsys, stand_ins):
     stem = "07_manual_agent"
     model = StepperModel(stand_ins, seed=0)
     assert_right(capsys, "07.1", {"model": model}, stem)
-    torch.manual_seed(0)
+    seed_everything(0)
     start = all_starts(stand_ins, "train")[5]
     assert_right(capsys, "07.2", {"policy": StayPolicy(), "worlds": stand_ins, "start": start}, stem)
     assert_right(capsys, "07.3", {"world": stand_ins[0]}, stem)

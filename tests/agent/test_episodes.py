@@ -7,6 +7,7 @@ from esd_lib.agent.actions import STOP
 from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, all_starts, random_baseline, run_episodes
 from esd_lib.agent.navigation import nav_graph
 from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.core.runtime import seed_everything
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +22,7 @@ def starts(worlds):
 
 def roaming_net():
     """An untrained net that rarely stops, so greedy episodes actually move."""
-    torch.manual_seed(0)
+    seed_everything(0)
     net = NavPolicy(PolicyConfig(image_size=16, hidden=32))
     with torch.no_grad():
         net.head.bias[STOP] = -10.0

@@ -21,6 +21,7 @@ from esd_lib.agent.policy import (
     world_images,
 )
 from esd_lib.core.cache import LazyArray
+from esd_lib.core.runtime import seed_everything
 from esd_lib.sim import segmentation_palette
 
 from worlds import stand_in_world
@@ -32,7 +33,7 @@ def world():
 
 
 def small(variant="rgb+segm", **kw):
-    torch.manual_seed(0)
+    seed_everything(0)
     return NavPolicy(PolicyConfig(variant=variant, image_size=16, hidden=32, **kw)).eval()
 
 

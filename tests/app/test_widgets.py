@@ -16,6 +16,7 @@ from esd_lib.app.instructions import describe_action
 from esd_lib.app.pictures import segmentation_legend_html
 from esd_lib.app.stepper import StepperModel, parse_start, room_label
 from esd_lib.app.widgets import AgentStepper
+from esd_lib.core.runtime import seed_everything
 from esd_lib.sim import CLASS_NAMES
 
 from worlds import stand_in_world
@@ -31,7 +32,7 @@ def worlds():
 
 @pytest.fixture(scope="module")
 def tiny_policy():
-    torch.manual_seed(0)
+    seed_everything(0)
     return NavPolicy(PolicyConfig(image_size=16, widths=(8, 8, 8, 8), bow_embed=8, action_embed=4, hidden=16)).eval()
 
 

@@ -8,6 +8,7 @@ import torch
 from esd_lib.agent.episodes import OraclePolicy, run_episodes
 from esd_lib.agent.policy import NavPolicy, PolicyConfig
 from esd_lib.agent.splits import start_split
+from esd_lib.core.runtime import seed_everything
 from esd_lib.evaluation.caption_metrics import caption_metrics
 from esd_lib.evaluation.methods import PAPER_METHODS, REGISTRY, TABLE_METHODS
 from esd_lib.evaluation.statistics import clustered_se
@@ -90,7 +91,7 @@ def test_baselines_stay_random_oracle(worlds):
 
 
 def test_a_policy_that_never_stops_has_stop_rate_zero(worlds):
-    torch.manual_seed(0)
+    seed_everything(0)
     net = NavPolicy(PolicyConfig(image_size=16))
     with torch.no_grad():
         net.head.bias[0] = -1e4  # never STOP
@@ -118,7 +119,7 @@ def test_aggregate_means_and_stds():
 
 
 def test_write_results_files(worlds, tmp_path):
-    torch.manual_seed(0)
+    seed_everything(0)
     net = NavPolicy(PolicyConfig(image_size=16))
     base = evaluate_runs(baseline_runs(worlds), metrics=PY_METRICS)
     learned = evaluate_runs([Run("IL", net, worlds)], metrics=PY_METRICS)["IL"]
