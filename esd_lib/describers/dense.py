@@ -32,12 +32,13 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from esd_lib.annotations.regions import TrueRegion
-from esd_lib.core.cache import REPO, content_key, file_sha256, key_hash
+from esd_lib.core.cache import REPO
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 from esd_lib.describers.decoder import Vocabulary, WordDecoder, decode_texts, token_table, words_loss
-from esd_lib.describers.files import JsonSettings, load_model_file, save_model_file
+from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description, Region
 from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
+from esd_lib.describers.show_and_tell_training import optimizer_step
 
 #: The shipped weights (see data/README.md and the REPORT.md beside it).
 DEFAULT_DENSE = REPO / "data" / "dense_captioner" / "dense_captioner.pt"
@@ -219,11 +220,7 @@ def train_dense(images, regions: list[list[TrueRegion]], config: DenseConfig | N
                 b = order[s : s + config.batch_size]
                 parts = dense_loss(model, images[torch.from_numpy(b)], [regions[i] for i in b], rng)
                 loss = parts[0] + config.box_weight * parts[1] + parts[2]
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                if config.grad_clip > 0:
-                    nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-                opt.step()
+                optimizer_step(model, opt, loss, config.grad_clip)
                 sums += np.array([p.item() for p in parts]) * len(b)
                 bar.update(1)
             for k, v in zip(keys, sums / n):
@@ -320,7 +317,6 @@ def load_dense(path, device=None) -> tuple[DenseCaptioner, dict]:
                            "python tools/train_dense_captioner.py", device=device)
 
 
-
 # ----------------------------------------------------------------------------- describer
 class DenseDescriber:
     """Dense captions of a file written by :func:`save_dense`.
@@ -339,7 +335,7 @@ class DenseDescriber:
         self.min_confidence, self.max_regions, self.batch = min_confidence, max_regions, batch
         self.name = "dense-captioner"
         settings = {"min_confidence": min_confidence, "max_regions": max_regions}
-        self.key = f"{self.name}:file-{file_sha256(path)[:16]}:{key_hash(content_key(**settings), 16)}"
+        self.key = describer_key(self.name, file_fingerprint(path), settings)
 
     def describe(self, images) -> list[Description]:
         """uint8 (N, H, W, 3) -> N descriptions with regions (boxes in the images' pixels)."""

@@ -1,4 +1,4 @@
-"""The describer models' one settings/files helper: settings as JSON, and model files.
+"""The describer models' one settings/files helper: settings as JSON, model files, describer keys.
 
 Each describer model (Show and Tell, the dense captioner, the paragraph model) keeps its
 hyperparameters in a dataclass with :class:`JsonSettings` and is saved with
@@ -7,7 +7,7 @@ hyperparameters in a dataclass with :class:`JsonSettings` and is saved with
 training report). It loads with ``torch.load(weights_only=True)``; :func:`load_model_file` raises
 the model's own error (a :class:`~esd_lib.core.checkpoints.CheckpointError`) for a missing,
 corrupt or foreign file. The file's SHA-256 (:func:`esd_lib.core.cache.file_sha256`) keys
-everything derived from it::
+everything derived from it, through the describer's :func:`describer_key`::
 
     save_captioner("captioner.pt", model, report={"history": history})   # esd_lib.describers.show_and_tell
     model, meta = load_captioner("captioner.pt")
@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import asdict, fields
 from pathlib import Path
 
+from esd_lib.core.cache import content_key, file_sha256, key_hash
 from esd_lib.core.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from esd_lib.core.runtime import default_device
 from esd_lib.describers.decoder import Vocabulary
@@ -78,3 +79,15 @@ def load_model_file(path, model_class, config_class, file_format: str, version: 
         detail = " ".join(str(err).split())  # one line
         raise error(f"{file_format} file {path} does not match its metadata: {detail}") from err
     return model.to(default_device(device)).eval(), meta
+
+
+def describer_key(name: str, weights: str, settings: dict) -> str:
+    """A describer's ``key``: ``name:weights:hash of settings``. ``weights`` fingerprints the model
+    (:func:`file_fingerprint` of its file, or a hash of its state); ``settings`` are the decoding
+    settings that change the output."""
+    return f"{name}:{weights}:{key_hash(content_key(**settings), 16)}"
+
+
+def file_fingerprint(path) -> str:
+    """``file-`` and the first 16 hex digits of the SHA-256 of the model file at ``path``."""
+    return "file-" + file_sha256(path)[:16]

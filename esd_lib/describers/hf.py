@@ -9,8 +9,9 @@ from pathlib import Path
 
 import torch
 
-from esd_lib.core.cache import content_key, folder_sha256, key_hash
+from esd_lib.core.cache import folder_sha256
 from esd_lib.core.runtime import default_device
+from esd_lib.describers.files import describer_key
 from esd_lib.describers.interface import Description, as_images
 
 
@@ -72,7 +73,7 @@ class HFDescriber:
         """Hash of the folder's files and the generation settings (computed once; large models take seconds)."""
         if self._key is None:
             settings = {"max_new_tokens": self.max_new_tokens, "num_beams": self.num_beams}
-            self._key = f"{self.name}:{folder_sha256(self.path)[:16]}:{key_hash(content_key(**settings), 16)}"
+            self._key = describer_key(self.name, folder_sha256(self.path)[:16], settings)
         return self._key
 
     @torch.no_grad()

@@ -30,12 +30,13 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from esd_lib.annotations.regions import join_sentences
-from esd_lib.core.cache import REPO, content_key, file_sha256, key_hash
+from esd_lib.core.cache import REPO
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 from esd_lib.describers.decoder import PAD_ID, Vocabulary, WordDecoder, decode_texts, token_table
-from esd_lib.describers.files import JsonSettings, load_model_file, save_model_file
+from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description
 from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
+from esd_lib.describers.show_and_tell_training import optimizer_step
 
 #: The shipped weights (see data/README.md and the REPORT.md beside it).
 DEFAULT_PARAGRAPH = REPO / "data" / "paragraph" / "paragraph.pt"
@@ -187,11 +188,7 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
                 words, stop = (paragraph_loss(model, None, tokens, counts, pooled=feats[idx]) if frozen
                                else paragraph_loss(model, images[idx], tokens, counts))
                 loss = words + config.stop_weight * stop
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                if config.grad_clip > 0:
-                    nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-                opt.step()
+                optimizer_step(model, opt, loss, config.grad_clip)
                 total += loss.item() * len(b)
                 bar.update(1)
             history["train_loss"].append(total / n)
@@ -269,7 +266,6 @@ def load_paragraph(path, device=None) -> tuple[ParagraphModel, dict]:
                            "python tools/train_paragraph.py", device=device)
 
 
-
 # ----------------------------------------------------------------------------- describer
 class ParagraphDescriber:
     """Paragraphs of a file written by :func:`save_paragraph`."""
@@ -281,7 +277,7 @@ class ParagraphDescriber:
         self.batch = batch
         self.name = "paragraph"
         settings = {"decoding": "greedy", "max_sentences": self.model.config.max_sentences}
-        self.key = f"{self.name}:file-{file_sha256(path)[:16]}:{key_hash(content_key(**settings), 16)}"
+        self.key = describer_key(self.name, file_fingerprint(path), settings)
 
     def describe(self, images) -> list[Description]:
         """uint8 (N, H, W, 3) -> N paragraph descriptions (no regions)."""

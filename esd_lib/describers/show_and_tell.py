@@ -29,11 +29,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from esd_lib.core.cache import REPO, content_key, file_sha256, key_hash
+from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import CheckpointError, state_dict_sha256
 from esd_lib.core.runtime import default_device
 from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary, greedy_ids, word_step
-from esd_lib.describers.files import JsonSettings, load_model_file, save_model_file
+from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description, as_images
 
 #: The shipped captioner weights (made by ``tools/train_captioner.py``, see data/README.md).
@@ -266,14 +266,14 @@ class ShowAndTellDescriber:
             weights = "state-" + state_dict_sha256(self.model)[:16]
         else:
             self.model, _ = load_captioner(source, device=device)
-            weights = "file-" + file_sha256(source)[:16]
+            weights = file_fingerprint(source)
         self.model.eval()
         self.method, self.beam_size, self.batch = method, beam_size, batch
         self.max_len = max_len or self.model.config.max_len
         self.name = "show-and-tell-" + ("greedy" if method == "greedy" else f"beam{beam_size}")
         settings = {"method": method, "beam_size": beam_size if method == "beam" else None,
                     "max_len": self.max_len, "vocab": self.model.vocab.to_json()}
-        self.key = f"{self.name}:{weights}:{key_hash(content_key(**settings), 16)}"
+        self.key = describer_key(self.name, weights, settings)
 
     def describe(self, images) -> list[Description]:
         captions = caption_images(self.model, as_images(images), method=self.method, batch=self.batch,

@@ -23,6 +23,16 @@ from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary
 from esd_lib.describers.show_and_tell import CaptionerConfig, ShowAndTell, check_images, num_parameters
 
 
+def optimizer_step(model: nn.Module, opt: torch.optim.Optimizer, loss: torch.Tensor, grad_clip: float) -> None:
+    """One optimisation step of a describer model (the captioner's, the dense captioner's and the
+    paragraph model's): gradients of ``loss``, their norm clipped to ``grad_clip`` (0: no clipping)."""
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip > 0:
+        nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    opt.step()
+
+
 def encode_references(references: Sequence[Sequence[str]], vocab: Vocabulary, max_len: int):
     """Token table of all references: (N, R, max_len + 2) int64 and per-image counts (N,).
 
@@ -83,11 +93,7 @@ def _train_epoch(model: ShowAndTell, opt, images: torch.Tensor, table: np.ndarra
     for s in range(0, n, config.batch_size):
         b = order[s : s + config.batch_size]
         loss = _batch_loss(model, images[torch.from_numpy(b)], table[b, pick[b]])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if config.grad_clip > 0:
-            nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-        opt.step()
+        optimizer_step(model, opt, loss, config.grad_clip)
         total += loss.item() * len(b)
         bar.update(1)
     return total / n
