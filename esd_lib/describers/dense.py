@@ -33,12 +33,12 @@ from tqdm.auto import tqdm
 
 from esd_lib.annotations.regions import TrueRegion
 from esd_lib.core.cache import REPO
-from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
+from esd_lib.core.runtime import default_device, deterministic_algorithms
 from esd_lib.describers.decoder import Vocabulary, WordDecoder, decode_texts, token_table, words_loss
 from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description, Region
 from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
-from esd_lib.describers.show_and_tell_training import optimizer_step
+from esd_lib.describers.show_and_tell_training import optimizer_step, start_training
 
 #: The shipped weights (see data/README.md and the REPORT.md beside it).
 DEFAULT_DENSE = REPO / "data" / "dense_captioner" / "dense_captioner.pt"
@@ -198,11 +198,7 @@ def train_dense(images, regions: list[list[TrueRegion]], config: DenseConfig | N
     ``val_loss``, ``epoch_s``; ``num_parameters``, ``vocab_size``.
     """
     config = config or DenseConfig()
-    images = check_images(images)
-    if len(regions) != len(images):
-        raise ValueError(f"{len(images)} images but {len(regions)} region lists")
-    seed_everything(config.seed)
-    rng = np.random.default_rng(config.seed)
+    images, rng = start_training(images, regions, "region lists", config.seed)
     vocab = Vocabulary.build((p for regs in regions for r in regs for p in r.phrases), config.min_word_count)
     model = DenseCaptioner(vocab, config).to(default_device(device))
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)

@@ -23,6 +23,18 @@ from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary
 from esd_lib.describers.show_and_tell import CaptionerConfig, ShowAndTell, check_images, num_parameters
 
 
+def start_training(images, targets, what: str, seed: int) -> tuple[torch.Tensor, np.random.Generator]:
+    """The start of a describer model's training: ``images`` as a uint8 tensor (:func:`check_images`),
+    one entry of ``targets`` (``what``: "reference lists", ...) per image or a ValueError, torch and
+    numpy seeded with ``seed`` (:func:`esd_lib.core.runtime.seed_everything`), and the training's own
+    generator (shuffling, picking references)."""
+    images = check_images(images)
+    if len(targets) != len(images):
+        raise ValueError(f"{len(images)} images but {len(targets)} {what}")
+    seed_everything(seed)
+    return images, np.random.default_rng(seed)
+
+
 def optimizer_step(model: nn.Module, opt: torch.optim.Optimizer, loss: torch.Tensor, grad_clip: float) -> None:
     """One optimisation step of a describer model (the captioner's, the dense captioner's and the
     paragraph model's): gradients of ``loss``, their norm clipped to ``grad_clip`` (0: no clipping)."""
@@ -110,11 +122,7 @@ def train_captioner(images, references: Sequence[Sequence[str]], config: Caption
     ``vocab_size``.
     """
     config = config or CaptionerConfig()
-    images = check_images(images)
-    if len(references) != len(images):
-        raise ValueError(f"{len(images)} images but {len(references)} reference lists")
-    seed_everything(config.seed)
-    rng = np.random.default_rng(config.seed)
+    images, rng = start_training(images, references, "reference lists", config.seed)
     vocab = Vocabulary.build((c for refs in references for c in refs), config.min_word_count)
     table, counts = encode_references(references, vocab, config.max_len)
     model = ShowAndTell(vocab, config).to(default_device(device))
