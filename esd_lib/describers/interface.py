@@ -74,7 +74,6 @@ def as_images(images) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- regions as arrays
-
 def regions_array(descriptions: list[Description]) -> dict[str, np.ndarray]:
     """The regions of N descriptions as flat arrays: ``region_view`` int32 (R,), ``region_boxes``
     float32 (R, 4) pixels, ``region_conf`` float32 (R,), ``region_text`` str (R,)."""

@@ -159,8 +159,6 @@ def check_images(images) -> torch.Tensor:
 
 
 # ----------------------------------------------------------------------------- decoding
-
-
 @torch.no_grad()
 def _beam_ids(model: ShowAndTell, images: torch.Tensor, beam_size: int, max_len: int) -> torch.Tensor:
     """Best beam's word ids (B, <= max_len) by total log-probability (no length normalisation)."""
