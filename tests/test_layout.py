@@ -123,7 +123,7 @@ def test_every_noqa_says_why():
 
 def test_the_packages_read_as_the_data_flow():
     stages = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
-    assert stages == {"core", "sim", "renders", "captions", "scoring", "agent", "train", "evaluation", "app"}
+    assert stages == {"core", "sim", "config", "renders", "captions", "scoring", "agent", "train", "evaluation", "app"}
     doc = ast.get_docstring(ast.parse((PACKAGE / "__init__.py").read_text()))
     names = [re.split(r"\s{2,}", line.strip())[0] for line in doc.splitlines() if line.startswith("    ")]
     order = [w.strip(",") for w in " ".join(names).split()]
