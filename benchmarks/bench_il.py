@@ -42,9 +42,8 @@ import torch
 
 from esd_lib.agent.demonstrations import make_demonstrations
 from esd_lib.agent.episodes import all_starts, run_episodes
-from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.navigation import nav_graph, start_split
 from esd_lib.agent.policy import VARIANT_CHANNELS, NavPolicy, ObservationBank, PolicyConfig
-from esd_lib.agent.splits import start_split
 from esd_lib.agent.world import load_world
 from esd_lib.captions.describers import default_describer
 from esd_lib.config import ILConfig, load_config

@@ -209,7 +209,7 @@ fig.tight_layout();
 import zlib
 
 from esd_lib.agent.demonstrations import room_demonstrations
-from esd_lib.agent.splits import start_viewpoints
+from esd_lib.agent.navigation import start_viewpoints
 
 
 def draw_demonstrations(world, demo_config):

@@ -3,7 +3,7 @@
 worlds -> **demonstrations** -> imitation learning. For each training room and each
 demonstration: a target is drawn uniformly among the viewpoints scoring in
 [gamma * s_max, s_max] (gamma = 0.95), a start uniformly among the room's training starts (all
-viewpoints but the held-out "select" positions, see :mod:`esd_lib.agent.splits`), and the expert
+viewpoints but the held-out "select" positions, see :mod:`esd_lib.agent.navigation`), and the expert
 path is a shortest path of the Floyd-Warshall table ending with STOP; ``DemoConfig.expert``
 picks among the tied ones (:meth:`~esd_lib.agent.navigation.NavGraph.shortest_actions`).
 Each step is a pair (viewpoint v_t, expert action a_t); the last pair is (target, STOP).
@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from esd_lib.agent.navigation import nav_graph
-from esd_lib.agent.splits import start_viewpoints
+from esd_lib.agent.navigation import nav_graph, start_viewpoints
 from esd_lib.agent.world import RoomWorld
 from esd_lib.config import DemoConfig
 from esd_lib.core.cache import arrays_sha256, cache_root, content_key, get_or_build, key_hash

@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from esd_lib.agent.actions import NUM_ACTIONS, STOP
-from esd_lib.agent.splits import start_viewpoints
+from esd_lib.agent.navigation import start_viewpoints
 from esd_lib.agent.world import MAX_BOW, RoomWorld, default_bow_vocabulary
 from esd_lib.paper import RHO
 from esd_lib.paper import T as MAX_STEPS
@@ -60,7 +60,7 @@ class ESDEnv(gym.Env):
     Args:
         worlds: the rooms (:class:`esd_lib.agent.world.RoomWorld`) to draw episodes from.
         starts: which start viewpoints ``reset`` draws from: "any" (every viewpoint), or
-            "train" / "select" / "val" / "test" (the split of start points, see ``esd_lib.agent.splits``).
+            "train" / "select" / "val" / "test" (the split of start points, see ``esd_lib.agent.navigation``).
         max_steps, rho: T (an integer >= 1) and rho (a finite number) of the paper.
         invalid_action: "noop" (default) or "raise".
         render_mode: None or "rgb_array" (``metadata["render_modes"]``).

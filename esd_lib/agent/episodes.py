@@ -20,9 +20,8 @@ import numpy as np
 import torch
 
 from esd_lib.agent.actions import NUM_ACTIONS, STOP
-from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.navigation import nav_graph, start_viewpoints
 from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, masked_logits
-from esd_lib.agent.splits import start_viewpoints
 from esd_lib.agent.world import RoomWorld
 from esd_lib.core.runtime import default_device
 from esd_lib.paper import T as HORIZON

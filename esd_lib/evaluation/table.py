@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from esd_lib.agent.episodes import Episodes, run_episodes
-from esd_lib.agent.splits import start_split, start_viewpoints
+from esd_lib.agent.navigation import start_split, start_viewpoints
 from esd_lib.agent.world import RoomWorld
 from esd_lib.evaluation.caption_metrics import ALL_METRICS, caption_metrics_many
 from esd_lib.evaluation.methods import PAPER_METHODS, REGISTRY, TABLE_METHODS, UNTRAINED_METHODS

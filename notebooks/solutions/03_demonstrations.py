@@ -5,8 +5,7 @@ import zlib
 import numpy as np
 
 from esd_lib.agent.demonstrations import make_demonstrations
-from esd_lib.agent.navigation import nav_graph
-from esd_lib.agent.splits import start_viewpoints
+from esd_lib.agent.navigation import nav_graph, start_viewpoints
 
 
 def ex_03_1(worlds, demos):

@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.env import ESDEnv
-from esd_lib.agent.splits import start_viewpoints
+from esd_lib.agent.navigation import start_viewpoints
 from esd_lib.config import load_config
 
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from esd_lib.agent.splits import start_split, start_viewpoints
+from esd_lib.agent.navigation import start_split, start_viewpoints
 from esd_lib.paper import GRID_STEP
 from esd_lib.sim.room import CATEGORY_RANGES, ROOM_IDS, room_split, rooms_of
 

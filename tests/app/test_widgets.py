@@ -10,8 +10,8 @@ from PIL import Image as PILImage
 from esd_lib.agent.actions import NUM_MOVES, STOP, Move, action_index
 from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.episodes import run_episodes
+from esd_lib.agent.navigation import start_viewpoints
 from esd_lib.agent.policy import NavPolicy, PolicyConfig
-from esd_lib.agent.splits import start_viewpoints
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.pictures import segmentation_legend_html
 from esd_lib.app.stepper import StepperModel, parse_start, room_label
