@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from esd_lib.agent.actions import NUM_ACTIONS, STOP
 from esd_lib.agent.navigation import start_viewpoints
-from esd_lib.agent.world import MAX_BOW, RoomWorld, default_bow_vocabulary
+from esd_lib.agent.world import MAX_BOW, RoomWorld, default_bow_vocabulary, step_reward
 from esd_lib.paper import RHO
 from esd_lib.paper import T as MAX_STEPS
 from esd_lib.sim import segmentation_palette
@@ -132,7 +132,7 @@ class ESDEnv(gym.Env):
         action = int(action)
         if not 0 <= action < NUM_ACTIONS:
             raise ValueError(f"action {action} is outside the 72 actions 0..71")
-        before = self._progress()
+        before = float(self.world.score[self.v])
         nxt = int(self.world.transitions[self.v, action])
         invalid = nxt < 0
         if invalid and self.invalid_action == "raise":
@@ -141,7 +141,7 @@ class ESDEnv(gym.Env):
         self.t += 1
         if not invalid:
             self.v = nxt
-        reward = self._progress() - before
+        reward = step_reward(before, float(self.world.score[self.v]), self.rho)
         terminated = action == STOP and not invalid
         truncated = not terminated and self.t >= self.max_steps
         self.needs_reset = terminated or truncated
@@ -158,9 +158,6 @@ class ESDEnv(gym.Env):
         return self.world.transitions[self.v] >= 0
 
     # ----------------------------------------------------------------------------- helpers
-    def _progress(self) -> float:
-        return float(self.world.score[self.v]) - self.rho * self.t
-
     def _observation(self) -> dict:
         w, v = self.world, self.v
         return {  # copies: callers may keep and modify what they get

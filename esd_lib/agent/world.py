@@ -27,6 +27,13 @@ from esd_lib.sim import Room
 MAX_BOW = 12  # longest bag of words kept per caption
 
 
+def step_reward(score_before, score_after, rho: float):
+    """The paper's reward of one step, r_t = p_t - p_{t-1} for the progress p_t = score(I_t) - rho * t:
+    ``score_after - score_before - rho`` (floats, or arrays of one shape). A STOP or a blocked action
+    stays put, so its reward is -rho. The environment and REINFORCE both use it."""
+    return score_after - score_before - rho
+
+
 class BowVocabulary:
     """Word ids for the bag of words L_t of a caption (id 0 is padding, 1 is unknown)."""
 

@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 from esd_lib.agent.demonstrations import world_fingerprint
 from esd_lib.agent.episodes import Episodes, run_episodes
 from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig, shared_bank
+from esd_lib.agent.world import step_reward
 from esd_lib.config import RLConfig
 from esd_lib.core.cache import file_sha256
 from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
@@ -58,7 +59,7 @@ def episode_returns(ep: Episodes, rho: float, beta: float) -> tuple[torch.Tensor
     s = ep.scores.astype(np.float64)  # nan after an episode's last viewpoint
     before = s[:, :-1]
     after = np.where(np.isnan(s[:, 1:]), before, s[:, 1:])  # STOP: same viewpoint
-    r = np.where(ep.step_mask, after - before - rho, 0.0)
+    r = np.where(ep.step_mask, step_reward(before, after, rho), 0.0)
     g = np.zeros_like(r)
     running = np.zeros(len(r))
     for t in range(r.shape[1] - 1, -1, -1):
