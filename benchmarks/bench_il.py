@@ -43,10 +43,10 @@ import torch
 from esd_lib.agent.demonstrations import make_demonstrations
 from esd_lib.agent.episodes import all_starts, run_episodes
 from esd_lib.agent.navigation import nav_graph, start_split
-from esd_lib.agent.policy import VARIANT_CHANNELS, NavPolicy, ObservationBank, PolicyConfig
+from esd_lib.agent.policy import NavPolicy, ObservationBank
 from esd_lib.agent.world import load_world
 from esd_lib.captions.describers import default_describer
-from esd_lib.config import ILConfig, load_config
+from esd_lib.config import VARIANT_CHANNELS, ILConfig, PolicyConfig, load_config
 from esd_lib.core.runtime import seed_everything
 from esd_lib.sim import load_room
 from esd_lib.train.il import batch_loss, make_batch
@@ -69,7 +69,7 @@ def time_training(worlds, demos, variant: str, size: int, steps: int, layout: st
     """Seconds per IL optimiser step of 100 trajectories, after one warm-up step. ``layout``
     "channels_last" stores the CNN's weights in that memory format (a candidate speed-up)."""
     seed_everything(0)
-    cfg = ILConfig(variant=variant, image_size=size)
+    cfg = ILConfig()
     net = NavPolicy(PolicyConfig(variant=variant, image_size=size))
     if layout == "channels_last":
         net.cnn.to(memory_format=torch.channels_last)

@@ -35,7 +35,7 @@ VARIANTS = {  # name -> overrides of the preset
     "nearest band target": ["demos.target=nearest"],
     "100 trajectories per step (paper's K)": ["il.batch_trajectories=100"],
     "16 trajectories per step": ["il.batch_trajectories=16"],
-    "image 64 px": ["il.image_size=64"],
+    "image 64 px": ["policy.image_size=64"],
     "half the demonstrations": ["demos.per_room=HALF"],
     "twice the demonstrations": ["demos.per_room=TWICE"],
     "half the epochs": ["il.epochs=HALF"],
@@ -43,7 +43,7 @@ VARIANTS = {  # name -> overrides of the preset
     "expert keeps its heading": ["demos.expert=keep-heading"],
     "STOP weight 0.3": ["il.stop_weight=0.3"],
     "STOP weight 3": ["il.stop_weight=3"],
-    "batch normalisation": ["il.norm=batch"],
+    "batch normalisation": ["policy.norm=batch"],
     "+4 extra rooms per category": ["extra_train_per_category=PLUS4"],
 }
 
@@ -94,7 +94,8 @@ def main() -> None:
         select = evaluation_starts(train_worlds, "select")
         with tempfile.TemporaryDirectory() as tmp:
             il = config.il.__class__(**{**vars(config.il), "progress": False})
-            _, history = train_il(train_worlds, demos, train_worlds, select, il, run_dir=Path(tmp))
+            _, history = train_il(train_worlds, demos, train_worlds, select, il, run_dir=Path(tmp),
+                                  policy=config.policy)
             policy = load_policy(Path(tmp) / "best.pt")
         seconds = time.perf_counter() - t0
         selection = [x if x is not None else np.nan for x in history["val_SoL/s_max"]]  # train rooms' held-out starts

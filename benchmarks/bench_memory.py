@@ -55,9 +55,10 @@ def main() -> None:
     demos = load_demonstrations(train_worlds, config.demos)
     select = evaluation_starts(train_worlds, "select")
     stage("demonstrations")
-    il = dataclasses.replace(config.il, variant="rgb+segm", epochs=args.epochs, progress=False)
+    il = dataclasses.replace(config.il, epochs=args.epochs, progress=False)
     with tempfile.TemporaryDirectory() as tmp:
-        train_il(train_worlds, demos, train_worlds, select, il, run_dir=Path(tmp) / "il")
+        train_il(train_worlds, demos, train_worlds, select, il, run_dir=Path(tmp) / "il",
+                 policy=dataclasses.replace(config.policy, variant="rgb+segm"))
     stage(f"IL (RGB+Segm.), {args.epochs} epoch(s)")
     out.update(train_rooms=len(train_worlds), viewpoints=sum(w.num_viewpoints for w in train_worlds),
                demonstrations=len(demos),

@@ -267,17 +267,18 @@ def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, pr
     if worlds is None:
         worlds = load_worlds(job.config, "train", segmentation=segmentation_of(job.method, job.config))
     select = evaluation_starts(worlds, "select")
+    policy = job.config.policy if m.variant is None else dataclasses.replace(job.config.policy, variant=m.variant)
     if m.training == "il":
         demos = load_demonstrations(worlds, job.config.demos)
-        il = dataclasses.replace(job.config.il, variant=m.variant, seed=job.seed, progress=progress)
-        _, history = train_il(worlds, demos, worlds, select, il, run_dir=job.folder)
+        il = dataclasses.replace(job.config.il, seed=job.seed, progress=progress)
+        _, history = train_il(worlds, demos, worlds, select, il, run_dir=job.folder, policy=policy)
     elif m.training == "lookahead":
         lookahead = dataclasses.replace(job.config.lookahead, seed=job.seed, progress=progress)
-        _, history = train_lookahead(worlds, worlds, select, lookahead, run_dir=job.folder)
+        _, history = train_lookahead(worlds, worlds, select, lookahead, run_dir=job.folder, policy=policy)
     else:
         rl = dataclasses.replace(job.rl or job.config.rl, seed=job.seed, progress=progress)
         _, history = train_rl(worlds, all_starts(worlds, "train"), worlds, select, rl, run_dir=job.folder,
-                              init=job.init)
+                              init=job.init, policy=policy)
     return {"method": job.method, "seed": job.seed, "history": history, "seconds": time.perf_counter() - t0}
 
 

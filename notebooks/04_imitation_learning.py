@@ -72,7 +72,7 @@ from esd_lib.pipeline import (
     run_training_jobs,
     segmentation_of,
 )
-from esd_lib.train.il import IGNORE, assert_loss_fell, batch_logits, batch_loss, make_batch, policy_config
+from esd_lib.train.il import IGNORE, assert_loss_fell, batch_logits, batch_loss, make_batch
 from esd_lib.train.lookahead import masked_mse
 
 use_style()
@@ -104,9 +104,9 @@ def il_loss(logits, targets):
 
 
 torch.manual_seed(0)
-net = NavPolicy(policy_config(config.il))
+net = NavPolicy(config.policy)
 first_room = train_worlds[:1]  # 8 demonstrations of the first room need only its images
-bank = ObservationBank(first_room, config.il.variant, config.il.image_size)
+bank = ObservationBank(first_room, config.policy.variant, config.policy.image_size)
 table = bank.transitions  # the transition table, stacked in the order of the bank's rows
 first_demos = demos.subset(np.flatnonzero(demos.world_index == 0)[:8])
 batch = make_batch(first_demos, np.arange(len(first_demos)), bank, table)
@@ -158,7 +158,7 @@ def forward_by_hand(net, obs, mask, prev):
 
 
 torch.manual_seed(0)
-net = NavPolicy(policy_config(config.il)).eval()
+net = NavPolicy(config.policy).eval()
 assert net.config.use_prev_action and net.config.image_size == bank.size
 in_room = np.flatnonzero(demos.world_index == 0)
 views, acts = demos.trajectory(int(in_room[np.argmax(demos.lengths[in_room])]))  # the room's longest
@@ -199,11 +199,11 @@ room_demos = demos.subset(np.flatnonzero(demos.world_index == 0)[:48])
 room_demos = dataclasses.replace(room_demos, room_ids=room_demos.room_ids[:1])  # demonstrations of first_room only
 one_epoch = dataclasses.replace(config.il, epochs=1, progress=False)
 with tempfile.TemporaryDirectory() as tmp:
-    kit_net, kit_history = train_il(first_room, room_demos, [], [], one_epoch, run_dir=Path(tmp))
+    kit_net, kit_history = train_il(first_room, room_demos, [], [], one_epoch, run_dir=Path(tmp), policy=config.policy)
 
 with torch_threads(one_epoch.threads):
     seed_everything(one_epoch.seed)
-    net = NavPolicy(policy_config(one_epoch))
+    net = NavPolicy(config.policy)
     opt = torch.optim.Adam(net.parameters(), lr=one_epoch.lr, weight_decay=one_epoch.weight_decay)
     train, held = room_demos.split(one_epoch.val_fraction, seed=one_epoch.seed)
     K = one_epoch.batch_trajectories
@@ -448,13 +448,13 @@ check("04.1", answer, worlds=train_worlds, demos=config.demos)
 # policy trained with it stop earlier (NoS) or better?
 
 # %%
-bank = ObservationBank(first_room, config.il.variant, config.il.image_size)  # the first room's batch again
+bank = ObservationBank(first_room, config.policy.variant, config.policy.image_size)  # the first room's batch again
 batch = make_batch(demos.subset(np.flatnonzero(demos.world_index == 0)[:8]), np.arange(8), bank, bank.transitions)
 answer = None  # a function loss(logits, targets, stop_weight)
 check("04.2", answer, net=net, bank=bank, batch=batch)
 
 # %% [markdown]
-# **3.** Feed the policy 64 px images (`il.image_size=64`): what is the side of the ResNet's last
+# **3.** Feed the policy 64 px images (`policy.image_size=64`): what is the side of the ResNet's last
 # feature map then (32 px gives 1 × 1)? What does it cost in training time, and what might it buy?
 
 # %%

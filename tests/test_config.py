@@ -5,7 +5,7 @@ import pytest
 
 from esd_lib import paper
 from esd_lib.__main__ import main
-from esd_lib.config import PRESETS, ConfigError, DemoConfig, ILConfig, RunConfig, ScoreConfig, load_config
+from esd_lib.config import PRESETS, ConfigError, DemoConfig, PolicyConfig, RunConfig, ScoreConfig, load_config
 from esd_lib.scoring.scored_views import scores_key
 
 from worlds import MeanColourDescriber
@@ -49,8 +49,8 @@ def test_overrides_reach_nested_settings():
     ("rl.device=gpu", "rl.device must be None"),
     ("il.device=cuda:99", "il.device='cuda:99' but this machine has"),
     ("render.size=100000", "render.size must be an integer in 8..512"),
-    ("il.image_size=4096", "il.image_size must be an integer in 8..256"),
-    ("rl.image_size=4", "rl.image_size must be an integer in 8..256"),
+    ("policy.image_size=4096", "policy.image_size must be an integer in 8..256"),
+    ("policy.image_size=4", "policy.image_size must be an integer in 8..256"),
 ])
 def test_bad_overrides_are_one_line_errors(override, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")) as err:
@@ -71,7 +71,7 @@ def test_settings_validate_themselves():
     with pytest.raises(ConfigError):
         DemoConfig(gamma=1.5)
     with pytest.raises(ConfigError):
-        ILConfig(variant="depth")
+        PolicyConfig(variant="depth")
     assert dataclasses.replace(ScoreConfig(), lam=2.0).lam == 2.0
 
 

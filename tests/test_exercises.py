@@ -30,7 +30,7 @@ from esd_lib.renders.segmentation import load_predicted_classes
 from esd_lib.renders.views import load_views
 from esd_lib.scoring import vectors
 from esd_lib.sim import load_room
-from esd_lib.train.il import make_batch, policy_config
+from esd_lib.train.il import make_batch
 
 from worlds import stand_in_world
 
@@ -144,8 +144,8 @@ def test_04(capsys, quick, stand_ins):
     demos = dataclasses.replace(quick.demos, per_room=4)
     assert_right(capsys, "04.1", {"worlds": stand_ins, "demos": demos}, stem)
     torch.manual_seed(0)
-    net = NavPolicy(policy_config(quick.il))
-    bank = ObservationBank(stand_ins[:1], quick.il.variant, quick.il.image_size)
+    net = NavPolicy(quick.policy)
+    bank = ObservationBank(stand_ins[:1], quick.policy.variant, quick.policy.image_size)
     d = make_demonstrations(stand_ins[:1], demos)
     batch = make_batch(d, np.arange(len(d)), bank, bank.transitions)
     assert_right(capsys, "04.2", {"net": net, "bank": bank, "batch": batch}, stem)
@@ -159,7 +159,7 @@ def test_05(capsys, quick, stand_ins, tmp_path):
     assert_right(capsys, "05.2", {"beta": quick.rl.beta}, stem)
     assert_right(capsys, "05.3", {"rho": quick.rl.rho}, stem)
     torch.manual_seed(0)
-    net = NavPolicy(policy_config(quick.il))
+    net = NavPolicy(quick.policy)
     init = save_training(tmp_path / "init.pt", net, {"policy_config": net.config.to_dict()})
     config = dataclasses.replace(quick.rl, episodes_per_update=4)
     starts = all_starts(stand_ins[:1], "train")[:40]

@@ -7,8 +7,8 @@ from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.pipeline import TrainingJob, il_jobs, run_training_jobs
 
 TINY = ["train_per_category=1", "valtest_per_category=1", "render.size=16", "segmentation=oracle", "seeds=0",
-        "demos.per_room=6", "il.epochs=2", "il.image_size=16", "il.hidden=16", "il.batch_trajectories=4",
-        "il.progress=false", "lookahead.epochs=2", "lookahead.image_size=16", "lookahead.views_per_epoch=256",
+        "demos.per_room=6", "il.epochs=2", "policy.image_size=16", "policy.hidden=16", "il.batch_trajectories=4",
+        "il.progress=false", "lookahead.epochs=2", "lookahead.views_per_epoch=256",
         "lookahead.progress=false"]
 
 

@@ -29,9 +29,10 @@ import torch
 from torch import nn
 
 from esd_lib.agent.actions import Move, action_index
-from esd_lib.agent.policy import NavPolicy, PolicyConfig, ResNet10, observe
+from esd_lib.agent.policy import NavPolicy, ResNet10, built_config, observe
 from esd_lib.agent.world import RoomWorld
 from esd_lib.agent.yardsticks import PlannedPolicy, Walk
+from esd_lib.config import PolicyConfig
 from esd_lib.paper import NUM_HEADINGS
 
 #: The 8 actions "one step forward, then turn right by 45 * h' degrees" (h' = 0..7).
@@ -43,7 +44,7 @@ class LookaheadNet(nn.Module):
 
     def __init__(self, config: PolicyConfig = PolicyConfig()):
         super().__init__()
-        self.config = config
+        self.config = config = built_config(config)
         self.cnn = ResNet10(config.in_channels, config.widths, config.norm)
         self.bow = nn.EmbeddingBag(config.vocab_size, config.bow_embed, mode="mean", padding_idx=0)
         self.head = nn.Sequential(nn.Linear(self.cnn.out_features + config.bow_embed, 128), nn.ReLU(),

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
@@ -33,64 +32,23 @@ import torch.nn.functional as F
 
 from esd_lib.agent.actions import NUM_ACTIONS
 from esd_lib.agent.world import RoomWorld, default_bow_vocabulary
+from esd_lib.config import VARIANT_CHANNELS, PolicyConfig
 from esd_lib.core.cache import arrays_sha256, content_key, key_hash
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.core.mapped import get_or_build_mapped
 from esd_lib.core.runtime import default_device, release_free_memory
 from esd_lib.sim.classes import segmentation_palette
 
-VARIANT_CHANNELS = {"rgb": 3, "segm": 3, "rgb+segm": 6}
 BANK_FORMAT = 1  # of an observation bank's cache file
 START_ACTION = NUM_ACTIONS  # the "previous action" fed at t = 0 (an extra embedding row)
 
 
-def _default_vocab_size() -> int:
-    return len(default_bow_vocabulary())
-
-
-@dataclass(frozen=True)
-class PolicyConfig:
-    """Architecture of :class:`NavPolicy` (stored with every checkpoint)."""
-
-    variant: str = "rgb+segm"
-    """Input channels: "rgb" (3), "segm" (3, colourised class segmentation) or "rgb+segm" (6)."""
-    image_size: int = 32
-    """Side in pixels of the image the CNN sees; renders of another size are area-resized.
-    32 (from the 64 px renders) measured 3-5x the IL training throughput of 64 on 2 CPU cores
-    (benchmarks/bench_il.py), which is what brings the paper preset's IL to ~20 min per
-    variant; the stem + max-pool still leaves a 1 x 1 x 256 final map."""
-    widths: tuple[int, ...] = (32, 64, 128, 256)
-    """Output channels of the stem and the four stages (ResNet-18's 64..512 halved)."""
-    vocab_size: int = field(default_factory=_default_vocab_size)
-    """Bag-of-words vocabulary size (ids 0 = padding, 1 = unknown), see default_bow_vocabulary()."""
-    bow_embed: int = 64
-    """Width of W_L L_t: an EmbeddingBag averaging the caption's word vectors (padding ignored)."""
-    use_prev_action: bool = True
-    """Feed the previous action a_{t-1} (the paper's loss conditions on s_0, a_0, ..., s_t)."""
-    action_embed: int = 16
-    """Width of the previous-action embedding (73 rows: 72 actions + the start token)."""
-    hidden: int = 256
-    """LSTM hidden size."""
-    norm: str = "group"
-    """Normalisation in the CNN: "group" (GroupNorm; an image is normalised alone, so imitation,
-    rollouts and REINFORCE compute the same function and no running statistics go stale when
-    fine-tuning moves the policy to new states) or "batch" (ResNet's BatchNorm)."""
-
-    def __post_init__(self):
-        if self.variant not in VARIANT_CHANNELS:
-            raise ValueError(f"variant must be one of {sorted(VARIANT_CHANNELS)}; got {self.variant!r}")
-        object.__setattr__(self, "widths", tuple(int(w) for w in self.widths))
-
-    @property
-    def in_channels(self) -> int:
-        return VARIANT_CHANNELS[self.variant]
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> PolicyConfig:
-        return cls(**{**d, "widths": tuple(d["widths"])})
+def built_config(config: PolicyConfig) -> PolicyConfig:
+    """``config`` with its vocabulary size filled in (None: the kit's bag-of-words vocabulary), as a
+    network is built and stored with its checkpoint."""
+    if config.vocab_size is not None:
+        return config
+    return dataclasses.replace(config, vocab_size=len(default_bow_vocabulary()))
 
 
 # --------------------------------------------------------------------------- observations
@@ -305,7 +263,7 @@ class NavPolicy(nn.Module):
 
     def __init__(self, config: PolicyConfig = PolicyConfig()):
         super().__init__()
-        self.config = config
+        self.config = config = built_config(config)
         self.cnn = ResNet10(config.in_channels, config.widths, config.norm)
         self.bow = nn.EmbeddingBag(config.vocab_size, config.bow_embed, mode="mean", padding_idx=0)
         feat = self.cnn.out_features + config.bow_embed

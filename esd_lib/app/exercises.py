@@ -371,7 +371,7 @@ def _04_2(answer, net, bank, batch):
     return True, "equal to esd_lib.train.il.batch_loss with stop_weight 1 and 3"
 
 
-@exercise("04.3", "the spatial size of the ResNet's last feature map at 64 px input (with il.image_size=64)",
+@exercise("04.3", "the spatial size of the ResNet's last feature map at 64 px input (with policy.image_size=64)",
           "net.cnn.stages(net.cnn.stem(torch.zeros(1, C, 64, 64))).shape[-1]; compare with 32 px")
 def _04_3(answer, net):
     c = net.config.in_channels

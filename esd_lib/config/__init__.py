@@ -7,6 +7,7 @@
     ├── detector: DetectorConfig  the simulated detector O(I): misses, confusions
     ├── score: ScoreConfig        score(I) = sim + lambda |O| / N (dense_score for dense captions)
     ├── demos: DemoConfig         shortest-path demonstrations
+    ├── policy: PolicyConfig      the navigation policy's architecture (every learned row)
     ├── il: ILConfig              imitation learning
     ├── rl: RLConfig              REINFORCE fine-tuning
     └── lookahead: LookaheadConfig  the kit's look-ahead network (beyond the paper)
@@ -40,9 +41,11 @@ from esd_lib.config.stages import (
     RenderSpec,
     ScoreConfig,
 )
-from esd_lib.config.training import VARIANTS, ILConfig, LookaheadConfig, RLConfig
+from esd_lib.config.training import VARIANT_CHANNELS, VARIANTS, ILConfig, LookaheadConfig, PolicyConfig, RLConfig
 
-__all__ = ["DEFAULT_CONFUSIONS", "DESCRIBERS", "EXPERTS", "MAX_IMAGE_SIZE", "MAX_RENDER_SIZE", "NORMALISATIONS",
-           "PRESETS", "SEGMENTATIONS", "STRUCTURAL_READINGS", "UNITS", "VARIANTS", "ConfigError", "DemoConfig",
-           "DetectorConfig", "ILConfig", "LookaheadConfig", "RLConfig", "RenderSpec", "RunConfig", "ScoreConfig",
-           "get_preset", "load_config", "override_list", "parse_value", "set_value"]
+__all__ = [
+    "DEFAULT_CONFUSIONS", "DESCRIBERS", "EXPERTS", "MAX_IMAGE_SIZE", "MAX_RENDER_SIZE", "NORMALISATIONS", "PRESETS",
+    "SEGMENTATIONS", "STRUCTURAL_READINGS", "UNITS", "VARIANT_CHANNELS", "VARIANTS", "ConfigError", "DemoConfig",
+    "DetectorConfig", "ILConfig", "LookaheadConfig", "PolicyConfig", "RLConfig", "RenderSpec", "RunConfig",
+    "ScoreConfig", "get_preset", "load_config", "override_list", "parse_value", "set_value",
+]

@@ -8,7 +8,7 @@ from esd_lib import paper
 from esd_lib.config.checks import ConfigError, choice, integer, require
 from esd_lib.config.overrides import override_list, set_value
 from esd_lib.config.stages import DemoConfig, DetectorConfig, RenderSpec, ScoreConfig
-from esd_lib.config.training import ILConfig, LookaheadConfig, RLConfig
+from esd_lib.config.training import ILConfig, LookaheadConfig, PolicyConfig, RLConfig
 from esd_lib.sim import rooms_of
 
 DESCRIBERS = ("captioner", "dense", "paragraph")
@@ -49,6 +49,8 @@ class RunConfig:
     sees more objects than the room's median in the most train rooms (8 of 8 on the quick preset,
     against 0 for lambda = 1), chosen by ``benchmarks/bench_score_readings.py --set describer=dense``."""
     demos: DemoConfig = field(default_factory=DemoConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    """The navigation policy's architecture, shared by every learned row (each sets its own input)."""
     il: ILConfig = field(default_factory=ILConfig)
     rl: RLConfig = field(default_factory=RLConfig)
     lookahead: LookaheadConfig = field(default_factory=LookaheadConfig)

@@ -7,13 +7,69 @@ from dataclasses import dataclass
 from esd_lib import paper
 from esd_lib.config.checks import MAX_IMAGE_SIZE, bounded, choice, device_name, finite, integer, require
 
-VARIANTS = ("rgb", "segm", "rgb+segm")
+#: Policy inputs and their image channels: RGB, the colourised class segmentation, or both.
+VARIANT_CHANNELS = {"rgb": 3, "segm": 3, "rgb+segm": 6}
+VARIANTS = tuple(VARIANT_CHANNELS)
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Architecture of the navigation policy (:class:`esd_lib.agent.policy.NavPolicy`) and of the
+    look-ahead network's encoder, stored with every checkpoint. ``RunConfig.policy`` is the one
+    place a run sets it (``--set policy.hidden=128``); each learned row replaces only its input,
+    ``variant``."""
+
+    variant: str = "rgb+segm"
+    """Input channels: "rgb" (3), "segm" (3, colourised class segmentation) or "rgb+segm" (6)."""
+    image_size: int = 32
+    """Side in pixels of the image the CNN sees, 8..256; renders of another size are area-resized.
+    32 (from the 64 px renders) measured 3-5x the IL training throughput of 64 on 2 CPU cores
+    (benchmarks/bench_il.py); the stem + max-pool still leaves a 1 x 1 x 256 final map."""
+    widths: tuple[int, ...] = (32, 64, 128, 256)
+    """Output channels of the stem and the four stages (ResNet-18's 64..512 halved)."""
+    vocab_size: int | None = None
+    """Bag-of-words vocabulary size (ids 0 = padding, 1 = unknown); None: the kit's vocabulary
+    (``esd_lib.agent.world.default_bow_vocabulary``), filled in when the network is built."""
+    bow_embed: int = 64
+    """Width of W_L L_t: an EmbeddingBag averaging the caption's word vectors (padding ignored)."""
+    use_prev_action: bool = True
+    """Feed the previous action a_{t-1} (the paper's loss conditions on s_0, a_0, ..., s_t)."""
+    action_embed: int = 16
+    """Width of the previous-action embedding (73 rows: 72 actions + the start token)."""
+    hidden: int = 256
+    """LSTM hidden size (>= 1)."""
+    norm: str = "group"
+    """Normalisation in the CNN: "group" (GroupNorm; an image is normalised alone, so imitation,
+    rollouts and REINFORCE compute the same function and no running statistics go stale when
+    fine-tuning moves the policy to new states) or "batch" (ResNet's BatchNorm)."""
+
+    def __post_init__(self):
+        choice("policy.variant", self.variant, VARIANTS)
+        bounded("policy.image_size", self.image_size, 8, MAX_IMAGE_SIZE, "the observation bank holds every view")
+        widths = tuple(self.widths)
+        require(len(widths) == 4 and all(isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in widths),
+                f"policy.widths must be 4 integers >= 1 (stem and stages), got {self.widths!r}")
+        object.__setattr__(self, "widths", widths)
+        if self.vocab_size is not None:
+            integer("policy.vocab_size", self.vocab_size, 2)
+        for name in ("bow_embed", "action_embed", "hidden"):
+            integer(f"policy.{name}", getattr(self, name))
+        choice("policy.norm", self.norm, ("group", "batch"))
+
+    @property
+    def in_channels(self) -> int:
+        return VARIANT_CHANNELS[self.variant]
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PolicyConfig:
+        return cls(**{**d, "widths": tuple(d["widths"])})
 
 
 def _check_training(prefix: str, cfg) -> None:
-    """Checks shared by ILConfig and RLConfig."""
-    choice(f"{prefix}.variant", cfg.variant, VARIANTS)
-    bounded(f"{prefix}.image_size", cfg.image_size, 8, MAX_IMAGE_SIZE, "the observation bank holds every view")
+    """Checks shared by ILConfig, RLConfig and LookaheadConfig."""
     device_name(f"{prefix}.device", cfg.device)
     finite(f"{prefix}.lr", cfg.lr, 0, low_open=True)
     finite(f"{prefix}.grad_clip", cfg.grad_clip, 0)
@@ -23,17 +79,8 @@ def _check_training(prefix: str, cfg) -> None:
 
 @dataclass(frozen=True)
 class ILConfig:
-    """Imitation learning (:func:`esd_lib.train.il.train_il`)."""
+    """Imitation learning (:func:`esd_lib.train.il.train_il`); the network is ``RunConfig.policy``."""
 
-    variant: str = "rgb+segm"
-    """Policy input: "rgb", "segm" or "rgb+segm" (the paper's three IL rows)."""
-    image_size: int = 32
-    """Side of the images the CNN sees, 8..256 (renders are area-resized to it)."""
-    hidden: int = 256
-    """LSTM hidden size (>= 1)."""
-    norm: str = "group"
-    """Normalisation in the policy's CNN: "group" (GroupNorm) or "batch" (BatchNorm); see
-    :class:`esd_lib.agent.policy.PolicyConfig`."""
     stop_weight: float = 1.0
     """Weight of the STOP steps in the imitation loss relative to the moves (> 0)."""
     epochs: int = 10
@@ -62,9 +109,8 @@ class ILConfig:
 
     def __post_init__(self):
         _check_training("il", self)
-        choice("il.norm", self.norm, ("group", "batch"))
         finite("il.stop_weight", self.stop_weight, 0, low_open=True)
-        for name in ("hidden", "epochs", "batch_trajectories", "val_every"):
+        for name in ("epochs", "batch_trajectories", "val_every"):
             integer(f"il.{name}", getattr(self, name))
         finite("il.weight_decay", self.weight_decay, 0)
         finite("il.val_fraction", self.val_fraction, 0)
@@ -82,12 +128,9 @@ class ILConfig:
 
 @dataclass(frozen=True)
 class RLConfig:
-    """REINFORCE fine-tuning (:func:`esd_lib.train.rl.train_rl`); the defaults are the paper's recipe."""
+    """REINFORCE fine-tuning (:func:`esd_lib.train.rl.train_rl`); the defaults are the paper's recipe.
+    From scratch the network is ``RunConfig.policy``; from a checkpoint, the checkpoint's."""
 
-    variant: str = "rgb+segm"
-    """Policy input when starting from scratch; ignored with an initial checkpoint."""
-    image_size: int = 32
-    """CNN input side when starting from scratch (8..256)."""
     updates: int = 60
     """Policy-gradient steps (>= 1)."""
     episodes_per_update: int = 64
@@ -139,12 +182,11 @@ class RLConfig:
 
 @dataclass(frozen=True)
 class LookaheadConfig:
-    """The kit's own agent, *Learned look-ahead* (:mod:`esd_lib.agent.lookahead`), beyond the paper."""
+    """The kit's own agent, *Learned look-ahead* (:mod:`esd_lib.agent.lookahead`), beyond the paper.
+    Its encoder is ``RunConfig.policy`` with this ``variant`` as input."""
 
     variant: str = "rgb+segm"
     """Input of the look-ahead network: "rgb", "segm" or "rgb+segm"."""
-    image_size: int = 32
-    """Side of the images the CNN sees (8..256)."""
     epochs: int = 8
     """Passes over the train rooms' viewpoints (>= 1); raise it later to continue a finished run."""
     views_per_epoch: int | None = 20000
@@ -169,6 +211,7 @@ class LookaheadConfig:
 
     def __post_init__(self):
         _check_training("lookahead", self)
+        choice("lookahead.variant", self.variant, VARIANTS)
         for name in ("epochs", "batch"):
             integer(f"lookahead.{name}", getattr(self, name))
         if self.views_per_epoch is not None:

@@ -33,8 +33,8 @@ from tqdm.auto import tqdm
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.demonstrations import Demonstrations
 from esd_lib.agent.episodes import random_baseline, run_episodes
-from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig, shared_bank
-from esd_lib.config import ILConfig
+from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, shared_bank
+from esd_lib.config import ILConfig, PolicyConfig
 from esd_lib.core.cache import arrays_sha256, content_key, key_hash
 from esd_lib.core.checkpoints import resume_training, save_training
 from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
@@ -42,11 +42,6 @@ from esd_lib.paper import T as HORIZON
 
 CHECKPOINT_FORMAT = 1
 IGNORE = -100  # target of padded steps (F.cross_entropy's ignore_index)
-
-
-def policy_config(config: ILConfig) -> PolicyConfig:
-    """The network an IL run trains."""
-    return PolicyConfig(variant=config.variant, image_size=config.image_size, hidden=config.hidden, norm=config.norm)
 
 
 # --------------------------------------------------------------------------- batches and loss
@@ -135,8 +130,8 @@ def _validate(net, config, held, bank, table, val_worlds, val_starts, val_bank) 
 
 
 def train_il(train_worlds, demos: Demonstrations, val_worlds, val_starts, config: ILConfig = ILConfig(),
-             run_dir: Path | str = "runs/il") -> tuple[NavPolicy, dict]:
-    """Train (or resume, or just load) a NavPolicy by imitation; returns (last policy, history).
+             run_dir: Path | str = "runs/il", policy: PolicyConfig = PolicyConfig()) -> tuple[NavPolicy, dict]:
+    """Train (or resume, or just load) the NavPolicy ``policy`` by imitation; returns (last policy, history).
 
     ``demos`` index ``train_worlds``; ``val_starts`` (N, 2) (world index, viewpoint) index
     ``val_worlds`` (either may be empty: then no SoL is tracked and best.pt follows the
@@ -144,19 +139,19 @@ def train_il(train_worlds, demos: Demonstrations, val_worlds, val_starts, config
     """
     try:
         with torch_threads(config.threads):
-            return _train_il(train_worlds, demos, val_worlds, val_starts, config, Path(run_dir))
+            return _train_il(train_worlds, demos, val_worlds, val_starts, config, Path(run_dir), policy)
     finally:
         release_free_memory()  # the run's observation bank is gone: hand its pages back before the next run
 
 
-def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run_dir: Path):
+def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run_dir: Path, policy: PolicyConfig):
     device = default_device(config.device)
     if list(map(str, demos.room_ids)) != [w.room_id for w in train_worlds]:
         raise ValueError("demos were made for other worlds than train_worlds")
-    run_key = {"config": config.run_key(), "demos": demos_fingerprint(demos),
-               "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]})}
     seed_everything(config.seed)
-    net = NavPolicy(policy_config(config)).to(device)
+    net = NavPolicy(policy).to(device)
+    run_key = {"config": config.run_key(), "policy": net.config.to_dict(), "demos": demos_fingerprint(demos),
+               "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]})}
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history, start_epoch, best = _new_history(), 0, -float("inf")
     meta = resume_training(run_dir, run_key, net, opt, device)
@@ -169,15 +164,16 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
         return net.eval(), history
 
     train, held = demos.split(config.val_fraction, seed=config.seed)
-    bank = ObservationBank(train_worlds, config.variant, config.image_size, device)
+    variant, size = net.config.variant, net.config.image_size
+    bank = ObservationBank(train_worlds, variant, size, device)
     table = bank.transitions
-    val_bank = shared_bank(bank, val_worlds, config.variant, config.image_size, device) if val_worlds else None
+    val_bank = shared_bank(bank, val_worlds, variant, size, device) if val_worlds else None
     val_starts = np.asarray(val_starts, dtype=np.int64).reshape(-1, 2)
     meta_base = {"format": CHECKPOINT_FORMAT, "run_key": run_key, "il_config": dataclasses.asdict(config),
                  "policy_config": net.config.to_dict()}
 
     per_epoch = -(-len(train) // config.batch_trajectories)
-    bar = tqdm(total=(config.epochs - start_epoch) * per_epoch, desc=f"IL {config.variant}",
+    bar = tqdm(total=(config.epochs - start_epoch) * per_epoch, desc=f"IL {variant}",
                disable=not config.progress)  # one bar for the whole run
     for epoch in range(start_epoch, config.epochs):
         t0, images, losses = time.perf_counter(), 0, []

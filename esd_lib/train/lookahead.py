@@ -24,8 +24,8 @@ from tqdm.auto import tqdm
 
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.lookahead import LookaheadNet, LookaheadPolicy, lookahead_targets
-from esd_lib.agent.policy import ObservationBank, PolicyConfig
-from esd_lib.config import LookaheadConfig
+from esd_lib.agent.policy import ObservationBank
+from esd_lib.config import LookaheadConfig, PolicyConfig
 from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
 from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
@@ -33,9 +33,10 @@ from esd_lib.paper import T as HORIZON
 CHECKPOINT_FORMAT = 1
 
 
-def network_config(config: LookaheadConfig) -> PolicyConfig:
-    """The encoder settings of the network a run trains."""
-    return PolicyConfig(variant=config.variant, image_size=config.image_size)
+def network_config(config: LookaheadConfig, policy: PolicyConfig = PolicyConfig()) -> PolicyConfig:
+    """The encoder settings of the network a run trains: the run's policy architecture with the
+    look-ahead's input."""
+    return dataclasses.replace(policy, variant=config.variant)
 
 
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -51,25 +52,26 @@ def agent_sol(net: LookaheadNet, worlds, starts, margin: float) -> float:
     return run_episodes(LookaheadPolicy(net, margin), worlds, starts, T=HORIZON).summary()["SoL/s_max"]
 
 
-def train_lookahead(train_worlds, val_worlds, val_starts, config: LookaheadConfig | None = None,
-                    run_dir: Path | str = "runs/lookahead") -> tuple[LookaheadNet, dict]:
-    """Train (or resume, or just load) a LookaheadNet; returns (best network, history)."""
-    config = LookaheadConfig() if config is None else config
+def train_lookahead(train_worlds, val_worlds, val_starts, config: LookaheadConfig = LookaheadConfig(),
+                    run_dir: Path | str = "runs/lookahead",
+                    policy: PolicyConfig = PolicyConfig()) -> tuple[LookaheadNet, dict]:
+    """Train (or resume, or just load) a LookaheadNet whose encoder is ``policy`` (its input replaced
+    by ``config.variant``); returns (best network, history)."""
     try:
         with torch_threads(config.threads):
             return _train(train_worlds, val_worlds, np.asarray(val_starts, np.int64).reshape(-1, 2), config,
-                          Path(run_dir))
+                          Path(run_dir), network_config(config, policy))
     finally:
         release_free_memory()
 
 
-def _train(train_worlds, val_worlds, val_starts, config: LookaheadConfig, run_dir: Path):
+def _train(train_worlds, val_worlds, val_starts, config: LookaheadConfig, run_dir: Path, policy: PolicyConfig):
     device = default_device(config.device)
-    run_key = {"config": config.run_key(), "rooms": [w.room_id for w in train_worlds],
+    seed_everything(config.seed)
+    net = LookaheadNet(policy).to(device)
+    run_key = {"config": config.run_key(), "policy": net.config.to_dict(), "rooms": [w.room_id for w in train_worlds],
                "scores": [float(w.score.sum()) for w in train_worlds],
                "inputs": sorted({w.segmentation_source for w in train_worlds})}
-    seed_everything(config.seed)
-    net = LookaheadNet(network_config(config)).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     history = {"epoch": [], "train_loss": [], "val_SoL/s_max": [], "seconds": []}
     start_epoch, best = 0, -float("inf")
@@ -77,7 +79,7 @@ def _train(train_worlds, val_worlds, val_starts, config: LookaheadConfig, run_di
     if meta is not None:
         history, start_epoch, best = meta["history"], meta["epoch"], meta["best"]
     if start_epoch < config.epochs:
-        bank = ObservationBank(train_worlds, config.variant, config.image_size, device)
+        bank = ObservationBank(train_worlds, net.config.variant, net.config.image_size, device)
         parts = [lookahead_targets(w) for w in train_worlds]
         target = torch.from_numpy(np.concatenate([d for d, _ in parts]))
         valid = torch.from_numpy(np.concatenate([v for _, v in parts])).float()

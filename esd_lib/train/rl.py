@@ -32,9 +32,9 @@ from tqdm.auto import tqdm
 
 from esd_lib.agent.demonstrations import world_fingerprint
 from esd_lib.agent.episodes import Episodes, run_episodes
-from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, PolicyConfig, shared_bank
+from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, shared_bank
 from esd_lib.agent.world import step_reward
-from esd_lib.config import RLConfig
+from esd_lib.config import PolicyConfig, RLConfig
 from esd_lib.core.cache import file_sha256
 from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
 from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
@@ -117,8 +117,9 @@ def policy_shift(before: NavPolicy, after: NavPolicy, worlds, starts) -> dict[st
 
 
 def train_rl(train_worlds, train_starts, val_worlds, val_starts, config: RLConfig = RLConfig(),
-             run_dir: Path | str = "runs/rl", init: Path | str | None = None) -> tuple[NavPolicy, dict]:
-    """Fine-tune ``init`` (an IL checkpoint; None = from scratch) with REINFORCE.
+             run_dir: Path | str = "runs/rl", init: Path | str | None = None,
+             policy: PolicyConfig = PolicyConfig()) -> tuple[NavPolicy, dict]:
+    """Fine-tune ``init`` (an IL checkpoint; None = a new network ``policy``, from scratch) with REINFORCE.
 
     ``train_starts`` / ``val_starts`` are (N, 2) (world index, viewpoint). Returns the last policy
     and the history: per update ``mean_return``, ``mean_SoL``, ``mean_NoS``, ``baseline`` (mean b_t)
@@ -126,12 +127,12 @@ def train_rl(train_worlds, train_starts, val_worlds, val_starts, config: RLConfi
     """
     try:
         with torch_threads(config.threads):
-            return _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, Path(run_dir), init)
+            return _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, Path(run_dir), init, policy)
     finally:
         release_free_memory()  # the run's observation bank is gone: hand its pages back before the next run
 
 
-def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_dir, init):
+def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_dir, init, policy):
     device = default_device(config.device)
     seed_everything(config.seed)
     if init is not None:
@@ -139,11 +140,12 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
         net = NavPolicy(PolicyConfig.from_dict(meta["policy_config"]))
         net.load_state_dict(state["model"])
     else:
-        net = NavPolicy(PolicyConfig(variant=config.variant, image_size=config.image_size))
+        net = NavPolicy(policy)
     net.to(device)
     opt = (torch.optim.SGD(net.parameters(), lr=config.lr) if config.optimizer == "sgd"
            else torch.optim.Adam(net.parameters(), lr=config.lr))
     run_key = {"format": RL_FORMAT, "config": config.run_key(), "init": file_sha256(init)[:16] if init else None,
+               "policy": net.config.to_dict(),
                "worlds": [world_fingerprint(w) for w in train_worlds],
                "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]}),
                "rooms": [w.room_id for w in train_worlds]}

@@ -6,7 +6,8 @@ import torch
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, all_starts, random_baseline, run_episodes
 from esd_lib.agent.navigation import nav_graph
-from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.agent.policy import NavPolicy
+from esd_lib.config import PolicyConfig
 
 
 @pytest.fixture(scope="module")

@@ -14,14 +14,15 @@ from esd_lib.agent.lookahead import (
     predict_lookahead,
 )
 from esd_lib.agent.yardsticks import LookAroundPolicy, PlannedPolicy, Walk
-from esd_lib.config import LookaheadConfig
+from esd_lib.config import LookaheadConfig, PolicyConfig
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.train.lookahead import load_lookahead, train_lookahead
 
 from worlds import stand_in_world
 
-TINY = LookaheadConfig(image_size=16, epochs=3, views_per_epoch=600, batch=64, progress=False)
+TINY = LookaheadConfig(epochs=3, views_per_epoch=600, batch=64, progress=False)
+TINY_NET = PolicyConfig(image_size=16)
 
 
 @pytest.fixture(scope="module")
@@ -90,12 +91,13 @@ def test_agent_ends_at_the_best_view_it_saw_and_perfect_predictions_reach_the_be
 def test_training_run_fits_resumes_and_its_agent_matches_the_plan(worlds, starts, tmp_path):
     train = [stand_in_world("FloorPlan410", size=16)]  # a training room (426, 427 are val/test rooms)
     select = evaluation_starts(train, "select")
-    net, history = train_lookahead(train, train, select, TINY, run_dir=tmp_path)
+    net, history = train_lookahead(train, train, select, TINY, run_dir=tmp_path, policy=TINY_NET)
     assert history["train_loss"][-1] < history["train_loss"][0], history["train_loss"]
     assert len(history["val_SoL/s_max"]) == TINY.epochs
     _, meta = load_checkpoint(tmp_path / "best.pt")  # weights_only: tensors and JSON metadata
     assert meta["lookahead_config"]["epochs"] == TINY.epochs
-    again, history_again = train_lookahead(train, train, select, TINY, run_dir=tmp_path)  # finished: loads
+    again, history_again = train_lookahead(train, train, select, TINY, run_dir=tmp_path,
+                                           policy=TINY_NET)  # finished: loads
     assert history_again == history
     loaded = load_lookahead(tmp_path / "best.pt")
     for a, b in zip(net.state_dict().values(), loaded.state_dict().values()):

@@ -11,11 +11,12 @@ from esd_lib.agent.actions import NUM_MOVES, STOP, Move, action_index
 from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.navigation import start_viewpoints
-from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.agent.policy import NavPolicy
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.pictures import segmentation_legend_html
 from esd_lib.app.stepper import StepperModel, parse_start, room_label
 from esd_lib.app.widgets import AgentStepper
+from esd_lib.config import PolicyConfig
 from esd_lib.sim import CLASS_NAMES
 
 from worlds import stand_in_world

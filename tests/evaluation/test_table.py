@@ -7,7 +7,8 @@ import torch
 
 from esd_lib.agent.episodes import OraclePolicy, run_episodes
 from esd_lib.agent.navigation import start_split
-from esd_lib.agent.policy import NavPolicy, PolicyConfig
+from esd_lib.agent.policy import NavPolicy
+from esd_lib.config import PolicyConfig
 from esd_lib.evaluation.caption_metrics import caption_metrics
 from esd_lib.evaluation.methods import PAPER_METHODS, REGISTRY, TABLE_METHODS
 from esd_lib.evaluation.statistics import clustered_se

@@ -16,7 +16,7 @@ from esd_lib.agent.demonstrations import check_demonstrations, make_demonstratio
 from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, all_starts, run_episodes
 from esd_lib.agent.navigation import transition_table
 from esd_lib.agent.world import load_world
-from esd_lib.config import DemoConfig, ILConfig, RenderSpec
+from esd_lib.config import DemoConfig, ILConfig, PolicyConfig, RenderSpec
 from esd_lib.evaluation.table import Run, evaluate_runs, evaluation_starts
 from esd_lib.renders.views import build_views, load_views, views_path
 from esd_lib.sim import BACKENDS, CLASS_ID, CLASS_NAMES, Camera, get_backend, load_room, register_backend, render
@@ -235,8 +235,9 @@ def test_pipeline_end_to_end_on_the_fake(tmp_path):
         demos = make_demonstrations([train], DemoConfig(per_room=24, seed=0))
         check_demonstrations(demos, [train])
         val_starts = evaluation_starts([valtest], "val")
-        config = ILConfig(epochs=2, image_size=16, hidden=32, batch_trajectories=8, progress=False, device="cpu")
-        net, history = train_il([train], demos, [valtest], val_starts, config, run_dir=tmp_path / "il")
+        config = ILConfig(epochs=2, batch_trajectories=8, progress=False, device="cpu")
+        net, history = train_il([train], demos, [valtest], val_starts, config, run_dir=tmp_path / "il",
+                                policy=PolicyConfig(image_size=16, hidden=32))
         assert len(history["train_loss"]) == 2 and np.isfinite(history["train_loss"]).all()
 
         summary = run_episodes(net, [train], all_starts([train], "train")[::16], T=10).summary()

@@ -10,12 +10,13 @@ from esd_lib.agent.actions import NUM_ACTIONS
 from esd_lib.agent.demonstrations import make_demonstrations
 from esd_lib.agent.episodes import all_starts, run_episodes
 from esd_lib.agent.policy import START_ACTION, ObservationBank, load_policy
-from esd_lib.config import DemoConfig, ILConfig
+from esd_lib.config import DemoConfig, ILConfig, PolicyConfig
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.train import il
 from esd_lib.train.il import assert_beats_random, assert_loss_fell, train_il
 
-TINY = ILConfig(image_size=16, hidden=64, epochs=12, batch_trajectories=20, lr=3e-3, val_every=100,
+TINY_NET = PolicyConfig(image_size=16, hidden=64)
+TINY = ILConfig(epochs=12, batch_trajectories=20, lr=3e-3, val_every=100,
                 progress=False, device="cpu")
 
 
@@ -29,7 +30,7 @@ def trained(worlds, tmp_path_factory):
     demos = make_demonstrations(worlds, DemoConfig(per_room=150, seed=0))
     run_dir = tmp_path_factory.mktemp("il")
     starts = all_starts(worlds, "train")[::8]
-    net, history = train_il(worlds, demos, worlds, starts, TINY, run_dir)
+    net, history = train_il(worlds, demos, worlds, starts, TINY, run_dir, policy=TINY_NET)
     return net, history, run_dir
 
 
@@ -78,11 +79,13 @@ def test_checkpoints_round_trip_with_weights_only(trained, worlds):
 def test_resume_continues_and_matches_an_uninterrupted_run(worlds, tmp_path, monkeypatch):
     demos = make_demonstrations(worlds, DemoConfig(per_room=20, seed=1))
     starts = all_starts(worlds, "train")[::40]
-    cfg = ILConfig(image_size=16, hidden=32, epochs=3, batch_trajectories=10, progress=False, device="cpu")
-    _, straight = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "a")
-    _, part = train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, epochs=1), tmp_path / "b")
+    cfg = ILConfig(epochs=3, batch_trajectories=10, progress=False, device="cpu")
+    net_cfg = PolicyConfig(image_size=16, hidden=32)
+    _, straight = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "a", policy=net_cfg)
+    _, part = train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, epochs=1), tmp_path / "b",
+                       policy=net_cfg)
     assert part["epoch"] == [1]
-    _, resumed = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+    _, resumed = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b", policy=net_cfg)
     assert resumed["epoch"] == [1, 2, 3]
     assert resumed["step_loss"] == straight["step_loss"], "deterministic on CPU, resumed == uninterrupted"
     assert resumed["val_SoL"] == straight["val_SoL"]
@@ -91,24 +94,26 @@ def test_resume_continues_and_matches_an_uninterrupted_run(worlds, tmp_path, mon
         raise AssertionError("a finished run must just load")
 
     monkeypatch.setattr(il, "batch_loss", no_training)
-    net, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+    net, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b", policy=net_cfg)
     assert again["step_loss"] == straight["step_loss"] and not net.training
     monkeypatch.undo()
     with pytest.warns(UserWarning, match="stale"):  # other inputs: the old checkpoint is replaced
-        _, fresh = train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, lr=0.1), tmp_path / "b")
+        _, fresh = train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, lr=0.1), tmp_path / "b",
+                            policy=net_cfg)
     assert fresh["epoch"] == list(range(1, cfg.epochs + 1))
     (tmp_path / "b" / "last.pt").write_bytes(b"truncated")
     with pytest.warns(UserWarning, match="cannot be read"):
-        _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+        _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b", policy=net_cfg)
     assert again["step_loss"] == straight["step_loss"], "a rebuilt run is the same run"
     best = tmp_path / "b" / "best.pt"
     best.write_bytes(best.read_bytes()[:100])  # a truncated best.pt beside an intact last.pt
     with pytest.warns(UserWarning, match=f"{best}.*cannot be read"):
-        _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b")
+        _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b", policy=net_cfg)
     assert again["step_loss"] == straight["step_loss"] and load_checkpoint(best)
     # the thread count is part of the run key: another count never silently continues a run
     with pytest.warns(UserWarning, match=r"settings or inputs differ: config.threads"):
-        train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, threads=2, epochs=1), tmp_path / "b")
+        train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, threads=2, epochs=1), tmp_path / "b",
+                 policy=net_cfg)
 
 
 def test_a_deleted_best_pt_is_named_and_retrained_never_replaced_by_last_pt(worlds, tmp_path):
@@ -116,18 +121,20 @@ def test_a_deleted_best_pt_is_named_and_retrained_never_replaced_by_last_pt(worl
 
     demos = make_demonstrations(worlds, DemoConfig(per_room=10, seed=2))
     starts = all_starts(worlds, "train")[::60]
-    cfg = ILConfig(image_size=16, hidden=16, epochs=2, batch_trajectories=10, progress=False, device="cpu")
+    cfg = ILConfig(epochs=2, batch_trajectories=10, progress=False, device="cpu")
+    net_cfg = PolicyConfig(image_size=16, hidden=16)
     method = "IL (RGB+Segm.)"
     folder = checkpoint_dir(tmp_path, method, 0)
-    _, first = train_il(worlds, demos, worlds, starts, cfg, folder)
+    _, first = train_il(worlds, demos, worlds, starts, cfg, folder, policy=net_cfg)
     assert best_checkpoint(tmp_path, method, 0) == folder / "best.pt"
     (folder / "best.pt").unlink()
     with pytest.raises(FileNotFoundError, match=r"best.pt is missing, but .*last.pt records a best validation"):
         best_checkpoint(tmp_path, method, 0)
     with pytest.warns(UserWarning, match=r"best.pt is missing though last.pt records a best score"):
-        _, again = train_il(worlds, demos, worlds, starts, cfg, folder)  # retrained, not just loaded
+        _, again = train_il(worlds, demos, worlds, starts, cfg, folder, policy=net_cfg)  # retrained, not just loaded
     assert again["step_loss"] == first["step_loss"] and best_checkpoint(tmp_path, method, 0) == folder / "best.pt"
     # a run that never validated (no held-out demonstrations, no validation rooms) is its last.pt
     never = checkpoint_dir(tmp_path, method, 1)
-    train_il(worlds, demos, [], np.zeros((0, 2), np.int64), dataclasses.replace(cfg, val_fraction=0.0), never)
+    train_il(worlds, demos, [], np.zeros((0, 2), np.int64), dataclasses.replace(cfg, val_fraction=0.0), never,
+             policy=net_cfg)
     assert not (never / "best.pt").exists() and best_checkpoint(tmp_path, method, 1) == never / "last.pt"

@@ -6,13 +6,14 @@ import pytest
 import torch
 
 from esd_lib.agent.episodes import all_starts, run_episodes
-from esd_lib.agent.policy import NavPolicy, PolicyConfig
-from esd_lib.config import RLConfig
+from esd_lib.agent.policy import NavPolicy
+from esd_lib.config import PolicyConfig, RLConfig
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
 
 from worlds import stand_in_world
 
+SMALL = PolicyConfig(image_size=16)  # a from-scratch policy on the 16 px stand-in renders
 
 @pytest.fixture(scope="module")
 def worlds():
@@ -55,9 +56,9 @@ def test_loss_has_gradients(worlds):
 
 def test_rl_raises_the_return_of_a_random_start_policy(worlds, tmp_path):
     starts = all_starts(worlds, "train")
-    cfg = RLConfig(image_size=16, updates=30, episodes_per_update=48, lr=3e-3, optimizer="adam",
+    cfg = RLConfig(updates=30, episodes_per_update=48, lr=3e-3, optimizer="adam",
                    val_every=10, progress=False, entropy_coef=0.0)
-    net, hist = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl")
+    net, hist = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl", policy=SMALL)
     early, late = np.mean(hist["mean_return"][:5]), np.mean(hist["mean_return"][-5:])
     # measured: early -0.176, late -0.030; a margin of a third of that gap still fails a run that learns nothing
     assert late > early + 0.05, (early, late)
@@ -66,14 +67,15 @@ def test_rl_raises_the_return_of_a_random_start_policy(worlds, tmp_path):
 
 def test_resumed_run_equals_uninterrupted(worlds, tmp_path):
     starts = all_starts(worlds, "train")
-    cfg = RLConfig(image_size=16, updates=6, episodes_per_update=8, val_every=3, progress=False)
-    _, full = train_rl(worlds, starts, worlds, starts[::80], cfg, run_dir=tmp_path / "a")
-    train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, updates=3), run_dir=tmp_path / "b")
-    _, resumed = train_rl(worlds, starts, worlds, starts[::80], cfg, run_dir=tmp_path / "b")
+    cfg = RLConfig(updates=6, episodes_per_update=8, val_every=3, progress=False)
+    _, full = train_rl(worlds, starts, worlds, starts[::80], cfg, run_dir=tmp_path / "a", policy=SMALL)
+    train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, updates=3), run_dir=tmp_path / "b",
+             policy=SMALL)
+    _, resumed = train_rl(worlds, starts, worlds, starts[::80], cfg, run_dir=tmp_path / "b", policy=SMALL)
     np.testing.assert_allclose(resumed["mean_return"], full["mean_return"], rtol=1e-5)
     with pytest.warns(UserWarning, match="stale"):
         _, fresh = train_rl(worlds, starts, worlds, starts[::80], dataclasses.replace(cfg, lr=0.5),
-                            run_dir=tmp_path / "b")
+                            run_dir=tmp_path / "b", policy=SMALL)
     assert fresh["update"] == list(range(1, cfg.updates + 1))
 
 
@@ -81,8 +83,8 @@ def test_selection_never_returns_the_initial_policy(worlds, tmp_path):
     """best.pt is a fine-tuned policy even when every update validates worse than update 0."""
     starts = all_starts(worlds, "train")
     # SGD at a huge rate wrecks the policy at once: update 0 validates best, but may not be chosen
-    cfg = RLConfig(image_size=16, updates=4, episodes_per_update=8, lr=50.0, val_every=2, progress=False)
-    _, hist = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl")
+    cfg = RLConfig(updates=4, episodes_per_update=8, lr=50.0, val_every=2, progress=False)
+    _, hist = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl", policy=SMALL)
     assert hist["val_update"] == [0, 2, 4]
     _, meta = load_checkpoint(tmp_path / "rl" / "best.pt")
     chosen = meta["update"]
@@ -96,13 +98,13 @@ def test_policy_shift_is_zero_for_the_same_policy_and_positive_after_training(wo
     from esd_lib.train.rl import policy_shift
 
     starts = all_starts(worlds, "train")
-    cfg = RLConfig(image_size=16, updates=4, episodes_per_update=16, lr=3e-3, optimizer="adam", val_every=2,
+    cfg = RLConfig(updates=4, episodes_per_update=16, lr=3e-3, optimizer="adam", val_every=2,
                    progress=False, seed=0)
     seed_everything(cfg.seed)  # what train_rl does before it builds a policy from scratch
-    initial = NavPolicy(PolicyConfig(variant=cfg.variant, image_size=cfg.image_size))
+    initial = NavPolicy(SMALL)
     same = policy_shift(initial, initial, worlds, starts[::50])
     assert same["kl_first_action"] == pytest.approx(0.0, abs=1e-7) and same["greedy_first_action_changed"] == 0.0
-    trained, _ = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl")
+    trained, _ = train_rl(worlds, starts, worlds, starts[::40], cfg, run_dir=tmp_path / "rl", policy=SMALL)
     moved = policy_shift(initial, trained, worlds, starts[::50])
     assert moved["kl_first_action"] > 1e-4 and moved["starts"] == len(starts[::50])
     assert 0.0 <= moved["greedy_first_action_changed"] <= 1.0
