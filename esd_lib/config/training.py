@@ -219,9 +219,9 @@ class LookaheadConfig:
         finite("lookahead.margin", self.margin)
 
     def run_key(self) -> dict:
-        """What must match to resume a run: everything but epochs, margin (used only when acting),
-        device and progress."""
+        """What must match to resume a run: everything but epochs, device and progress (the margin
+        is part of it: the agent that picks best.pt acts with it)."""
         d = dataclasses.asdict(self)
-        for k in ("epochs", "margin", "device", "progress"):
+        for k in ("epochs", "device", "progress"):
             d.pop(k)
         return d

@@ -20,15 +20,12 @@ tensors (metadata is JSON stored as a uint8 tensor) and load with ``torch.load(w
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
-from tqdm.auto import tqdm
 
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.demonstrations import Demonstrations
@@ -36,7 +33,7 @@ from esd_lib.agent.episodes import random_baseline, run_episodes
 from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, shared_bank
 from esd_lib.config import ILConfig, PolicyConfig
 from esd_lib.core.cache import arrays_sha256, content_key, key_hash
-from esd_lib.core.checkpoints import resume_training, save_training
+from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
 from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
@@ -153,15 +150,11 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     run_key = {"config": config.run_key(), "policy": net.config.to_dict(), "demos": demos_fingerprint(demos),
                "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]})}
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    history, start_epoch, best = _new_history(), 0, -float("inf")
-    meta = resume_training(run_dir, run_key, net, opt, device)
-    if meta is not None:
-        history, start_epoch, best = meta["history"], meta["epoch"], meta["best"]
-    if start_epoch >= config.epochs:
-        if start_epoch > config.epochs:
-            warnings.warn(f"{run_dir} holds a run of {start_epoch} epochs, more than the {config.epochs} asked: "
-                          f"returning its {start_epoch}-epoch policy (delete the folder to retrain)", stacklevel=3)
-        return net.eval(), history
+    run = TrainingRun(run_dir, run_key, net, opt, device, unit="epoch", meta={
+        "format": CHECKPOINT_FORMAT, "il_config": dataclasses.asdict(config), "policy_config": net.config.to_dict()})
+    resumed = run.resume(config.epochs, _new_history())
+    if resumed.done >= config.epochs:
+        return net.eval(), resumed.history
 
     train, held = demos.split(config.val_fraction, seed=config.seed)
     variant, size = net.config.variant, net.config.image_size
@@ -169,50 +162,38 @@ def _train_il(train_worlds, demos, val_worlds, val_starts, config: ILConfig, run
     table = bank.transitions
     val_bank = shared_bank(bank, val_worlds, variant, size, device) if val_worlds else None
     val_starts = np.asarray(val_starts, dtype=np.int64).reshape(-1, 2)
-    meta_base = {"format": CHECKPOINT_FORMAT, "run_key": run_key, "il_config": dataclasses.asdict(config),
-                 "policy_config": net.config.to_dict()}
+    K = config.batch_trajectories
 
-    per_epoch = -(-len(train) // config.batch_trajectories)
-    bar = tqdm(total=(config.epochs - start_epoch) * per_epoch, desc=f"IL {variant}",
-               disable=not config.progress)  # one bar for the whole run
-    for epoch in range(start_epoch, config.epochs):
+    def one_epoch(epoch: int, tick, history: dict) -> None:
         t0, images, losses = time.perf_counter(), 0, []
-        net.train()
         order = np.random.default_rng([config.seed, epoch]).permutation(len(train))  # resumable shuffle
-        batches = [order[i:i + config.batch_trajectories] for i in range(0, len(order), config.batch_trajectories)]
-        for idx in batches:
+        for idx in (order[i:i + K] for i in range(0, len(order), K)):
             batch = make_batch(train, idx, bank, table)
-            loss = batch_loss(net, bank, batch, config.stop_weight)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if config.grad_clip:
-                torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
-            opt.step()
-            losses.append(loss.item())
+            losses.append(optimizer_step(net, opt, batch_loss(net, bank, batch, config.stop_weight), config.grad_clip))
             images += int(batch["valid"].sum())
-            bar.update()
-            bar.set_postfix(epoch=epoch + 1, loss=f"{losses[-1]:.3f}")
+            tick(epoch=epoch + 1, loss=f"{losses[-1]:.3f}")
         seconds = time.perf_counter() - t0
         history["epoch"].append(epoch + 1)
         history["train_loss"].append(float(np.mean(losses)))
         history["step_loss"].extend(losses)
         history["seconds"].append(seconds)
         history["images_per_s"].append(images / seconds)
+
+    def select_score(done: int, history: dict) -> float | None:
+        """Greedy SoL / s_max from the validation starts (the held-out loss without them), on
+        validation epochs; None on the others."""
         val = {}
-        if (epoch + 1) % config.val_every == 0 or epoch + 1 == config.epochs:
+        if done % config.val_every == 0 or done == config.epochs:
             val = _validate(net, config, held, bank, table, val_worlds, val_starts, val_bank)
         for k in ("val_loss", "val_SoL", "val_NoS", "val_SoL/s_max"):
             history[k].append(val.get(k))
-        score = val.get("val_SoL/s_max") if val.get("val_SoL/s_max") is not None else (
-            -val["val_loss"] if val.get("val_loss") is not None else None)
-        meta = {**meta_base, "epoch": epoch + 1, "history": history}
-        if score is not None and score > best:
-            best = score
-            save_training(run_dir / "best.pt", net, {**meta, "best": best})
-        save_training(run_dir / "last.pt", net, {**meta, "best": best}, opt)
-        (run_dir / "history.json").write_text(json.dumps(history, indent=1))  # for people; last.pt is the truth
-    bar.close()
-    return net.eval(), history
+        if val.get("val_SoL/s_max") is not None:
+            return val["val_SoL/s_max"]
+        return -val["val_loss"] if val.get("val_loss") is not None else None
+
+    history = fit(run, config.epochs, resumed, one_epoch, select_score, desc=f"IL {variant}",
+                  steps_per_round=-(-len(train) // K), progress=config.progress)
+    return net, history
 
 
 # --------------------------------------------------------------------------- checks

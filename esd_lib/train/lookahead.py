@@ -14,19 +14,18 @@ starts passed in (the notebooks pass the train rooms' held-out "select" starts).
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.lookahead import LookaheadNet, LookaheadPolicy, lookahead_targets
 from esd_lib.agent.policy import ObservationBank
 from esd_lib.config import LookaheadConfig, PolicyConfig
-from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
+from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
 from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
@@ -73,51 +72,39 @@ def _train(train_worlds, val_worlds, val_starts, config: LookaheadConfig, run_di
                "scores": [float(w.score.sum()) for w in train_worlds],
                "inputs": sorted({w.segmentation_source for w in train_worlds})}
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
-    history = {"epoch": [], "train_loss": [], "val_SoL/s_max": [], "seconds": []}
-    start_epoch, best = 0, -float("inf")
-    meta = resume_training(run_dir, run_key, net, opt, device)
-    if meta is not None:
-        history, start_epoch, best = meta["history"], meta["epoch"], meta["best"]
-    if start_epoch < config.epochs:
-        bank = ObservationBank(train_worlds, net.config.variant, net.config.image_size, device)
-        parts = [lookahead_targets(w) for w in train_worlds]
-        target = torch.from_numpy(np.concatenate([d for d, _ in parts]))
-        valid = torch.from_numpy(np.concatenate([v for _, v in parts])).float()
-        keys = np.flatnonzero(valid.sum(1).numpy() > 0)  # views with at least one free step ahead
-        per_epoch = min(len(keys), config.views_per_epoch or len(keys))
-        steps = -(-per_epoch // config.batch)
-        meta_base = {"format": CHECKPOINT_FORMAT, "run_key": run_key, "lookahead_config": dataclasses.asdict(config),
-                     "policy_config": net.config.to_dict()}
-        bar = tqdm(total=(config.epochs - start_epoch) * steps, desc=f"look-ahead {config.variant}",
-                   disable=not config.progress)
-        for epoch in range(start_epoch, config.epochs):
-            t0, losses = time.perf_counter(), []
-            net.train()
-            order = np.random.default_rng([config.seed, epoch]).permutation(keys)[:per_epoch]  # resumable draw
-            for i in range(0, len(order), config.batch):
-                idx = order[i:i + config.batch]
-                loss = masked_mse(net(bank.rows(idx)), target[idx].to(device), valid[idx].to(device))
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                if config.grad_clip:
-                    torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
-                opt.step()
-                losses.append(loss.item())
-                bar.update()
-                bar.set_postfix(epoch=epoch + 1, loss=f"{losses[-1]:.4f}")
-            sol = agent_sol(net.eval(), val_worlds, val_starts, config.margin)
-            history["epoch"].append(epoch + 1)
-            history["train_loss"].append(float(np.mean(losses)))
-            history["val_SoL/s_max"].append(sol)
-            history["seconds"].append(time.perf_counter() - t0)
-            meta = {**meta_base, "epoch": epoch + 1, "history": history}
-            score = sol if np.isfinite(sol) else -history["train_loss"][-1]
-            if score > best:
-                best = score
-                save_training(run_dir / "best.pt", net, {**meta, "best": best})
-            save_training(run_dir / "last.pt", net, {**meta, "best": best}, opt)
-            (run_dir / "history.json").write_text(json.dumps(history, indent=1))
-        bar.close()
+    run = TrainingRun(run_dir, run_key, net, opt, device, unit="epoch", meta={
+        "format": CHECKPOINT_FORMAT, "lookahead_config": dataclasses.asdict(config),
+        "policy_config": net.config.to_dict()})
+    resumed = run.resume(config.epochs, {"epoch": [], "train_loss": [], "val_SoL/s_max": [], "seconds": []})
+    if resumed.done >= config.epochs:
+        return load_lookahead(run_dir / "best.pt", device), resumed.history
+    bank = ObservationBank(train_worlds, net.config.variant, net.config.image_size, device)
+    parts = [lookahead_targets(w) for w in train_worlds]
+    target = torch.from_numpy(np.concatenate([d for d, _ in parts]))
+    valid = torch.from_numpy(np.concatenate([v for _, v in parts])).float()
+    keys = np.flatnonzero(valid.sum(1).numpy() > 0)  # views with at least one free step ahead
+    per_epoch = min(len(keys), config.views_per_epoch or len(keys))
+
+    def one_epoch(epoch: int, tick, history: dict) -> None:
+        t0, losses = time.perf_counter(), []
+        order = np.random.default_rng([config.seed, epoch]).permutation(keys)[:per_epoch]  # resumable draw
+        for i in range(0, len(order), config.batch):
+            idx = order[i:i + config.batch]
+            loss = masked_mse(net(bank.rows(idx)), target[idx].to(device), valid[idx].to(device))
+            losses.append(optimizer_step(net, opt, loss, config.grad_clip))
+            tick(epoch=epoch + 1, loss=f"{losses[-1]:.4f}")
+        history["epoch"].append(epoch + 1)
+        history["train_loss"].append(float(np.mean(losses)))
+        history["seconds"].append(time.perf_counter() - t0)
+
+    def select_score(done: int, history: dict) -> float:
+        """The agent's SoL / s_max on the validation starts (without them: minus the training loss)."""
+        sol = agent_sol(net.eval(), val_worlds, val_starts, config.margin)
+        history["val_SoL/s_max"].append(sol)
+        return sol if np.isfinite(sol) else -history["train_loss"][-1]
+
+    history = fit(run, config.epochs, resumed, one_epoch, select_score, desc=f"look-ahead {config.variant}",
+                  steps_per_round=-(-per_epoch // config.batch), progress=config.progress)
     return load_lookahead(run_dir / "best.pt", device), history
 
 

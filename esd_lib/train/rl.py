@@ -21,14 +21,11 @@ with seed (seed, u), so a resumed run draws exactly what an uninterrupted one wo
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from esd_lib.agent.demonstrations import world_fingerprint
 from esd_lib.agent.episodes import Episodes, run_episodes
@@ -36,7 +33,8 @@ from esd_lib.agent.policy import START_ACTION, NavPolicy, ObservationBank, share
 from esd_lib.agent.world import step_reward
 from esd_lib.config import PolicyConfig, RLConfig
 from esd_lib.core.cache import file_sha256
-from esd_lib.core.checkpoints import load_checkpoint, resume_training, save_training
+from esd_lib.core.checkpoints import load_checkpoint
+from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
 from esd_lib.core.runtime import default_device, release_free_memory, seed_everything, torch_threads
 from esd_lib.paper import T as HORIZON
 
@@ -149,42 +147,30 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
                "worlds": [world_fingerprint(w) for w in train_worlds],
                "inputs": sorted({w.segmentation_source for w in [*train_worlds, *val_worlds]}),
                "rooms": [w.room_id for w in train_worlds]}
+    run = TrainingRun(run_dir, run_key, net, opt, device, unit="update", meta={
+        "format": RL_FORMAT, "rl_config": dataclasses.asdict(config), "policy_config": net.config.to_dict()})
     history = {k: [] for k in ("update", "mean_return", "mean_SoL", "mean_NoS", "baseline", "val_update",
                                "val_SoL", "val_SoL/s_max", "val_NoS", "seconds")}
-    baseline, start, best = torch.zeros(HORIZON), 0, -float("inf")
-    meta = resume_training(run_dir, run_key, net, opt, device)
-    if meta is not None:
-        history, start, best = meta["history"], meta["update"], meta["best"]
-        baseline = torch.tensor(meta["baseline"], dtype=torch.float32)
-    if start >= config.updates:
-        if start > config.updates:
-            warnings.warn(f"{run_dir} holds a run of {start} updates, more than the {config.updates} asked: "
-                          f"returning its {start}-update policy (delete the folder to retrain)", stacklevel=3)
-        return net.eval(), history
-
+    resumed = run.resume(config.updates, history)
+    if resumed.done >= config.updates:
+        return net.eval(), resumed.history
+    # the moving-average baseline b_t per time step, carried across updates (and checkpoints)
+    baseline = (torch.zeros(HORIZON) if resumed.meta is None
+                else torch.tensor(resumed.meta["baseline"], dtype=torch.float32))
     train_starts = np.asarray(train_starts, dtype=np.int64).reshape(-1, 2)
     val_starts = np.asarray(val_starts, dtype=np.int64).reshape(-1, 2)
     bank = ObservationBank(train_worlds, net.config.variant, net.config.image_size, device)
     val_bank = shared_bank(bank, val_worlds, net.config.variant, net.config.image_size, device) if val_worlds else None
-    meta_base = {"format": RL_FORMAT, "run_key": run_key, "rl_config": dataclasses.asdict(config),
-                 "policy_config": net.config.to_dict()}
-    validate = _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, val_bank)
-    if start == 0:  # the initial policy's figure, reported as update 0 but never a candidate for best.pt
-        best = validate(0, best, baseline)
-    bar = tqdm(range(start, config.updates), desc="REINFORCE", disable=not config.progress)
-    for u in bar:
+
+    def one_update(u: int, tick, history: dict) -> None:
+        nonlocal baseline
         t0 = time.perf_counter()
         rng = np.random.default_rng([config.seed, u])
         starts = train_starts[rng.integers(len(train_starts), size=config.episodes_per_update)]
         ep = run_episodes(net, train_worlds, starts, greedy=False, seed=int(rng.integers(2**31)),
                           device=device, batch=len(starts), train=True, observations=bank)
         _, returns = episode_returns(ep, config.rho, config.beta)
-        loss = reinforce_loss(ep, returns, baseline, config.entropy_coef)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if config.grad_clip:
-            torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
-        opt.step()
+        optimizer_step(net, opt, reinforce_loss(ep, returns, baseline, config.entropy_coef), config.grad_clip)
         # moving-average baseline per time step, over the episodes still running at t
         mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
         alive = mask.sum(0)
@@ -196,30 +182,20 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
         history["mean_NoS"].append(float(ep.nos.mean()))
         history["baseline"].append(float(baseline[0]))
         history["seconds"].append(time.perf_counter() - t0)
-        bar.set_postfix(ret=f"{history['mean_return'][-1]:.3f}", SoL=f"{history['mean_SoL'][-1]:.3f}")
-        if (u + 1) % config.val_every == 0 or u + 1 == config.updates:
-            best = validate(u + 1, best, baseline)
-    return net.eval(), history
+        tick(ret=f"{history['mean_return'][-1]:.3f}", SoL=f"{history['mean_SoL'][-1]:.3f}")
 
+    def select_score(update: int, history: dict) -> float | None:
+        """Greedy SoL / s_max from the validation starts every ``val_every`` updates and after the
+        last; update 0 (the initial policy) is recorded but never selected."""
+        due = update % config.val_every == 0 or update == config.updates
+        if not (due and val_worlds and len(val_starts)):
+            return None
+        s = run_episodes(net, val_worlds, val_starts, greedy=True, observations=val_bank).summary()
+        for k, x in (("val_update", update), ("val_SoL", s["SoL"]), ("val_SoL/s_max", s["SoL/s_max"]),
+                     ("val_NoS", s["NoS"])):
+            history[k].append(x)
+        return s["SoL/s_max"] if update >= 1 else None
 
-def _validator(net, opt, history, meta_base, run_dir, val_worlds, val_starts, val_bank):
-    """validate(update, best, baseline) -> best: greedy SoL / s_max from the validation starts, best.pt if it
-    improved (selection among the validated updates >= 1: update 0, the initial policy, is recorded in
-    the history but never selected, so a fine-tuned row is always a fine-tuned policy), then last.pt."""
-
-    def validate(update: int, best: float, baseline: torch.Tensor) -> float:
-        if val_worlds and len(val_starts):
-            s = run_episodes(net, val_worlds, val_starts, greedy=True, observations=val_bank).summary()
-            for k, x in (("val_update", update), ("val_SoL", s["SoL"]), ("val_SoL/s_max", s["SoL/s_max"]),
-                         ("val_NoS", s["NoS"])):
-                history[k].append(x)
-            if update >= 1 and s["SoL/s_max"] > best:
-                best = s["SoL/s_max"]
-                save_training(run_dir / "best.pt", net, {**meta_base, "update": update, "history": history,
-                                                         "best": best, "baseline": baseline.tolist()})
-        meta = {**meta_base, "update": update, "history": history, "best": best, "baseline": baseline.tolist()}
-        save_training(run_dir / "last.pt", net, meta, opt)
-        (run_dir / "history.json").write_text(json.dumps(history, indent=1))
-        return best
-
-    return validate
+    history = fit(run, config.updates, resumed, one_update, select_score, desc="REINFORCE",
+                  progress=config.progress, score_start=True, extra=lambda: {"baseline": baseline.tolist()})
+    return net, history

@@ -1,0 +1,125 @@
+"""The training loop every trainer of the kit shares: rounds, resume, history, best and last checkpoints.
+
+A trainer (imitation learning, REINFORCE, the look-ahead regression) says what one *round* is (an
+epoch over its data, or one policy-gradient update) and how to score the model for selection;
+:func:`fit` does the rest, the same way for all of them::
+
+    run = TrainingRun(run_dir, run_key, net, opt, device, meta={"format": 1, ...}, unit="epoch")
+    resumed = run.resume(config.epochs, new_history())   # what the folder holds of this run
+    if resumed.done < config.epochs:                     # data is prepared only when there is work
+        ...
+        fit(run, config.epochs, resumed, train_round=one_epoch, validate=select_score,
+            desc="IL rgb", steps_per_round=len(batches))
+
+After every round ``run_dir/last.pt`` holds the model, the optimiser and the history, so a killed
+run resumes where it stopped and a finished one just loads; ``run_dir/best.pt`` holds the model of
+the best selection score so far. :func:`optimizer_step` is the one gradient step (zero, backward,
+clip, step) every trainer takes.
+"""
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import torch
+from tqdm.auto import tqdm
+
+from esd_lib.core.checkpoints import resume_training, save_training
+
+
+def optimizer_step(model: torch.nn.Module, optimizer, loss: torch.Tensor, grad_clip: float = 0.0) -> float:
+    """One gradient step on ``loss`` (a scalar tensor): zero the gradients, backpropagate, clip their
+    norm to ``grad_clip`` (0 = no clipping), step. Returns the loss as a float."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip:
+        torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    optimizer.step()
+    return loss.item()
+
+
+class Resumed(NamedTuple):
+    """What a run's folder holds: its history, the rounds done, the best selection score so far and
+    the metadata of its last.pt (None for a fresh run)."""
+
+    history: dict
+    done: int
+    best: float
+    meta: dict | None
+
+
+@dataclass
+class TrainingRun:
+    """A resumable training run in ``folder``: what must match to resume it (``key``), the model and
+    optimiser it trains, and the metadata every checkpoint carries (``meta``)."""
+
+    folder: Path
+    key: dict
+    model: torch.nn.Module
+    optimizer: object
+    device: object = None
+    meta: dict = field(default_factory=dict)
+    """Metadata of every checkpoint (format, settings, the network's config); ``run_key`` is added."""
+    unit: str = "epoch"
+    """What a round is called in the metadata and messages: "epoch" or "update"."""
+
+    def resume(self, rounds: int, history: dict) -> Resumed:
+        """The run so far: last.pt loaded into the model and optimiser when it belongs to this run
+        (else a fresh start with ``history``). Warns when the folder holds more rounds than ``rounds``:
+        that run is returned as it is."""
+        meta = resume_training(self.folder, self.key, self.model, self.optimizer, self.device)
+        if meta is None:
+            return Resumed(history, 0, -float("inf"), None)
+        done = meta[self.unit]
+        if done > rounds:
+            warnings.warn(f"{self.folder} holds a run of {done} {self.unit}s, more than the {rounds} asked: "
+                          f"returning its {done}-{self.unit} model (delete the folder to retrain)", stacklevel=3)
+        return Resumed(meta["history"], done, meta["best"], meta)
+
+    def save(self, done: int, history: dict, best: float, improved: bool, extra: dict | None = None) -> None:
+        """After round ``done``: best.pt when the selection score ``improved``, then last.pt (with the
+        optimiser) and history.json (for people; last.pt is the truth)."""
+        meta = {**self.meta, "run_key": self.key, self.unit: done, "history": history, "best": best, **(extra or {})}
+        if improved:
+            save_training(self.folder / "best.pt", self.model, meta)
+        save_training(self.folder / "last.pt", self.model, meta, self.optimizer)
+        (self.folder / "history.json").write_text(json.dumps(history, indent=1))
+
+
+def fit(run: TrainingRun, rounds: int, resumed: Resumed, train_round: Callable, validate: Callable,
+        desc: str = "", steps_per_round: int = 1, progress: bool = True, score_start: bool = False,
+        extra: Callable | None = None) -> dict:
+    """Train ``run`` from ``resumed`` (:meth:`TrainingRun.resume`) up to ``rounds`` rounds; returns the history.
+
+    ``train_round(r, tick, history)`` trains round r (0-based), calling ``tick(**postfix)`` after
+    each of its ``steps_per_round`` steps, and appends that round's entries to ``history``;
+    ``validate(done, history)`` appends the selection entries after round ``done`` (1-based) and
+    returns the selection score (None: not scored this round; best.pt unchanged). With
+    ``score_start`` a fresh run is validated before its first round too (recorded, never selected:
+    a fine-tuned model is always a fine-tuned one). ``extra()`` adds trainer state to each
+    checkpoint's metadata (REINFORCE's baseline). The model is left in eval mode.
+    """
+    history, start, best = resumed.history, resumed.done, resumed.best
+    if score_start and start == 0:
+        validate(0, history)
+        run.save(0, history, best, False, extra() if extra else None)
+    bar = tqdm(total=max(rounds - start, 0) * steps_per_round, desc=desc, disable=not progress)
+
+    def tick(**postfix):
+        bar.update()
+        if postfix:
+            bar.set_postfix(**postfix)
+
+    for r in range(start, rounds):
+        run.model.train()
+        train_round(r, tick, history)
+        score = validate(r + 1, history)
+        improved = score is not None and score > best
+        best = score if improved else best
+        run.save(r + 1, history, best, improved, extra() if extra else None)
+    bar.close()
+    run.model.eval()
+    return history
