@@ -3,7 +3,8 @@ the start points episodes of each split begin from.
 
 A move (:mod:`esd_lib.agent.actions`) is available when it lands on a reachable position and,
 for a diagonal step, both orthogonally adjacent grid points are reachable too (no cutting
-corners past furniture). Tables are computed once per room (:meth:`esd_lib.sim.Room.derived`).
+corners past furniture). Each table is computed once per room and kept for the
+:data:`NAV_CACHE_ROOMS` rooms used most recently (bounded caches keyed by the room object).
 
 Typical use (``room`` from ``esd_lib.sim.load_room``)::
 
@@ -14,6 +15,7 @@ Typical use (``room`` from ``esd_lib.sim.load_room``)::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -34,6 +36,10 @@ from esd_lib.config import EXPERTS  # how demonstrations break ties among shorte
 from esd_lib.paper import GRID_STEP, NUM_HEADINGS, START_BLOCK
 from esd_lib.sim import Room, room_split
 
+#: Rooms whose navigation tables are kept, least recently used dropped first: more than the paper
+#: preset's 120 rooms, so a pass over a split never rebuilds a table (a table is ~1 MB per room).
+NAV_CACHE_ROOMS = 128
+
 # --------------------------------------------------------------------------- position moves
 
 
@@ -42,16 +48,13 @@ def grid_indices(room: Room) -> np.ndarray:
     return np.rint(room.reachable_positions() / GRID_STEP).astype(np.int64)
 
 
+@lru_cache(maxsize=NAV_CACHE_ROOMS)
 def neighbour_table(room: Room) -> np.ndarray:
     """(P, 8) int64: position reached by one step in world direction d, or -1 if not allowed.
 
     A diagonal step needs both orthogonal neighbours it passes between to be reachable, so
     the agent never squeezes past the corner of an obstacle.
     """
-    return room.derived("nav_neighbours", lambda: _neighbour_table(room))
-
-
-def _neighbour_table(room: Room) -> np.ndarray:
     ij = grid_indices(room)
 
     def lookup(offset: np.ndarray) -> np.ndarray:  # (P,) position index or -1
@@ -65,16 +68,13 @@ def _neighbour_table(room: Room) -> np.ndarray:
     return table
 
 
+@lru_cache(maxsize=NAV_CACHE_ROOMS)
 def transition_table(room: Room) -> np.ndarray:
     """(V, 72) int64 next viewpoint index for every viewpoint and action, -1 if unavailable.
 
     ``V = P * 8`` and viewpoint ``v = p * 8 + h``; ``table >= 0`` is the available mask A_t.
-    Cached on the room (rollouts index it for whole batches at once).
+    Cached per room (rollouts index it for whole batches at once).
     """
-    return room.derived("nav_transitions", lambda: _transition_table(room))
-
-
-def _transition_table(room: Room) -> np.ndarray:
     nbr = neighbour_table(room)
     num_pos = len(nbr)
     p = np.repeat(np.arange(num_pos), NUM_HEADINGS)  # (V,)
@@ -225,9 +225,10 @@ class NavGraph:
         return out
 
 
+@lru_cache(maxsize=NAV_CACHE_ROOMS)
 def nav_graph(room: Room) -> NavGraph:
-    """:meth:`NavGraph.from_room`, cached on the room (Floyd-Warshall is O(P^3))."""
-    return room.derived("nav_graph", lambda: NavGraph.from_room(room))
+    """:meth:`NavGraph.from_room`, cached per room (Floyd-Warshall is O(P^3))."""
+    return NavGraph.from_room(room)
 
 
 def viewpoint_distance(room: Room, v_from, v_to):

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import ndimage
@@ -91,8 +92,9 @@ class ThorRoom(Room):
 
     def occupancy_grid(self):
         """(xs, zs, free): the grid with the reachable positions free (AI2-THOR says no more)."""
-        return self.derived("occupancy", self._positions_grid)
+        return self._positions_grid
 
+    @cached_property
     def _positions_grid(self):
         xs = np.arange(int(round(self.width / GRID_STEP)) + 1) * GRID_STEP
         zs = np.arange(int(round(self.depth / GRID_STEP)) + 1) * GRID_STEP
@@ -101,10 +103,10 @@ class ThorRoom(Room):
         free[ij[:, 0], ij[:, 1]] = True
         return xs, zs, free
 
-    @property
+    @cached_property
     def instance_index(self) -> dict[str, int]:
         """AI2-THOR object id -> instance index."""
-        return self.derived("instance_index", lambda: {name: i for i, name in enumerate(self.object_ids)})
+        return {name: i for i, name in enumerate(self.object_ids)}
 
     def to_world(self, x, z) -> tuple[np.ndarray, np.ndarray]:
         """World (x, z) of local coordinates (arrays broadcast)."""

@@ -321,7 +321,7 @@ def _assemble(room_id, category, seed, rng, width, depth, height, placed) -> Roo
     )
 
 
-@lru_cache(maxsize=256)
+@lru_cache(maxsize=256)  # a room is its boxes and floor grid (kilobytes): every room of the kit fits
 def load_room(room_id: str) -> Room:
     """The deterministic procedural room of an AI2-THOR iTHOR id.
 

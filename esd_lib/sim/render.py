@@ -89,7 +89,7 @@ def render(
     device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     if chunk is None:  # 32 (CPU) or 512 (CUDA) views of 64 px, fewer of bigger views: the same memory
         chunk = max(1, (512 if device.type == "cuda" else 32) * 64 * 64 // max(size * size, 64 * 64))
-    scene = _scene(room, device)
+    scene = _scene(room, str(device))
     shape = (len(vp), size, size)
     out = {
         "rgb": np.empty((*shape, 3), dtype=np.uint8),
@@ -136,13 +136,14 @@ class _Scene:
     instance: torch.Tensor  # (K,) int16 instance id
 
 
-def _scene(room: Room, device) -> _Scene:
-    """The room's tensors on ``device`` (cached on the room).
+@functools.lru_cache(maxsize=4)  # a render pass is over one room at a time: keep a few, on any device
+def _scene(room: Room, device: str) -> _Scene:
+    """The room's tensors on ``device`` (cached for the last few rooms).
 
     The shell is the largest Floor, Ceiling and Wall box on each of the six sides of the room;
     any other box, extra wall pieces included, is tested as an ordinary box.
     """
-    return room.derived(("render_scene", str(device)), lambda: _build_scene(room, device))
+    return _build_scene(room, device)
 
 
 def _build_scene(room: Room, device) -> _Scene:

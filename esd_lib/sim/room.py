@@ -11,7 +11,8 @@ integer index ``v = p * 8 + h`` where ``p`` indexes :meth:`Room.reachable_positi
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import ndimage
@@ -126,19 +127,14 @@ class Room:
     box_texture: np.ndarray
     instance_class: np.ndarray
     seed: int = 0
-    tables: dict = field(default_factory=dict, repr=False, compare=False)
-    """Per-room tables derived from the room (reachable grid, navigation graph, render scene),
-    computed once by :meth:`derived`; anything keyed here must be a pure function of the room."""
+
+    # The floor grid below is a pure function of the room (it is immutable), computed on first use
+    # and kept as long as the room; tables of later stages (navigation, the renderer's tensors)
+    # live in bounded caches of those stages, not on the room.
 
     @property
     def num_instances(self) -> int:
         return len(self.instance_class)
-
-    def derived(self, name: str, build):
-        """``tables[name]``, computed by ``build()`` on first use (the room is immutable)."""
-        if name not in self.tables:
-            self.tables[name] = build()
-        return self.tables[name]
 
     def occupancy_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Free grid points: returns (xs (NX,), zs (NZ,), free bool (NX, NZ)).
@@ -146,8 +142,9 @@ class Room:
         A point is free when a disc of radius :data:`AGENT_RADIUS` around it stays inside the
         walls and clear of every box that blocks the agent (above the floor, below its height).
         """
-        return self.derived("occupancy", self._occupancy)
+        return self._occupancy
 
+    @cached_property
     def _occupancy(self):
         xs = np.arange(1, int(round(self.width / GRID_STEP))) * GRID_STEP
         zs = np.arange(1, int(round(self.depth / GRID_STEP))) * GRID_STEP
@@ -170,8 +167,9 @@ class Room:
         As AI2-THOR's GetReachablePositions, this is the connected free area: the largest
         4-connected component of free grid points, so every position can reach every other.
         """
-        return self.derived("reachable", self._reachable)
+        return self._reachable
 
+    @cached_property
     def _reachable(self) -> np.ndarray:
         xs, zs, free = self.occupancy_grid()
         labels, count = ndimage.label(free)  # 4-connectivity by default
@@ -184,7 +182,7 @@ class Room:
 
     def position_index(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Index into :meth:`reachable_positions` of each (x, z); -1 where not reachable."""
-        table = self._position_table()
+        table = self._position_table
         ix = np.rint(np.asarray(x, dtype=np.float64) / GRID_STEP).astype(np.int64)
         iz = np.rint(np.asarray(z, dtype=np.float64) / GRID_STEP).astype(np.int64)
         inside = (ix >= 0) & (ix < table.shape[0]) & (iz >= 0) & (iz < table.shape[1])
@@ -192,10 +190,8 @@ class Room:
         out[inside] = table[ix[inside], iz[inside]]
         return out
 
+    @cached_property
     def _position_table(self) -> np.ndarray:
-        return self.derived("positions", self._build_position_table)
-
-    def _build_position_table(self) -> np.ndarray:
         nx = int(round(self.width / GRID_STEP)) + 1
         nz = int(round(self.depth / GRID_STEP)) + 1
         table = np.full((nx, nz), -1, dtype=np.int64)
