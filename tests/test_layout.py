@@ -15,8 +15,6 @@ LAYERS = ["paper", "core", "sim", "config", "lexicon", "renders", "annotations",
           "agent", "train", "evaluation", "app", "pipeline", "reproduce", "__main__"]
 #: The most modules (``__init__.py`` included) a package may hold: past it, it is two packages.
 MAX_MODULES = 10
-#: Packages over the limit, and why (strict xfail: once one is split, its entry must go).
-OVER_THE_LIMIT = {"esd_lib/agent": "agent/ (11 modules) is edited in a parallel branch; it is split there"}
 #: Third-party packages that are optional extras: the only imports allowed inside functions.
 OPTIONAL = {"transformers", "ai2thor", "dask", "distributed", "sb3_contrib", "stable_baselines3"}
 
@@ -106,10 +104,7 @@ def test_no_writes_into_other_objects_private_fields(path):
 
 
 def packages():
-    return [pytest.param(p, marks=pytest.mark.xfail(reason=OVER_THE_LIMIT[str(p.relative_to(PACKAGE.parent))],
-                                                    strict=True))
-            if str(p.relative_to(PACKAGE.parent)) in OVER_THE_LIMIT else p
-            for p in sorted({p.parent for p in modules()})]
+    return sorted({p.parent for p in modules()})
 
 
 @pytest.mark.parametrize("package", packages(), ids=lambda p: str(p.relative_to(PACKAGE.parent)))
@@ -142,8 +137,8 @@ def test_every_noqa_says_why():
 
 def test_the_packages_read_as_the_data_flow():
     stages = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
-    assert stages == {"core", "sim", "renders", "annotations", "describers", "perception", "scoring", "agent", "train",
-                      "evaluation", "app"}
+    assert stages == {"core", "sim", "config", "renders", "annotations", "describers", "perception", "scoring", "agent",
+                      "train", "evaluation", "app"}
     doc = ast.get_docstring(ast.parse((PACKAGE / "__init__.py").read_text()))
     names = [re.split(r"\s{2,}", line.strip())[0] for line in doc.splitlines() if line.startswith("    ")]
     order = [w.strip(",") for w in " ".join(names).split()]

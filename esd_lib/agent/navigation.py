@@ -1,8 +1,10 @@
-"""Moves on a room's grid: the available actions A_t, the transition table, shortest paths.
+"""Moves on a room's grid: the available actions A_t, the transition table, shortest paths, and
+the start points episodes of each split begin from.
 
 A move (:mod:`esd_lib.agent.actions`) is available when it lands on a reachable position and,
 for a diagonal step, both orthogonally adjacent grid points are reachable too (no cutting
-corners past furniture). Tables are computed once per room (:meth:`esd_lib.sim.Room.derived`).
+corners past furniture). Each table is computed once per room and kept for the
+:data:`NAV_CACHE_ROOMS` rooms used most recently (bounded caches keyed by the room object).
 
 Typical use (``room`` from ``esd_lib.sim.load_room``)::
 
@@ -13,6 +15,7 @@ Typical use (``room`` from ``esd_lib.sim.load_room``)::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -30,8 +33,12 @@ from esd_lib.agent.actions import (
     split_action,
 )
 from esd_lib.config import EXPERTS  # how demonstrations break ties among shortest paths
-from esd_lib.paper import GRID_STEP, NUM_HEADINGS
-from esd_lib.sim import Room
+from esd_lib.paper import GRID_STEP, NUM_HEADINGS, START_BLOCK
+from esd_lib.sim import Room, room_split
+
+#: Rooms whose navigation tables are kept, least recently used dropped first: more than the paper
+#: preset's 120 rooms, so a pass over a split never rebuilds a table (a table is ~1 MB per room).
+NAV_CACHE_ROOMS = 128
 
 # --------------------------------------------------------------------------- position moves
 
@@ -41,16 +48,13 @@ def grid_indices(room: Room) -> np.ndarray:
     return np.rint(room.reachable_positions() / GRID_STEP).astype(np.int64)
 
 
+@lru_cache(maxsize=NAV_CACHE_ROOMS)
 def neighbour_table(room: Room) -> np.ndarray:
     """(P, 8) int64: position reached by one step in world direction d, or -1 if not allowed.
 
     A diagonal step needs both orthogonal neighbours it passes between to be reachable, so
     the agent never squeezes past the corner of an obstacle.
     """
-    return room.derived("nav_neighbours", lambda: _neighbour_table(room))
-
-
-def _neighbour_table(room: Room) -> np.ndarray:
     ij = grid_indices(room)
 
     def lookup(offset: np.ndarray) -> np.ndarray:  # (P,) position index or -1
@@ -64,16 +68,13 @@ def _neighbour_table(room: Room) -> np.ndarray:
     return table
 
 
+@lru_cache(maxsize=NAV_CACHE_ROOMS)
 def transition_table(room: Room) -> np.ndarray:
     """(V, 72) int64 next viewpoint index for every viewpoint and action, -1 if unavailable.
 
     ``V = P * 8`` and viewpoint ``v = p * 8 + h``; ``table >= 0`` is the available mask A_t.
-    Cached on the room (rollouts index it for whole batches at once).
+    Cached per room (rollouts index it for whole batches at once).
     """
-    return room.derived("nav_transitions", lambda: _transition_table(room))
-
-
-def _transition_table(room: Room) -> np.ndarray:
     nbr = neighbour_table(room)
     num_pos = len(nbr)
     p = np.repeat(np.arange(num_pos), NUM_HEADINGS)  # (V,)
@@ -224,9 +225,10 @@ class NavGraph:
         return out
 
 
+@lru_cache(maxsize=NAV_CACHE_ROOMS)
 def nav_graph(room: Room) -> NavGraph:
-    """:meth:`NavGraph.from_room`, cached on the room (Floyd-Warshall is O(P^3))."""
-    return room.derived("nav_graph", lambda: NavGraph.from_room(room))
+    """:meth:`NavGraph.from_room`, cached per room (Floyd-Warshall is O(P^3))."""
+    return NavGraph.from_room(room)
 
 
 def viewpoint_distance(room: Room, v_from, v_to):
@@ -248,3 +250,50 @@ def rollout(room: Room, v_start: int, actions) -> list[int]:
     for a in actions:
         out.append(step_viewpoint(room, out[-1], int(a)))
     return out
+
+
+# --------------------------------------------------------------------------- start points
+# Start points: the paper's validation and test episodes, and the train rooms' own split.
+#
+# Rooms are split by :func:`esd_lib.sim.room_split` (per category the first 25 rooms train, the
+# last 5 are shared by validation and test). Start points in a val/test room: the floor grid is cut
+# into 4 x 4 blocks of grid points, block ``(ix // 4, iz // 4)`` with ``ix = round(x / 0.25)``,
+# ``iz = round(z / 0.25)``. The point at the fixed offset :data:`VAL_OFFSET` inside every block
+# is a validation start, the other 15 are test starts; only reachable points count, so validation
+# and test partition the reachable positions. Everything here is a function of the room alone (no randomness).
+
+VAL_OFFSET = (1, 1)  # (ix % 4, iz % 4) of the validation point of each block
+
+
+def start_split(room: Room) -> tuple[np.ndarray, np.ndarray]:
+    """(val int64 (Pv,), test int64 (Pt,)) position indices of the room's reachable positions.
+
+    Purely geometric, so it works on any room; :func:`start_viewpoints` checks the room split.
+    """
+    ij = np.rint(room.reachable_positions() / GRID_STEP).astype(np.int64)
+    is_val = (ij[:, 0] % START_BLOCK == VAL_OFFSET[0]) & (ij[:, 1] % START_BLOCK == VAL_OFFSET[1])
+    return np.flatnonzero(is_val), np.flatnonzero(~is_val)
+
+
+def start_viewpoints(room: Room, which: str) -> np.ndarray:
+    """int64 viewpoint indices ``p * 8 + h`` that episodes of a split may start from.
+
+    Every start position comes with all 8 headings. In a training room the block geometry of
+    the val/test rooms holds out one position in 16 for checkpoint selection: ``"train"`` gives
+    the others (demonstration and REINFORCE starts), ``"select"`` the held-out ones. ``"val"`` /
+    ``"test"`` give the validation / test start points of a val/test room. Asking for a split
+    the room is not in raises ValueError, so training data never comes from evaluation rooms and
+    vice versa.
+    """
+    split = room_split(room.room_id)
+    if which in ("train", "select"):
+        if split != "train":
+            raise ValueError(f"{room.room_id} is a val/test room; it has no {which} starts")
+        positions = start_split(room)[1 if which == "train" else 0]
+    elif which in ("val", "test"):
+        if split != "valtest":
+            raise ValueError(f"{room.room_id} is a training room; it has no {which} starts")
+        positions = start_split(room)[0 if which == "val" else 1]
+    else:
+        raise ValueError(f"which must be 'train', 'select', 'val' or 'test'; got {which!r}")
+    return (positions[:, None] * NUM_HEADINGS + np.arange(NUM_HEADINGS)[None, :]).reshape(-1)
