@@ -58,6 +58,7 @@ from esd_lib.agent.yardsticks import LookAroundPolicy
 from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, run_styles, use_style
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
+from esd_lib.core.runtime import seed_everything
 from esd_lib.evaluation.methods import REGISTRY, method_colour
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.pipeline import (
@@ -103,7 +104,7 @@ def il_loss(logits, targets):
     return -logp[real, targets[real]].mean()
 
 
-torch.manual_seed(0)
+seed_everything(0)
 net = NavPolicy(config.policy)
 first_room = train_worlds[:1]  # 8 demonstrations of the first room need only its images
 bank = ObservationBank(first_room, config.policy.variant, config.policy.image_size)
@@ -157,7 +158,7 @@ def forward_by_hand(net, obs, mask, prev):
     return torch.stack(out)
 
 
-torch.manual_seed(0)
+seed_everything(0)
 net = NavPolicy(config.policy).eval()
 assert net.config.use_prev_action and net.config.image_size == bank.size
 in_room = np.flatnonzero(demos.world_index == 0)
@@ -192,7 +193,7 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-from esd_lib.core.runtime import seed_everything, torch_threads
+from esd_lib.core.runtime import torch_threads
 from esd_lib.train.il import train_il
 
 room_demos = demos.subset(np.flatnonzero(demos.world_index == 0)[:48])
