@@ -155,3 +155,15 @@ def test_no_assert_statements_and_seeding_in_one_place(path):
         text = path.read_text()
         for call in ("torch.manual_seed(", "np.random.seed(", "random.seed("):
             assert call not in text, f"{path.name} calls {call}...): seed with esd_lib.core.runtime.seed_everything"
+
+
+def test_the_readme_layout_diagram_names_every_module():
+    """The README's layout diagram matches the code: every module of the kit is named in it, and
+    every ``*.py`` it names exists."""
+    readme = (PACKAGE.parent / "README.md").read_text()
+    start = readme.index("    paper, core", readme.index("`esd_lib` has one package per stage of the data flow"))
+    diagram = readme[start:readme.index("**One run configuration.**", start)]
+    named = set(re.findall(r"([a-z0-9_]+)\.py", diagram))
+    present = {p.stem for p in PACKAGE.rglob("*.py") if p.stem != "__init__"}
+    assert present - named == set(), f"modules missing from the README's diagram: {sorted(present - named)}"
+    assert named - present == set(), f"the README's diagram names modules that do not exist: {sorted(named - present)}"
