@@ -1,0 +1,206 @@
+"""Rewrite the README's quick-preset results and look-ahead sections from the files a run wrote.
+
+    .venv/bin/python tools/readme_results.py [--run runs/quick]
+
+Reads ``<run>/results.json`` and ``results_meta.json`` (notebook 06) and
+``benchmarks/results/agent_study_{quick,paper}.json`` (benchmarks/bench_agent_study.py), and
+replaces the sections "### Results table, quick preset" and "### Learned look-ahead ..." of
+README.md, so every number there is one the kit printed. Prints the sections it rewrote.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+from esd_lib.config import load_config
+from esd_lib.core.cache import REPO
+from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
+from esd_lib.evaluation.table import compact_markdown
+
+YARDSTICKS = ("Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
+              "Nearest band (privileged)")
+KIT = "Learned (kit recipe)"
+
+
+def interval(c: dict) -> str:
+    return f"{c['diff']:+.4f} [{c['low']:+.4f}, {c['high']:+.4f}]"
+
+
+def standing(results: dict, meta: dict) -> list[str]:
+    """One line per yardstick: which learned rows hold over it, tie with it, or are below it."""
+    learned = [m for m in LEARNED_METHODS if m in results and REGISTRY[m].in_table]
+    pairs = {(c["better"], c["worse"]): c for c in meta["comparisons"]}
+    lines = []
+    for y in YARDSTICKS:
+        groups = {v: [m for m in learned if pairs[(m, y)]["verdict"] == v] for v in ("holds", "tie", "broken")}
+        said = [f"{v} for {', '.join(ms)}" for v, ms in groups.items() if ms]
+        lines.append(f"- over {y}: " + "; ".join(said) + ".")
+    return lines
+
+
+def quick_section(run: Path) -> str:
+    results = json.loads((run / "results.json").read_text())
+    meta = json.loads((run / "results_meta.json").read_text())
+    config = load_config(meta["preset"])
+    pairs = {(c["better"], c["worse"]): c for c in meta["comparisons"]}
+    kit, around = results[KIT], pairs[(KIT, "Look around")]
+    reached = around["diff"] >= 0.02 and around["low"] > 0 and kit["NoS"] <= 10
+    il, rl = results["IL (RGB+Segm.)"], next(s for s in meta["rl_selection"] if s["method"] == "IL+RL (RGB+Segm.)")
+    il_rl = pairs.get(("IL+RL (RGB+Segm.)", "IL (RGB+Segm.)"))
+    orderings = [f"    {o['verdict'].upper():6s} {name}" for name, o in meta["orderings"].items()]
+    best_other = max((m for m in LEARNED_METHODS if m in results and m != KIT and REGISTRY[m].in_table),
+                     key=lambda m: results[m]["SoL/s_max"])
+    text = [
+        "### Results table, quick preset",
+        "",
+        f"`python -m esd_lib reproduce --preset quick --out runs/quick` (what `make reproduce` runs), seed "
+        f"{', '.join(map(str, meta['seeds']))}, {len(config.rooms('train'))} train and {meta['rooms']} val/test rooms "
+        f"({meta['test starts']} test starts), protocol `{meta['protocol']}` (chosen on the train rooms' selection "
+        "starts, see below); checkpoints chosen on the train rooms' held-out starts. The numbers are the same on every "
+        "run (deterministic on CPU, and the same with `--workers 1` or `--workers 2`: the checkpoints are bitwise "
+        "equal). The compact table notebook 06 prints; `runs/quick/results.md` has every column. (se ...) is the "
+        "standard error clustered by room, † marks the privileged rows. This section is written by "
+        "`python tools/readme_results.py` from the run's `results.json` and `results_meta.json`:",
+        "",
+        compact_markdown(results).strip(),
+        "",
+        f"Where the learned rows stand, by paired differences on the same {meta['test starts']} starts with "
+        f"room-clustered 95 % intervals ({meta['rooms']} rooms; notebook 06 prints every pair):",
+        *standing(results, meta),
+        "",
+        f"**{KIT}** (the kit's own agent, beyond the paper; next section) over Look around: {interval(around)} "
+        f"({around['verdict']}) at NoS {kit['NoS']:.2f}; the target of +0.02 with the interval above 0 at NoS <= 10 "
+        f"is {'reached' if reached else 'missed'} on this preset. The best of the paper's recipe rows, {best_other}, "
+        f"reaches {results[best_other]['SoL/s_max']:.4f} against Look around's "
+        f"{results['Look around']['SoL/s_max']:.4f}.",
+        "",
+        f"What IL (RGB+Segm.) does: it stops at once in {il['stopped_at_start']:.0%} of the episodes, takes a median "
+        f"of {il['NoS_median']:.0f} step(s) (90th percentile {il['NoS_p90']:.0f}) and ends in the band in "
+        f"{il['in_band']:.1%} of them, against {results['Look around']['in_band']:.1%} for Look around and "
+        f"{results['Best within one move (privileged)']['in_band']:.1%} for the best view within one move. "
+        f"REINFORCE with the paper's recipe: IL+RL's best.pt is update {rl['chosen_update']} (selection "
+        f"{rl['selection_SoL/s_max']:.4f}; update 0, the IL policy itself, {rl['update_0_selection_SoL/s_max']:.4f})"
+        + (f", and IL+RL over IL is {interval(il_rl)} ({il_rl['verdict']})." if il_rl else "."),
+        "",
+        "The paper's orderings, judged by their intervals (notebook 06):",
+        "",
+        *orderings,
+        "",
+        "Notebook 06 asserts only what holds on every quick run: the oracle on top, IL (RGB+Segm.) and IL+RL at "
+        "least 0.05 above both Stay and Random, Look around equal to its direct computation from the scores, and "
+        f"{KIT} never below Look around on any start (it only ever ends at a view it has seen).",
+        "",
+    ]
+    return "\n".join(text)
+
+
+def study_rows(study: dict) -> list[str]:
+    out = ["| row | SoL/s_max (test) | NoS | in_band | over Look around [95 %] | selection SoL/s_max | margin "
+           "| train s |",
+           "|---|---|---|---|---|---|---|---|"]
+    for name, row in study["rows"].items():
+        t = row["test"]
+        over = "—" if name == "Look around" else (f"{t['over_look_around']:+.4f} [{t['interval'][0]:+.4f}, "
+                                                  f"{t['interval'][1]:+.4f}] {t['verdict']}")
+        sel = row.get("selection")
+        out.append(f"| {name}{' (chosen)' if name == study['chosen'] else ''} | {t['SoL/s_max']:.4f} | {t['NoS']:.2f} "
+                   f"| {t['in_band']:.3f} | {over} | {sel['SoL/s_max']:.4f} | {row['margin']} | "
+                   f"{row['train_seconds']:.0f} |" if sel else
+                   f"| {name} | {t['SoL/s_max']:.4f} | {t['NoS']:.2f} | {t['in_band']:.3f} | {over} | — | — | — |")
+    return out
+
+
+def lookahead_section() -> str:
+    results = REPO / "benchmarks" / "results"
+    quick = json.loads((results / "agent_study_quick.json").read_text())
+    rows, chosen = quick["rows"], quick["rows"][quick["chosen"]]
+    truth = rows["look-ahead with the true scores ahead (privileged)"]["test"]
+    guess = rows["look-ahead stepping to a random neighbour"]["test"]
+    learned = [r["test"]["over_look_around"] for r in rows.values() if "selection" in r]
+    best_variant = max((n for n in rows if "selection" in rows[n]), key=lambda n: rows[n]["test"]["over_look_around"])
+    diag = quick.get("diagnostics", {})
+    text = [
+        "### Learned look-ahead: what learning adds beyond looking around (quick preset)",
+        "",
+        "The kit's own agent, the row `Learned (kit recipe)` (`esd_lib.agent.lookahead`, settings "
+        "`RunConfig.lookahead`, trained by notebook 04 as one more training job): it looks around (7 turns), then a "
+        "network predicts, from each of the 8 views it saw, the scores of the 8 headings one step ahead; it makes that "
+        "one step (a move and a turn) to the best predicted view when the prediction beats the best view seen by the "
+        "margin (-1: always), goes back if the view reached is worse, and STOPs: at most 9 actions, never below Look "
+        "around on the same start. The network is the policy's encoder (ResNet on the 32 px view, bag of caption "
+        "words) with a regression head, trained on the train rooms' score tables. "
+        "`python benchmarks/bench_agent_study.py --preset quick` (`benchmarks/results/agent_study_quick.json`) trains "
+        "one network per variant (seed 0), chooses the acting margin and the variant on the train rooms' selection "
+        f"starts, and reports the {quick['test_starts']} test starts, each row paired with Look around (room-clustered "
+        "95 % interval); the quick preset's `lookahead` settings are the chosen ones:",
+        "",
+        *study_rows(quick),
+        "",
+        f"Chosen on selection: **{quick['chosen']}** (margin {chosen['margin']}), {chosen['test']['SoL/s_max']:.4f} on "
+        f"the test starts, {chosen['test']['over_look_around']:+.4f} over Look around at NoS "
+        f"{chosen['test']['NoS']:.2f}. "
+        f"That is far from the target of +0.02, and the study says why. The design itself allows "
+        f"{truth['over_look_around']:+.4f} (the same plan with the true scores ahead, privileged), but a step to a "
+        f"random free neighbour already gives {guess['over_look_around']:+.4f}, so the variants add "
+        f"{min(learned) - guess['over_look_around']:+.4f} to {max(learned) - guess['over_look_around']:+.4f} over "
+        f"guessing; the best variant on the test starts, {best_variant}, is "
+        f"{rows[best_variant]['test']['over_look_around']:+.4f} over Look around, "
+        f"{0.02 - rows[best_variant]['test']['over_look_around']:.4f} short of the target.",
+    ]
+    if diag:
+        train, test = diag["train rooms"], diag["test rooms"]
+        text += ["",
+                 "What limits it is the score field itself: the score of a view and that of the same heading one step "
+                 f"forward correlate by {train['corr_score_here_vs_one_step_forward']:.3f} on the train rooms and "
+                 f"{test['corr_score_here_vs_one_step_forward']:.3f} on the test rooms (a step changes what the "
+                 "captioner says and what the detector finds), and the chosen network's predictions of the scores "
+                 f"ahead reach a correlation of {test['prediction_corr']:.3f} (R² {test['prediction_R2']:.3f}) "
+                 "with the "
+                 "truth on the test rooms, where a gain needs the few neighbours that beat the best view seen: "
+                 "that is where the privileged plan's gain comes from."]
+    paper_path = results / "agent_study_paper.json"
+    if paper_path.exists():
+        paper = json.loads(paper_path.read_text())
+        p = paper["rows"][paper["chosen"]]["test"]
+        pr = paper["rows"]
+        text += ["",
+                 f"On the paper preset (100 train rooms, the default variant only, seed 0, margins chosen among "
+                 f"{', '.join(paper['rows'][paper['chosen']]['selection_by_margin'])} before -1 was a candidate: "
+                 f"`python benchmarks/bench_agent_study.py --preset paper --only \"{paper['chosen']}\" "
+                 "--margins 0 0.05 0.1`, "
+                 f"`benchmarks/results/agent_study_paper.json`) the same agent reaches {p['SoL/s_max']:.4f} on the "
+                 f"{paper['test_starts']:,} test starts, {p['over_look_around']:+.4f} [{p['interval'][0]:+.4f}, "
+                 f"{p['interval'][1]:+.4f}] over Look around at NoS {p['NoS']:.2f}; the random neighbour gives "
+                 f"{pr['look-ahead stepping to a random neighbour']['test']['over_look_around']:+.4f} and the true "
+                 "scores ahead "
+                 f"{pr['look-ahead with the true scores ahead (privileged)']['test']['over_look_around']:+.4f}. "
+                 "The paper preset's committed table (`data/results/paper/`) has no `Learned (kit recipe)` row: it was "
+                 "run before the row existed, and its three seeds are not run (see issue 3 of 6's note)."]
+    return "\n".join(text) + "\n"
+
+
+def replace_section(readme: str, heading: str, text: str) -> str:
+    """``readme`` with the section starting at the line ``heading...`` (up to the next ### or ##) replaced."""
+    m = re.search(rf"^{re.escape(heading)}.*?(?=^##)", readme, flags=re.M | re.S)
+    if m is None:
+        raise SystemExit(f"README.md has no section starting with {heading!r}")
+    return readme[:m.start()] + text + "\n" + readme[m.end():]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--run", default=str(REPO / "runs" / "quick"))
+    args = parser.parse_args()
+    path = REPO / "README.md"
+    readme = path.read_text()
+    quick, lookahead = quick_section(Path(args.run)), lookahead_section()
+    readme = replace_section(readme, "### Results table, quick preset", quick)
+    readme = replace_section(readme, "### Learned look-ahead", lookahead)
+    path.write_text(readme)
+    print(quick + "\n" + lookahead)
+
+
+if __name__ == "__main__":
+    main()
