@@ -122,7 +122,7 @@ def main() -> None:
         t0 = time.perf_counter()
         folder = REPO / "runs" / f"agent_study_{args.preset}" / name.replace(" ", "_").replace(",", "")
         net, history = train_lookahead(train_worlds, train_worlds, evaluation_starts(train_worlds, "select"),
-                                       config.lookahead, run_dir=folder)
+                                       config.lookahead, run_dir=folder, policy=config.policy)
         seconds = time.perf_counter() - t0
         by_margin = {m: figures(run_episodes(LookaheadPolicy(net, m), base_train, select), look)
                      for m in args.margins}

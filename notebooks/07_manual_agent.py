@@ -125,8 +125,9 @@ if checkpoint is None:
     tiny_dir = run_dir / "manual_agent" / "tiny_il"  # outside checkpoints/: not mistaken for a method
     train_worlds = load_worlds(config, "train", describer)
     demos = load_demonstrations(train_worlds, config.demos)
-    tiny = dataclasses.replace(config.il, epochs=2, hidden=64, batch_trajectories=50, progress=True)
-    _, history = train_il(train_worlds, demos, [], np.zeros((0, 2), np.int64), tiny, run_dir=tiny_dir)
+    tiny = dataclasses.replace(config.il, epochs=2, batch_trajectories=50, progress=True)
+    _, history = train_il(train_worlds, demos, [], np.zeros((0, 2), np.int64), tiny, run_dir=tiny_dir,
+                          policy=dataclasses.replace(config.policy, hidden=64))
     print(f"no checkpoint under {run_dir / 'checkpoints'}: trained a tiny IL policy, loss "
           f"{history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}")
     checkpoint = tiny_dir / "best.pt"
