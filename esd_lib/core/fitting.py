@@ -54,9 +54,11 @@ class Resumed(NamedTuple):
 @dataclass
 class TrainingRun:
     """A resumable training run in ``folder``: what must match to resume it (``key``), the model and
-    optimiser it trains, and the metadata every checkpoint carries (``meta``)."""
+    optimiser it trains, and the metadata every checkpoint carries (``meta``). With ``folder=None``
+    nothing is written or resumed (the describer models and the segmenter: their files are written
+    by ``tools/``, not resumed)."""
 
-    folder: Path
+    folder: Path | None
     key: dict
     model: torch.nn.Module
     optimizer: object
@@ -70,7 +72,8 @@ class TrainingRun:
         """The run so far: last.pt loaded into the model and optimiser when it belongs to this run
         (else a fresh start with ``history``). Warns when the folder holds more rounds than ``rounds``:
         that run is returned as it is."""
-        meta = resume_training(self.folder, self.key, self.model, self.optimizer, self.device)
+        meta = None if self.folder is None else resume_training(self.folder, self.key, self.model,
+                                                                 self.optimizer, self.device)
         if meta is None:
             return Resumed(history, 0, -float("inf"), None)
         done = meta[self.unit]
@@ -81,7 +84,9 @@ class TrainingRun:
 
     def save(self, done: int, history: dict, best: float, improved: bool, extra: dict | None = None) -> None:
         """After round ``done``: best.pt when the selection score ``improved``, then last.pt (with the
-        optimiser) and history.json (for people; last.pt is the truth)."""
+        optimiser) and history.json (for people; last.pt is the truth). Nothing without a folder."""
+        if self.folder is None:
+            return
         meta = {**self.meta, "run_key": self.key, self.unit: done, "history": history, "best": best, **(extra or {})}
         if improved:
             save_training(self.folder / "best.pt", self.model, meta)

@@ -29,16 +29,16 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from tqdm.auto import tqdm
 
 from esd_lib.annotations.regions import TrueRegion
 from esd_lib.core.cache import REPO
+from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
 from esd_lib.core.runtime import default_device, deterministic_algorithms
 from esd_lib.describers.decoder import Vocabulary, WordDecoder, decode_texts, token_table, words_loss
 from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description, Region
 from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
-from esd_lib.describers.show_and_tell_training import optimizer_step, start_training
+from esd_lib.describers.show_and_tell_training import start_training
 
 #: The shipped weights (see data/README.md and the REPORT.md beside it).
 DEFAULT_DENSE = REPO / "data" / "dense_captioner" / "dense_captioner.pt"
@@ -206,27 +206,30 @@ def train_dense(images, regions: list[list[TrueRegion]], config: DenseConfig | N
     history = {"train_loss": [], "val_loss": [], "epoch_s": [], **{k: [] for k in keys},
                "num_parameters": num_parameters(model), "vocab_size": len(vocab)}
     n = len(images)
-    bar = tqdm(total=config.epochs * -(-n // config.batch_size), desc="dense captioner", disable=not progress)
+    run = TrainingRun(None, {}, model, opt)  # the shipped file is written by tools/, not resumed
+
+    def one_epoch(epoch: int, tick, history: dict) -> None:
+        t0, sums = time.perf_counter(), np.zeros(3)
+        order = rng.permutation(n)
+        for s in range(0, n, config.batch_size):
+            b = order[s : s + config.batch_size]
+            parts = dense_loss(model, images[torch.from_numpy(b)], [regions[i] for i in b], rng)
+            loss = parts[0] + config.box_weight * parts[1] + parts[2]
+            optimizer_step(model, opt, loss, config.grad_clip)
+            sums += np.array([p.item() for p in parts]) * len(b)
+            tick()
+        for k, v in zip(keys, sums / n):
+            history[k].append(float(v))
+        history["train_loss"].append(float(sums.sum() / n))
+        history["epoch_s"].append(time.perf_counter() - t0)
+
+    def validate(done: int, history: dict) -> None:
+        if val is not None:
+            history["val_loss"].append(evaluate_dense_loss(model, *val))
+
     with deterministic_algorithms(config.deterministic):
-        for _ in range(config.epochs):
-            t0, sums = time.perf_counter(), np.zeros(3)
-            model.train()
-            order = rng.permutation(n)
-            for s in range(0, n, config.batch_size):
-                b = order[s : s + config.batch_size]
-                parts = dense_loss(model, images[torch.from_numpy(b)], [regions[i] for i in b], rng)
-                loss = parts[0] + config.box_weight * parts[1] + parts[2]
-                optimizer_step(model, opt, loss, config.grad_clip)
-                sums += np.array([p.item() for p in parts]) * len(b)
-                bar.update(1)
-            for k, v in zip(keys, sums / n):
-                history[k].append(float(v))
-            history["train_loss"].append(float(sums.sum() / n))
-            history["epoch_s"].append(time.perf_counter() - t0)
-            if val is not None:
-                history["val_loss"].append(evaluate_dense_loss(model, *val))
-            bar.set_postfix(loss=f"{history['train_loss'][-1]:.3f}")
-    bar.close()
+        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="dense captioner",
+            steps_per_round=-(-n // config.batch_size), progress=progress)
     return model.eval(), history
 
 

@@ -27,16 +27,15 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from tqdm.auto import tqdm
 
 from esd_lib.annotations.regions import join_sentences
 from esd_lib.core.cache import REPO
+from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 from esd_lib.describers.decoder import PAD_ID, Vocabulary, WordDecoder, decode_texts, token_table
 from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description
 from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
-from esd_lib.describers.show_and_tell_training import optimizer_step
 
 #: The shipped weights (see data/README.md and the REPORT.md beside it).
 DEFAULT_PARAGRAPH = REPO / "data" / "paragraph" / "paragraph.pt"
@@ -171,32 +170,34 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
     history = {"train_loss": [], "val_loss": [], "epoch_s": [], "num_parameters": num_parameters(model),
                "vocab_size": len(vocab)}
     n = len(images)
-    bar = tqdm(total=config.epochs * -(-n // config.batch_size), desc="paragraphs", disable=not progress)
+    run = TrainingRun(None, {}, model, opt)  # the shipped file is written by tools/, not resumed
+
+    def one_epoch(epoch: int, tick, history: dict) -> None:
+        t0, total = time.perf_counter(), 0.0
+        if frozen:
+            model.cnn.eval()  # batch-norm statistics stay the given CNN's
+        order = rng.permutation(n)
+        for s in range(0, n, config.batch_size):
+            b = order[s : s + config.batch_size]
+            picks = [tables[i][int(rng.integers(len(tables[i])))] for i in b]
+            tokens = np.stack([t for t, _ in picks])
+            counts = np.array([c for _, c in picks])
+            idx = torch.from_numpy(b)
+            words, stop = (paragraph_loss(model, None, tokens, counts, pooled=feats[idx]) if frozen
+                           else paragraph_loss(model, images[idx], tokens, counts))
+            loss = words + config.stop_weight * stop
+            total += optimizer_step(model, opt, loss, config.grad_clip) * len(b)
+            tick()
+        history["train_loss"].append(total / n)
+        history["epoch_s"].append(time.perf_counter() - t0)
+
+    def validate(done: int, history: dict) -> None:
+        if val is not None:
+            history["val_loss"].append(evaluate_paragraph_loss(model, *val))
+
     with deterministic_algorithms(config.deterministic):
-        for _ in range(config.epochs):
-            t0, total = time.perf_counter(), 0.0
-            model.train()
-            if frozen:
-                model.cnn.eval()  # batch-norm statistics stay the given CNN's
-            order = rng.permutation(n)
-            for s in range(0, n, config.batch_size):
-                b = order[s : s + config.batch_size]
-                picks = [tables[i][int(rng.integers(len(tables[i])))] for i in b]
-                tokens = np.stack([t for t, _ in picks])
-                counts = np.array([c for _, c in picks])
-                idx = torch.from_numpy(b)
-                words, stop = (paragraph_loss(model, None, tokens, counts, pooled=feats[idx]) if frozen
-                               else paragraph_loss(model, images[idx], tokens, counts))
-                loss = words + config.stop_weight * stop
-                optimizer_step(model, opt, loss, config.grad_clip)
-                total += loss.item() * len(b)
-                bar.update(1)
-            history["train_loss"].append(total / n)
-            history["epoch_s"].append(time.perf_counter() - t0)
-            if val is not None:
-                history["val_loss"].append(evaluate_paragraph_loss(model, *val))
-            bar.set_postfix(loss=f"{history['train_loss'][-1]:.3f}")
-    bar.close()
+        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="paragraphs",
+            steps_per_round=-(-n // config.batch_size), progress=progress)
     return model.eval(), history
 
 

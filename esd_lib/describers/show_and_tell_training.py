@@ -15,9 +15,8 @@ from typing import Sequence
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import nn
-from tqdm.auto import tqdm
 
+from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary
 from esd_lib.describers.show_and_tell import CaptionerConfig, ShowAndTell, check_images, num_parameters
@@ -33,16 +32,6 @@ def start_training(images, targets, what: str, seed: int) -> tuple[torch.Tensor,
         raise ValueError(f"{len(images)} images but {len(targets)} {what}")
     seed_everything(seed)
     return images, np.random.default_rng(seed)
-
-
-def optimizer_step(model: nn.Module, opt: torch.optim.Optimizer, loss: torch.Tensor, grad_clip: float) -> None:
-    """One optimisation step of a describer model (the captioner's, the dense captioner's and the
-    paragraph model's): gradients of ``loss``, their norm clipped to ``grad_clip`` (0: no clipping)."""
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    if grad_clip > 0:
-        nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
-    opt.step()
 
 
 def encode_references(references: Sequence[Sequence[str]], vocab: Vocabulary, max_len: int):
@@ -95,9 +84,8 @@ def evaluate_loss(model: ShowAndTell, images, references, batch: int = 512) -> f
 
 
 def _train_epoch(model: ShowAndTell, opt, images: torch.Tensor, table: np.ndarray, counts: np.ndarray,
-                 rng: np.random.Generator, config: CaptionerConfig, bar) -> float:
+                 rng: np.random.Generator, config: CaptionerConfig, tick) -> float:
     """One pass in random order, one random reference per image; returns the mean batch loss."""
-    model.train()
     n = len(images)
     order = rng.permutation(n)
     pick = (rng.random(n) * counts).astype(np.int64)  # reference index per image, < its count
@@ -105,9 +93,8 @@ def _train_epoch(model: ShowAndTell, opt, images: torch.Tensor, table: np.ndarra
     for s in range(0, n, config.batch_size):
         b = order[s : s + config.batch_size]
         loss = _batch_loss(model, images[torch.from_numpy(b)], table[b, pick[b]])
-        optimizer_step(model, opt, loss, config.grad_clip)
-        total += loss.item() * len(b)
-        bar.update(1)
+        total += optimizer_step(model, opt, loss, config.grad_clip) * len(b)
+        tick()
     return total / n
 
 
@@ -129,22 +116,23 @@ def train_captioner(images, references: Sequence[Sequence[str]], config: Caption
     opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history = {"train_loss": [], "val_loss": [], "images_per_s": [], "epoch_s": [],
                "num_parameters": num_parameters(model), "vocab_size": len(vocab)}
-    steps = -(-len(images) // config.batch_size)
-    bar = tqdm(total=config.epochs * steps, desc="captioner", disable=not progress)
+    run = TrainingRun(None, {}, model, opt)  # the shipped file is written by tools/, not resumed
+
+    def one_epoch(epoch: int, tick, history: dict) -> None:
+        t0 = time.perf_counter()
+        loss = _train_epoch(model, opt, images, table, counts, rng, config, tick)
+        dt = time.perf_counter() - t0
+        history["train_loss"].append(loss)
+        history["epoch_s"].append(dt)
+        history["images_per_s"].append(len(images) / dt)
+
+    def validate(done: int, history: dict) -> None:
+        if val is not None:
+            history["val_loss"].append(evaluate_loss(model, *val))
+
     with deterministic_algorithms(config.deterministic):
-        for epoch in range(config.epochs):
-            t0 = time.perf_counter()
-            loss = _train_epoch(model, opt, images, table, counts, rng, config, bar)
-            dt = time.perf_counter() - t0
-            history["train_loss"].append(loss)
-            history["epoch_s"].append(dt)
-            history["images_per_s"].append(len(images) / dt)
-            postfix = {"epoch": epoch + 1, "loss": f"{loss:.3f}"}
-            if val is not None:
-                history["val_loss"].append(evaluate_loss(model, *val))
-                postfix["val"] = f"{history['val_loss'][-1]:.3f}"
-            bar.set_postfix(postfix)
-    bar.close()
+        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="captioner",
+            steps_per_round=-(-len(images) // config.batch_size), progress=progress)
     return model.eval(), history
 
 

@@ -17,8 +17,8 @@ import time
 import numpy as np
 import torch
 import torch.nn.functional as F
-from tqdm.auto import tqdm
 
+from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
 from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
 from esd_lib.perception.segmentation import (
     NUM_SEG_CLASSES,
@@ -78,41 +78,37 @@ def train_segmenter(images, class_ids, config: SegmenterConfig | None = None, va
                "class_weights": [round(float(w), 4) for w in weights]}
     steps = -(-len(images) // config.batch_size)
     total = config.epochs * steps
-    bar = tqdm(total=total, desc="segmenter", disable=not progress)
-    step = 0
+    run = TrainingRun(None, {}, model, opt)  # the shipped file is written by tools/, not resumed
+
+    def one_epoch(epoch: int, tick, history: dict) -> None:
+        t0 = time.perf_counter()
+        order = rng.permutation(len(images))
+        flips = rng.random(len(images)) < 0.5 if config.flip else np.zeros(len(images), dtype=bool)
+        loss_sum = 0.0
+        for k, s in enumerate(range(0, len(images), config.batch_size)):
+            b = torch.from_numpy(order[s:s + config.batch_size])
+            x, y = images[b], labels[b].long()
+            flip = torch.from_numpy(flips[b.numpy()])
+            if flip.any():  # mirror the chosen images and their maps along the width axis
+                x = torch.where(flip.view(-1, 1, 1, 1), x.flip(2), x)
+                y = torch.where(flip.view(-1, 1, 1), y.flip(2), y)
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(epoch * steps + k, total, config)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
+                logits = model(x)
+            loss = F.cross_entropy(logits.float(), y.to(device), weight=weight_t)
+            loss_sum += optimizer_step(model, opt, loss) * len(b)
+            tick()
+        history["train_loss"].append(loss_sum / len(images))
+        history["epoch_s"].append(time.perf_counter() - t0)
+
+    def validate(done: int, history: dict) -> None:
+        if val is not None:
+            scores = segmentation_metrics(predict_classes(model, val[0]), val[1])
+            history["val_mIoU"].append(scores["mIoU"])
+            history["val_pixel_accuracy"].append(scores["pixel_accuracy"])
+
     with deterministic_algorithms(config.deterministic):
-        for epoch in range(config.epochs):
-            t0 = time.perf_counter()
-            model.train()
-            order = rng.permutation(len(images))
-            flips = rng.random(len(images)) < 0.5 if config.flip else np.zeros(len(images), dtype=bool)
-            loss_sum = 0.0
-            for s in range(0, len(images), config.batch_size):
-                b = torch.from_numpy(order[s:s + config.batch_size])
-                x, y = images[b], labels[b].long()
-                flip = torch.from_numpy(flips[b.numpy()])
-                if flip.any():  # mirror the chosen images and their maps along the width axis
-                    x = torch.where(flip.view(-1, 1, 1, 1), x.flip(2), x)
-                    y = torch.where(flip.view(-1, 1, 1), y.flip(2), y)
-                for group in opt.param_groups:
-                    group["lr"] = learning_rate(step, total, config)
-                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
-                    logits = model(x)
-                loss = F.cross_entropy(logits.float(), y.to(device), weight=weight_t)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                loss_sum += loss.item() * len(b)
-                step += 1
-                bar.update(1)
-            history["train_loss"].append(loss_sum / len(images))
-            history["epoch_s"].append(time.perf_counter() - t0)
-            postfix = {"epoch": epoch + 1, "loss": f"{history['train_loss'][-1]:.3f}"}
-            if val is not None:
-                scores = segmentation_metrics(predict_classes(model, val[0]), val[1])
-                history["val_mIoU"].append(scores["mIoU"])
-                history["val_pixel_accuracy"].append(scores["pixel_accuracy"])
-                postfix["val_mIoU"] = f"{scores['mIoU']:.3f}"
-            bar.set_postfix(postfix)
-    bar.close()
+        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="segmenter",
+            steps_per_round=steps, progress=progress)
     return model.eval(), history
