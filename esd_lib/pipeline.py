@@ -62,8 +62,8 @@ def run_folder(run_dir: Path | str) -> Path:
 
 def make_describer(config: RunConfig):
     """The describer U(I) the configuration names (``config.describer``: "captioner", "dense" or
-    "paragraph"), from the shipped weights."""
-    return describer_by_name(config.describer)
+    "paragraph"), from the shipped weights, with the configuration's ``describe`` settings."""
+    return describer_by_name(config.describer, settings=config.describe)
 
 
 def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str | None = None) -> list[RoomWorld]:

@@ -47,3 +47,16 @@ def test_both_segmentations_cost_one_load(monkeypatch):
     for bad in ([], ["learned", "exact"]):
         with pytest.raises(ValueError, match="segmentations must be"):
             load_worlds_by_segmentation(load_config("quick"), "train", bad)
+
+
+def test_describer_settings_are_reachable_from_the_run_configuration():
+    from esd_lib.config import ConfigError
+    from esd_lib.pipeline import make_describer
+
+    base = make_describer(load_config("quick"))
+    beam = make_describer(load_config("quick", ["describe.method=beam", "describe.beam_size=2"]))
+    assert (beam.method, beam.beam_size) == ("beam", 2) and beam.key != base.key  # another key: rescored
+    dense = make_describer(load_config("quick", ["describer=dense", "describe.dense_max_regions=3"]))
+    assert dense.max_regions == 3 and dense.min_confidence == 0.4
+    with pytest.raises(ConfigError, match="describe.method"):
+        load_config("quick", ["describe.method=sample"])

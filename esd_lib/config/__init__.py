@@ -37,6 +37,7 @@ from esd_lib.config.stages import (
     STRUCTURAL_READINGS,
     UNITS,
     DemoConfig,
+    DescribeConfig,
     DetectorConfig,
     RenderSpec,
     ScoreConfig,
@@ -46,6 +47,6 @@ from esd_lib.config.training import VARIANT_CHANNELS, VARIANTS, ILConfig, Lookah
 __all__ = [
     "DEFAULT_CONFUSIONS", "DESCRIBERS", "EXPERTS", "MAX_IMAGE_SIZE", "MAX_RENDER_SIZE", "NORMALISATIONS", "PRESETS",
     "SEGMENTATIONS", "STRUCTURAL_READINGS", "UNITS", "VARIANT_CHANNELS", "VARIANTS", "ConfigError", "DemoConfig",
-    "DetectorConfig", "ILConfig", "LookaheadConfig", "PolicyConfig", "RLConfig", "RenderSpec", "RunConfig",
-    "ScoreConfig", "get_preset", "load_config", "override_list", "parse_value", "set_value",
+    "DescribeConfig", "DetectorConfig", "ILConfig", "LookaheadConfig", "PolicyConfig", "RLConfig", "RenderSpec",
+    "RunConfig", "ScoreConfig", "get_preset", "load_config", "override_list", "parse_value", "set_value",
 ]

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from esd_lib import paper
 from esd_lib.config.checks import ConfigError, choice, integer, require
 from esd_lib.config.overrides import override_list, set_value
-from esd_lib.config.stages import DemoConfig, DetectorConfig, RenderSpec, ScoreConfig
+from esd_lib.config.stages import DemoConfig, DescribeConfig, DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.config.training import ILConfig, LookaheadConfig, PolicyConfig, RLConfig
 from esd_lib.sim import rooms_of
 
@@ -40,6 +40,8 @@ class RunConfig:
     meteor: bool = True
     """Compute METEOR in the results table (needs Java); false leaves it out and says so."""
     render: RenderSpec = field(default_factory=RenderSpec)
+    describe: DescribeConfig = field(default_factory=DescribeConfig)
+    """How the describer named by ``describer`` decodes (captioner) or filters (dense) its output."""
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     score: ScoreConfig = field(default_factory=ScoreConfig)
     """The score reading for captions and paragraphs (k = 1)."""

@@ -123,6 +123,27 @@ class ScoreConfig:
             integer("score.num_objects", self.num_objects)
 
 
+@dataclass(frozen=True)
+class DescribeConfig:
+    """How the shipped describers describe a view (:func:`esd_lib.describers.registry.describer_by_name`);
+    each setting is part of its describer's cache key, so a change rescores what depends on it."""
+
+    method: str = "greedy"
+    """The captioner's decoding: "greedy" or "beam"."""
+    beam_size: int = 3
+    """Beams of ``method="beam"`` (>= 1)."""
+    dense_min_confidence: float = 0.4
+    """Dense captions: regions below this confidence, in [0, 1], are dropped."""
+    dense_max_regions: int = 6
+    """Dense captions: at most this many regions per view after non-maximum suppression (>= 1)."""
+
+    def __post_init__(self):
+        choice("describe.method", self.method, ("greedy", "beam"))
+        integer("describe.beam_size", self.beam_size)
+        finite("describe.dense_min_confidence", self.dense_min_confidence, 0, 1)
+        integer("describe.dense_max_regions", self.dense_max_regions)
+
+
 EXPERTS = ("face-motion", "keep-heading")
 
 

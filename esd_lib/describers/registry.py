@@ -15,6 +15,7 @@
 """
 from __future__ import annotations
 
+from esd_lib.config import DescribeConfig
 from esd_lib.describers.dense import DEFAULT_DENSE, DenseDescriber
 from esd_lib.describers.paragraph import DEFAULT_PARAGRAPH, ParagraphDescriber
 from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, ShowAndTellDescriber
@@ -23,23 +24,27 @@ from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, ShowAndTellDescr
 TASKS = {"captioner": "caption", "dense": "dense", "paragraph": "paragraph"}
 
 
-def default_describer(method: str = "greedy", device=None) -> ShowAndTellDescriber:
+def default_describer(method: str = "greedy", device=None, beam_size: int = 3) -> ShowAndTellDescriber:
     """The kit's shipped captioner (``data/captioner/``) as a Describer."""
     if not DEFAULT_CAPTIONER.exists():
         raise FileNotFoundError(f"the shipped captioner weights {DEFAULT_CAPTIONER} are missing; retrain them "
                                 "with `python tools/train_captioner.py` (see data/README.md)")
-    return ShowAndTellDescriber(DEFAULT_CAPTIONER, method=method, device=device)
+    return ShowAndTellDescriber(DEFAULT_CAPTIONER, method=method, beam_size=beam_size, device=device)
 
 
-def describer_by_name(name: str, device=None):
-    """The kit's describer called ``name`` (:data:`TASKS`) from its shipped weights."""
+def describer_by_name(name: str, device=None, settings: DescribeConfig = DescribeConfig()):
+    """The kit's describer called ``name`` (:data:`TASKS`) from its shipped weights, describing as
+    ``settings`` say (the run configuration's ``describe``)."""
     if name not in TASKS:
         raise ValueError(f"unknown describer {name!r}; expected one of {list(TASKS)}")
     if name == "captioner":
-        return default_describer(device=device)
+        return default_describer(settings.method, device=device, beam_size=settings.beam_size)
     path = DEFAULT_DENSE if name == "dense" else DEFAULT_PARAGRAPH
     if not path.exists():
         tool = "train_dense_captioner" if name == "dense" else "train_paragraph"
         raise FileNotFoundError(f"the shipped {name} weights {path} are missing; retrain them with "
                                 f"`python tools/{tool}.py` (see data/README.md)")
-    return DenseDescriber(path, device=device) if name == "dense" else ParagraphDescriber(path, device=device)
+    if name == "dense":
+        return DenseDescriber(path, min_confidence=settings.dense_min_confidence,
+                              max_regions=settings.dense_max_regions, device=device)
+    return ParagraphDescriber(path, device=device)
