@@ -4,6 +4,7 @@
 
     RunConfig
     ├── render: RenderSpec        how viewpoints are rendered (size, camera, backend)
+    ├── describe: DescribeConfig  how the describer decodes (greedy or beam) or filters (dense)
     ├── detector: DetectorConfig  the simulated detector O(I): misses, confusions
     ├── score: ScoreConfig        score(I) = sim + lambda |O| / N (dense_score for dense captions)
     ├── demos: DemoConfig         shortest-path demonstrations
