@@ -22,7 +22,7 @@ import time
 from esd_lib.config import PRESETS, ConfigError, load_config
 from esd_lib.core.cache import cache_root, remove_stale_temporaries, writable_folder
 from esd_lib.core.cluster import dask_client, dask_executor
-from esd_lib.evaluation.caption_metrics import require_java
+from esd_lib.evaluation.java import require_java
 from esd_lib.renders.views import build_views
 from esd_lib.reproduce import NotebookFailed, reproduce, run_dir_of, select_notebooks
 from esd_lib.sim import get_backend

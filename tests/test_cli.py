@@ -11,7 +11,7 @@ import pytest
 from esd_lib.__main__ import main
 from esd_lib.core import cache
 from esd_lib.core.cache import remove_stale_temporaries
-from esd_lib.evaluation import caption_metrics
+from esd_lib.evaluation import java
 
 
 def one_line_error(capsys) -> str:
@@ -55,7 +55,7 @@ def test_relative_cache_is_taken_from_the_repository_root(monkeypatch, tmp_path)
 
 def test_missing_java_fails_before_any_notebook_unless_no_meteor(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
-    monkeypatch.setattr(caption_metrics, "JAVA_PROBES", {})
+    monkeypatch.setattr(java, "JAVA_PROBES", {})
     assert main(["reproduce", "--out", str(tmp_path / "run"), "--only", "06"]) == 1
     err = one_line_error(capsys)
     assert "Java was not found" in err and "--no-meteor" in err

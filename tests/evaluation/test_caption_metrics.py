@@ -21,6 +21,7 @@ from pycocoevalcap.rouge.rouge import Rouge
 from pycocoevalcap.tokenizer.ptbtokenizer import PTBTokenizer
 
 from esd_lib.evaluation import caption_metrics as M
+from esd_lib.evaluation import java as J
 
 REFERENCES = {
     "room_00": ["a living room with a couch and a tv", "a couch facing a television in a living room",
@@ -186,7 +187,7 @@ def test_many_corpora_start_java_once_for_ptb_and_once_for_meteor(many):
     assert starts[0] == "-version"
     runs = starts[1:]
     assert [("PTBTokenizer" in r, "meteor-1.5.jar -" in r) for r in runs] == [(True, False), (False, True)]
-    assert all(r.startswith(" ".join(M.JAVA_FLAGS)) for r in runs)  # the locale flags are kept
+    assert all(r.startswith(" ".join(J.JAVA_FLAGS)) for r in runs)  # the locale flags are kept
 
 
 @java
@@ -233,7 +234,7 @@ def test_many_corpora_errors_name_the_corpus():
 
 
 def test_missing_java(monkeypatch):
-    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: None)
+    monkeypatch.setattr(J.shutil, "which", lambda name, *a, **k: None)
     with pytest.raises(M.JavaNotFoundError, match="METEOR needs Java 8.*apt-get install default-jre-headless"):
         M.caption_metrics(REFERENCES, CANDIDATES)
     with pytest.raises(M.JavaNotFoundError, match="conda install -c conda-forge openjdk"):
@@ -251,15 +252,15 @@ def test_missing_java(monkeypatch):
 @java
 def test_python_only_metrics_without_java_equal_ptb_ones(monkeypatch, ours):
     # simple_tokenize agrees with PTB on this corpus, so the numbers are the same.
-    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: None)
+    monkeypatch.setattr(J.shutil, "which", lambda name, *a, **k: None)
     simple = M.caption_metrics(REFERENCES, CANDIDATES, metrics=PYTHON_ONLY, tokenizer="simple")
     for name in PYTHON_ONLY:
         assert simple[name] == pytest.approx(ours[name], abs=1e-12)
 
 
 def test_java_that_does_not_start(monkeypatch):
-    monkeypatch.setattr(M, "JAVA_PROBES", {})
-    monkeypatch.setattr(M.shutil, "which", lambda name, *a, **k: "/nonexistent/bin/java")
+    monkeypatch.setattr(J, "JAVA_PROBES", {})
+    monkeypatch.setattr(J.shutil, "which", lambda name, *a, **k: "/nonexistent/bin/java")
     with pytest.raises(M.JavaNotFoundError, match="does not start"):
         M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR")
 
@@ -271,7 +272,7 @@ def fake_java(monkeypatch, tmp_path, script: str) -> None:
     path.write_text("#!/bin/sh\n" + script + "\n")
     path.chmod(0o755)
     monkeypatch.setenv("PATH", f"{path.parent}{os.pathsep}{os.environ.get('PATH', '')}")
-    monkeypatch.setattr(M, "JAVA_PROBES", {})
+    monkeypatch.setattr(J, "JAVA_PROBES", {})
 
 
 @pytest.mark.parametrize("script, message", [
@@ -280,7 +281,7 @@ def fake_java(monkeypatch, tmp_path, script: str) -> None:
 ])
 def test_broken_or_hanging_java_is_detected_once_per_process(monkeypatch, tmp_path, script, message):
     fake_java(monkeypatch, tmp_path, script)
-    monkeypatch.setattr(M, "JAVA_PROBE_TIMEOUT", 1.0)
+    monkeypatch.setattr(J, "JAVA_PROBE_TIMEOUT", 1.0)
     with pytest.raises(M.JavaNotFoundError, match=message):
         M.caption_metrics(REFERENCES, CANDIDATES, metrics="METEOR")
     started = time.monotonic()
@@ -321,7 +322,7 @@ def test_java_that_fails_or_prints_nonsense(monkeypatch, tmp_path):
 def test_meteor_answering_nonsense_to_the_stdio_protocol(monkeypatch, tmp_path, score, evaluate, message):
     # A METEOR that runs `score` for each SCORE line and `evaluate` for each EVAL line; two
     # corpora of 5 captions: 10 SCORE lines, then 2 EVAL lines that want 5 + 1 answers each.
-    # It answers as it reads, so these also exercise the dialogue of _run_java.
+    # It answers as it reads, so these also exercise the dialogue of run_java.
     fake_java(monkeypatch, tmp_path, '[ "$1" = -version ] && exit 0\n'
               f'while read -r l; do case "$l" in SCORE*) {score};; EVAL*) {evaluate};; esac; done')
     with pytest.raises(M.MetricProcessError, match=message):
@@ -392,7 +393,7 @@ def test_a_hanging_javas_children_are_killed_too(monkeypatch, tmp_path, hang_in_
     hang = f'sleep 30 & echo $! > {pids}; wait'
     script = hang if hang_in_probe else f'[ "$1" = -version ] && exit 0\n{hang}'
     fake_java(monkeypatch, tmp_path, script)
-    monkeypatch.setattr(M, "JAVA_PROBE_TIMEOUT", 1.0)
+    monkeypatch.setattr(J, "JAVA_PROBE_TIMEOUT", 1.0)
     started = time.monotonic()
     error = M.JavaNotFoundError if hang_in_probe else M.MetricTimeoutError
     with pytest.raises(error, match="did not finish within"):
