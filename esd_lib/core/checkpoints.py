@@ -79,6 +79,31 @@ def load_checkpoint(path: Path | str, device=None) -> tuple[dict, dict]:
     return obj, meta
 
 
+
+def save_model_file(path: Path | str, model: torch.nn.Module, meta: dict, half: bool = True) -> Path:
+    """Write a shipped model's weights (float16 when ``half``) under ``"model"`` with ``meta`` (its
+    ``format`` and ``version`` among them) as a kit checkpoint, atomically."""
+    weights = {}
+    for name, t in model.state_dict().items():
+        t = t.detach().cpu()
+        weights[name] = t.half() if half and t.is_floating_point() else t.clone()
+    return save_checkpoint(path, {"model": weights}, meta)
+
+
+def load_model_file(path: Path | str, file_format: str, version: int, error: type[CheckpointError],
+                    hint: str) -> tuple[dict, dict]:
+    """(state, meta) of a file of :func:`save_model_file` that must be ``file_format`` v``version``;
+    ``error`` (a CheckpointError) names the file and ends with ``hint`` (how to remake it) when it
+    is missing, corrupt or of another format."""
+    try:
+        state, meta = load_checkpoint(path)
+    except CheckpointError as err:
+        raise error(f"{err}; {hint}") from err
+    if meta.get("format") != file_format or meta.get("version") != version:
+        found = {k: meta.get(k) for k in ("format", "version")}
+        raise error(f"{path} is not a {file_format} v{version} file (found {found}); {hint}")
+    return state, meta
+
 def _tensors(obj, prefix: str = ""):
     """(dotted name, tensor) of every tensor in nested dicts and lists."""
     if isinstance(obj, torch.Tensor):

@@ -15,6 +15,8 @@ After every round ``run_dir/last.pt`` holds the model, the optimiser and the his
 run resumes where it stopped and a finished one just loads; ``run_dir/best.pt`` holds the model of
 the best selection score so far. :func:`optimizer_step` is the one gradient step (zero, backward,
 clip, step) every trainer takes.
+The describer models and the segmenter, which select nothing, go through :func:`fit_epochs`
+(epochs under deterministic algorithms, held-out entries after each).
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ import torch
 from tqdm.auto import tqdm
 
 from esd_lib.core.checkpoints import resume_training, save_training
+from esd_lib.core.runtime import deterministic_algorithms
 
 
 def optimizer_step(model: torch.nn.Module, optimizer, loss: torch.Tensor, grad_clip: float = 0.0) -> float:
@@ -128,3 +131,20 @@ def fit(run: TrainingRun, rounds: int, resumed: Resumed, train_round: Callable, 
     bar.close()
     run.model.eval()
     return history
+
+
+def fit_epochs(run: TrainingRun, config, history: dict, train_epoch: Callable, held_out: Callable | None,
+               desc: str, steps_per_epoch: int, progress: bool = True) -> dict:
+    """The describers' and the segmenter's loop: ``config.epochs`` epochs of ``train_epoch`` (as
+    :func:`fit`'s ``train_round``) under ``config.deterministic`` algorithms, starting from ``history``
+    (a fresh run's empty lists). After each epoch ``held_out()`` gives ``{history key: value}``
+    measured on the held-out data, appended to ``history`` (skipped when ``held_out`` is None). Nothing
+    is selected: these models keep their last epoch."""
+
+    def validate(done: int, history: dict) -> None:
+        for key, value in (held_out() if held_out is not None else {}).items():
+            history[key].append(value)
+
+    with deterministic_algorithms(config.deterministic):
+        return fit(run, config.epochs, run.resume(config.epochs, history), train_epoch, validate, desc=desc,
+                   steps_per_round=steps_per_epoch, progress=progress)

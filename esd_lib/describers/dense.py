@@ -32,8 +32,8 @@ from torch import nn
 
 from esd_lib.annotations.regions import TrueRegion
 from esd_lib.core.cache import REPO
-from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
-from esd_lib.core.runtime import default_device, deterministic_algorithms
+from esd_lib.core.fitting import TrainingRun, fit_epochs, optimizer_step
+from esd_lib.core.runtime import default_device
 from esd_lib.describers.decoder import Vocabulary, WordDecoder, decode_texts, token_table, words_loss
 from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description, Region
@@ -223,13 +223,8 @@ def train_dense(images, regions: list[list[TrueRegion]], config: DenseConfig | N
         history["train_loss"].append(float(sums.sum() / n))
         history["epoch_s"].append(time.perf_counter() - t0)
 
-    def validate(done: int, history: dict) -> None:
-        if val is not None:
-            history["val_loss"].append(evaluate_dense_loss(model, *val))
-
-    with deterministic_algorithms(config.deterministic):
-        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="dense captioner",
-            steps_per_round=-(-n // config.batch_size), progress=progress)
+    held_out = (lambda: {"val_loss": evaluate_dense_loss(model, *val)}) if val is not None else None
+    fit_epochs(run, config, history, one_epoch, held_out, "dense captioner", -(-n // config.batch_size), progress)
     return model.eval(), history
 
 

@@ -17,8 +17,9 @@ from __future__ import annotations
 from dataclasses import asdict, fields
 from pathlib import Path
 
+from esd_lib.core import checkpoints
 from esd_lib.core.cache import content_key, file_sha256, key_hash
-from esd_lib.core.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
+from esd_lib.core.checkpoints import CheckpointError
 from esd_lib.core.runtime import default_device
 from esd_lib.describers.decoder import Vocabulary
 
@@ -42,13 +43,9 @@ def save_model_file(path, model, file_format: str, version: int, report: dict | 
                     half: bool = True) -> Path:
     """Write a describer model's weights (float16 when ``half``) + its ``vocab`` and ``config`` (both
     with ``to_json``) and ``report`` as a kit checkpoint of ``file_format`` v``version``, atomically."""
-    weights = {}
-    for name, t in model.state_dict().items():
-        t = t.detach().cpu()
-        weights[name] = t.half() if half and t.is_floating_point() else t.clone()
     meta = {"format": file_format, "version": version, "vocab": model.vocab.to_json(),
             "config": model.config.to_json(), "report": report or {}}
-    return save_checkpoint(path, {"model": weights}, meta)
+    return checkpoints.save_model_file(path, model, meta, half)
 
 
 def load_model_file(path, model_class, config_class, file_format: str, version: int, retrain: str,
@@ -57,13 +54,7 @@ def load_model_file(path, model_class, config_class, file_format: str, version: 
     ``model_class(Vocabulary, config_class.from_json(...))``. ``error`` (a CheckpointError) names the
     file for a missing, corrupt or foreign one, with the ``retrain`` command."""
     path = Path(path)
-    try:
-        state, meta = load_checkpoint(path)
-    except CheckpointError as err:
-        raise error(f"{err}; retrain it with `{retrain}`") from err
-    if meta.get("format") != file_format or meta.get("version") != version:
-        found = {k: meta.get(k) for k in ("format", "version")}
-        raise error(f"{path} is not a {file_format} v{version} file (found {found}); retrain it with `{retrain}`")
+    state, meta = checkpoints.load_model_file(path, file_format, version, error, f"retrain it with `{retrain}`")
     try:
         model = model_class(Vocabulary.from_json(meta["vocab"]), config_class.from_json(meta["config"]))
         weights = state["model"]

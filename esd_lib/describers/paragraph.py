@@ -30,8 +30,8 @@ from torch import nn
 
 from esd_lib.annotations.regions import join_sentences
 from esd_lib.core.cache import REPO
-from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
-from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
+from esd_lib.core.fitting import TrainingRun, fit_epochs, optimizer_step
+from esd_lib.core.runtime import default_device, seed_everything
 from esd_lib.describers.decoder import PAD_ID, Vocabulary, WordDecoder, decode_texts, token_table
 from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description
@@ -191,13 +191,8 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
         history["train_loss"].append(total / n)
         history["epoch_s"].append(time.perf_counter() - t0)
 
-    def validate(done: int, history: dict) -> None:
-        if val is not None:
-            history["val_loss"].append(evaluate_paragraph_loss(model, *val))
-
-    with deterministic_algorithms(config.deterministic):
-        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="paragraphs",
-            steps_per_round=-(-n // config.batch_size), progress=progress)
+    held_out = (lambda: {"val_loss": evaluate_paragraph_loss(model, *val)}) if val is not None else None
+    fit_epochs(run, config, history, one_epoch, held_out, "paragraphs", -(-n // config.batch_size), progress)
     return model.eval(), history
 
 

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
-from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
+from esd_lib.core.fitting import TrainingRun, fit_epochs, optimizer_step
+from esd_lib.core.runtime import default_device, seed_everything
 from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary
 from esd_lib.describers.show_and_tell import CaptionerConfig, ShowAndTell, check_images, num_parameters
 
@@ -126,13 +126,9 @@ def train_captioner(images, references: Sequence[Sequence[str]], config: Caption
         history["epoch_s"].append(dt)
         history["images_per_s"].append(len(images) / dt)
 
-    def validate(done: int, history: dict) -> None:
-        if val is not None:
-            history["val_loss"].append(evaluate_loss(model, *val))
-
-    with deterministic_algorithms(config.deterministic):
-        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="captioner",
-            steps_per_round=-(-len(images) // config.batch_size), progress=progress)
+    held_out = (lambda: {"val_loss": evaluate_loss(model, *val)}) if val is not None else None
+    fit_epochs(run, config, history, one_epoch, held_out, "captioner", -(-len(images) // config.batch_size),
+               progress)
     return model.eval(), history
 
 

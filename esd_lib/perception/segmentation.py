@@ -37,7 +37,7 @@ from torch import nn
 
 from esd_lib.config import RenderSpec
 from esd_lib.core.cache import REPO, cache_root, content_key, file_sha256, get_or_build, key_hash
-from esd_lib.core.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
+from esd_lib.core.checkpoints import CheckpointError, load_model_file, save_model_file
 from esd_lib.core.runtime import default_device
 from esd_lib.renders.views import load_views, views_key
 from esd_lib.sim import CLASS_NAMES
@@ -272,25 +272,15 @@ def segmentation_metrics(pred, true, num_classes: int = NUM_SEG_CLASSES, ignore=
 # ----------------------------------------------------------------------------- files
 def save_segmenter(path, model: Segmenter, report: dict | None = None, half: bool = True) -> Path:
     """Write weights (float16 when ``half``), settings, class table and ``report`` to ``path`` atomically."""
-    weights = {}
-    for name, t in model.state_dict().items():
-        t = t.detach().cpu()
-        weights[name] = t.half() if half and t.is_floating_point() else t.clone()
     meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "config": model.config.to_json(),
             "classes": list(CLASS_NAMES), "report": report or {}}
-    return save_checkpoint(path, {"model": weights}, meta)
+    return save_model_file(path, model, meta, half)
 
 
 def load_segmenter(path=DEFAULT_SEGMENTER, device=None) -> tuple[Segmenter, dict]:
     """(model in eval mode on ``device``, metadata) of a file written by :func:`save_segmenter`."""
     path = Path(path)
-    try:
-        state, meta = load_checkpoint(path)
-    except CheckpointError as err:
-        raise SegmenterFileError(f"{err}; {RETRAIN}") from err
-    if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
-        found = {k: meta.get(k) for k in ("format", "version")}
-        raise SegmenterFileError(f"{path} is not a {FILE_FORMAT} v{FILE_VERSION} file (found {found}); {RETRAIN}")
+    state, meta = load_model_file(path, FILE_FORMAT, FILE_VERSION, SegmenterFileError, RETRAIN)
     if meta.get("classes") != list(CLASS_NAMES):
         raise SegmenterFileError(f"segmenter file {path} was trained for another class table than the kit's "
                                  f"{len(CLASS_NAMES)} classes (esd_lib.sim.CLASS_NAMES); {RETRAIN}")

@@ -18,8 +18,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from esd_lib.core.fitting import TrainingRun, fit, optimizer_step
-from esd_lib.core.runtime import default_device, deterministic_algorithms, seed_everything
+from esd_lib.core.fitting import TrainingRun, fit_epochs, optimizer_step
+from esd_lib.core.runtime import default_device, seed_everything
 from esd_lib.perception.segmentation import (
     NUM_SEG_CLASSES,
     Segmenter,
@@ -102,13 +102,9 @@ def train_segmenter(images, class_ids, config: SegmenterConfig | None = None, va
         history["train_loss"].append(loss_sum / len(images))
         history["epoch_s"].append(time.perf_counter() - t0)
 
-    def validate(done: int, history: dict) -> None:
-        if val is not None:
-            scores = segmentation_metrics(predict_classes(model, val[0]), val[1])
-            history["val_mIoU"].append(scores["mIoU"])
-            history["val_pixel_accuracy"].append(scores["pixel_accuracy"])
+    def held_out() -> dict:
+        scores = segmentation_metrics(predict_classes(model, val[0]), val[1])
+        return {"val_mIoU": scores["mIoU"], "val_pixel_accuracy": scores["pixel_accuracy"]}
 
-    with deterministic_algorithms(config.deterministic):
-        fit(run, config.epochs, run.resume(config.epochs, history), one_epoch, validate, desc="segmenter",
-            steps_per_round=steps, progress=progress)
+    fit_epochs(run, config, history, one_epoch, held_out if val is not None else None, "segmenter", steps, progress)
     return model.eval(), history
