@@ -141,8 +141,8 @@ elif method == PAPER_RECIPE:  # check the file's own record: trained with the pa
 policy = load_policy(checkpoint, device="cpu")
 print(f"policy: {method}, {checkpoint.relative_to(run_dir)} ({policy.config.variant}, {policy.config.image_size} px)")
 stand_in = method.startswith("tiny")
-policy_note = ("<b style='color:#b00020'>stand-in policy</b> (a tiny IL trained here: this run has no checkpoint; "
-               "run notebooks 04–05 for the trained one)" if stand_in else
+# one short line: it stays beside the room picker (a longer one wraps and pushes the app past 660 px)
+policy_note = ("<b style='color:#b00020'>stand-in policy</b>: a tiny IL (run 04–05 for the trained one)" if stand_in else
                f"policy: <b>{method}</b>, seed {config.seeds[0]} ({policy.config.image_size} px input)")
 
 # %% [markdown]

@@ -147,8 +147,12 @@ class AgentStepper(W.VBox):
         ], layout=W.Layout(width=CONTROLS_WIDTH, margin="0 12px 0 0"))
         readout = W.VBox([self.info, self.summary, self.policy_log],
                          layout=W.Layout(width=READOUT_WIDTH, max_height="300px", overflow="auto"))
-        seen_px = f"; the policy reads {m.policy.config.image_size} px" if m.policy is not None else ""
-        panels = [self._panel(f"agent view ({m.world.rgb.shape[1]} px{seen_px})", self.rgb)]
+        # short enough for the 256 px title: the size the policy reads when it differs from the render's
+        render_px = m.world.rgb.shape[1]
+        policy_px = m.policy.config.image_size if m.policy is not None else render_px
+        agent_title = f"agent view ({render_px} px)" if policy_px == render_px else \
+            f"agent view (policy: {policy_px} px)"
+        panels = [self._panel(agent_title, self.rgb)]
         if self.human_px:
             panels.append(self._panel(f"human view ({self.human_px} px render)", self.human))
         panels.append(self._panel("segmentation (Segm. input)", self.seg, self.seg_legend))
