@@ -152,11 +152,11 @@ def _run(args) -> int:
         start = time.perf_counter()
         if args.dask or args.scheduler:
             with dask_executor(args.scheduler) as executor:
-                paths = build_views(config.all_rooms(), config.render, executor=executor)
+                files = build_views(config.all_rooms(), config.render, executor=executor)
         else:
-            paths = build_views(config.all_rooms(), config.render)
-        size = sum(p.stat().st_size for p in paths.values())
-        print(f"[build-views] {len(paths)} rooms cached in {time.perf_counter() - start:.1f} s, "
+            files = build_views(config.all_rooms(), config.render)
+        size = sum(views.path.stat().st_size for views in files.values())
+        print(f"[build-views] {len(files)} rooms cached in {time.perf_counter() - start:.1f} s, "
               f"{size / 2**20:.1f} MiB")
         return 0
     return 2

@@ -25,7 +25,7 @@ from esd_lib.agent.env import check_arguments as check_env_arguments
 from esd_lib.agent.episodes import all_starts
 from esd_lib.agent.lookahead import LookaheadPolicy
 from esd_lib.agent.policy import load_policy
-from esd_lib.agent.world import RoomWorld, load_world
+from esd_lib.agent.world import RoomWorld, world_from_views
 from esd_lib.config import SEGMENTATIONS, RLConfig, RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import load_checkpoint
@@ -72,10 +72,9 @@ def load_worlds(config: RunConfig, split: str, describer=None, segmentation: str
     ``segmentation`` overrides ``config.segmentation`` ("learned" or "oracle").
     """
     describer = make_describer(config) if describer is None else describer
-    room_ids = config.rooms(split)
-    build_views(room_ids, config.render)
+    files = build_views(config.rooms(split), config.render)  # renders the missing rooms in parallel
     seg = config.segmentation if segmentation is None else segmentation
-    return [load_world(r, describer, config.render, config.detector, config.score_reading, seg) for r in room_ids]
+    return [world_from_views(views, describer, config.detector, config.score_reading, seg) for views in files.values()]
 
 
 def predict_segmentations(config: RunConfig, split: str, workers: int = 1, scheduler: str | None = None) -> int:
@@ -89,18 +88,18 @@ def predict_segmentations(config: RunConfig, split: str, workers: int = 1, sched
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    build_views(config.rooms(split), config.render)
+    files = build_views(config.rooms(split), config.render)
     sha = segmenter_sha256()
-    todo = [r for r in config.rooms(split) if not predictions_path(r, config.render, sha).exists()]
+    todo = [views for views in files.values() if not predictions_path(views, sha).exists()]
     if not todo:
         return 0
     if workers == 1 and scheduler is None:
-        for rid in tqdm(todo, desc=f"segmenter on the {split} rooms", unit="room"):
-            ensure_predicted_classes(rid, config.render)
+        for views in tqdm(todo, desc=f"segmenter on the {split} rooms", unit="room"):
+            ensure_predicted_classes(views)
         return len(todo)
     distributed = require_distributed()
     with dask_client(scheduler, workers) as client:
-        futures = client.map(ensure_predicted_classes, todo, spec=config.render, pure=False)
+        futures = client.map(ensure_predicted_classes, todo, pure=False)
         for future in tqdm(distributed.as_completed(futures), total=len(todo),
                            desc=f"segmenter on the {split} rooms ({workers} workers)", unit="room"):
             future.result()

@@ -43,7 +43,7 @@ from esd_lib.config import load_config
 from esd_lib.evaluation.perception import segmentation_figures, write_perception
 from esd_lib.perception.segmentation import load_predicted_classes
 from esd_lib.pipeline import run_folder
-from esd_lib.renders.views import build_views, load_views
+from esd_lib.renders.views import build_views, load_views, views_file
 from esd_lib.sim import CLASS_NAMES, STRUCTURAL, load_room, render
 
 use_style()
@@ -135,10 +135,10 @@ assert counts.max() > np.median(counts) + 2, "the richest views must stand out"
 spec = config.render
 room_ids = config.all_rooms()
 start = time.perf_counter()
-paths = build_views(room_ids, spec)
+files = build_views(room_ids, spec)  # room id -> ViewsFile (key, path, layout)
 elapsed = time.perf_counter() - start
 n_views = sum(len(load_room(r).all_viewpoints()) for r in room_ids)
-size_mb = sum(p.stat().st_size for p in paths.values()) / 2**20
+size_mb = sum(views.path.stat().st_size for views in files.values()) / 2**20
 print(f"preset {config.name}: {len(room_ids)} rooms, {n_views} viewpoints, {size_mb:.1f} MiB on disk, "
       f"{elapsed:.1f} s (0 s means everything was cached already)")
 cached = load_views(room_ids[0], spec)
@@ -164,7 +164,7 @@ worst = sorted(seg["per_class_IoU"].items(), key=lambda kv: kv[1])[:5]
 print("hardest classes:", ", ".join(f"{name} {iou:.2f}" for name, iou in worst))
 write_perception(run_dir, "segmentation", seg)
 views = load_views(test_rooms[0], spec)
-predicted = load_predicted_classes(test_rooms[0], spec)
+predicted = load_predicted_classes(views_file(test_rooms[0], spec))
 pick = np.linspace(0, len(views) - 1, 6).astype(int)
 handles = segmentation_legend(np.stack([predicted[pick], views.class_ids[pick]]))
 legend_h = 0.2 * -(-len(handles) // 5) + 0.1  # inches for the legend's rows, below the views

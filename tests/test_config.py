@@ -6,6 +6,7 @@ import pytest
 from esd_lib import paper
 from esd_lib.__main__ import main
 from esd_lib.config import PRESETS, ConfigError, DemoConfig, PolicyConfig, RunConfig, ScoreConfig, load_config
+from esd_lib.renders.views import views_file
 from esd_lib.scoring.scored_views import scores_key
 
 from worlds import MeanColourDescriber
@@ -77,7 +78,7 @@ def test_settings_validate_themselves():
 
 def test_score_cache_key_follows_the_score_and_detector_settings():
     base = load_config("quick")
-    keys = {scores_key("FloorPlan201", c.render, MeanColourDescriber(), c.detector, c.score)
+    keys = {scores_key(views_file("FloorPlan201", c.render), MeanColourDescriber(), c.detector, c.score)
             for c in (base, load_config("quick", ["score.lam=2"]), load_config("quick", ["detector.seed=3"]),
                       load_config("quick", ["render.size=32"]))}
     assert len(keys) == 4

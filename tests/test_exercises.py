@@ -27,7 +27,7 @@ from esd_lib.describers.registry import describer_by_name
 from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, load_captioner
 from esd_lib.perception.segmentation import load_predicted_classes
 from esd_lib.pipeline import load_worlds
-from esd_lib.renders.views import load_views
+from esd_lib.renders.views import load_views, views_file
 from esd_lib.scoring import vectors
 from esd_lib.sim import load_room
 from esd_lib.train.il import make_batch
@@ -105,7 +105,7 @@ def test_00(capsys, quick):
     assert_right(capsys, "00.2", {"room": room, "viewpoints": room.all_viewpoints()[:8], "size": 32}, stem)
     rid = quick.rooms("valtest")[0]
     exact = load_views(rid, quick.render).class_ids[:16]
-    predicted = load_predicted_classes(rid, quick.render)[:16]
+    predicted = load_predicted_classes(views_file(rid, quick.render))[:16]
     assert_right(capsys, "00.3", {"predicted": predicted, "exact": exact}, stem)
 
 

@@ -78,6 +78,7 @@ def test_segmenter_on_dask_workers_predicts_what_the_serial_loop_does(tiny, tmp_
 
     from esd_lib.perception.segmentation import load_predicted_classes
     from esd_lib.pipeline import predict_segmentations
+    from esd_lib.renders.views import views_file
 
     rooms = tiny.rooms("train")
     for workers, cache in ((1, tmp_path / "serial"), (2, tmp_path / "parallel")):
@@ -86,8 +87,8 @@ def test_segmenter_on_dask_workers_predicts_what_the_serial_loop_does(tiny, tmp_
         assert predict_segmentations(tiny, "train", workers=workers) == 0  # cached: nothing left to predict
     for rid in rooms:
         monkeypatch.setenv("ESD_CACHE", str(tmp_path / "serial"))
-        serial = load_predicted_classes(rid, tiny.render)
+        serial = load_predicted_classes(views_file(rid, tiny.render))
         monkeypatch.setenv("ESD_CACHE", str(tmp_path / "parallel"))
-        assert np.array_equal(serial, load_predicted_classes(rid, tiny.render)), rid
+        assert np.array_equal(serial, load_predicted_classes(views_file(rid, tiny.render))), rid
     with pytest.raises(ValueError, match="workers must be >= 1"):
         predict_segmentations(tiny, "train", workers=0)

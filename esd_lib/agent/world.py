@@ -16,10 +16,10 @@ import numpy as np
 
 from esd_lib.agent.navigation import nav_graph, transition_table
 from esd_lib.config import SEGMENTATIONS, DetectorConfig, RenderSpec, ScoreConfig
-from esd_lib.core.cache import LazyArray, cache_root, load_npz_member
+from esd_lib.core.cache import LazyArray
 from esd_lib.lexicon import COCO_NAMES, SCENE_WORDS, bag_of_words, singularize
 from esd_lib.perception.segmentation import ensure_predicted_classes, load_predicted_classes, segmenter_sha256
-from esd_lib.renders.views import build_views, load_spec_room, views_key
+from esd_lib.renders.views import ViewsFile, build_views, load_spec_room
 from esd_lib.scoring.scored_views import RoomScores, ScoreBand, load_scores
 from esd_lib.sim import Room
 
@@ -141,9 +141,20 @@ class RoomWorld(ScoreBand):
 def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detector: DetectorConfig = DetectorConfig(),
                score: ScoreConfig = ScoreConfig(), segmentation: str = "learned", vocab: BowVocabulary | None = None,
                root=None) -> RoomWorld:
-    """Assemble a room's world from the caches under ``root`` (building missing parts).
+    """A room's world from the caches under ``root`` (default: the cache folder), rendering the
+    room first when it is not cached: :func:`world_from_views` of its render file."""
+    views = build_views([room_id], spec, root=root, progress=False)[room_id]
+    return world_from_views(views, describer, detector, score, segmentation, vocab)
 
-    The room comes from ``spec.backend`` (procedural by default, or e.g. AI2-THOR); its scores
+
+def world_from_views(views: ViewsFile, describer, detector: DetectorConfig = DetectorConfig(),
+                     score: ScoreConfig = ScoreConfig(), segmentation: str = "learned",
+                     vocab: BowVocabulary | None = None) -> RoomWorld:
+    """Assemble a room's world in one pass down the data flow: its render file ``views`` (cached,
+    see :func:`esd_lib.renders.views.build_views`; its key keys everything below) -> its
+    descriptions, detections and scores -> the world.
+
+    The room comes from ``views.spec.backend`` (procedural by default, or e.g. AI2-THOR); its scores
     from :func:`esd_lib.scoring.scored_views.load_scores` with ``detector`` and ``score``; the
     agent's segmentation from the learned segmenter ("learned", :mod:`esd_lib.perception.segmentation`)
     or the renderer's exact class map ("oracle").
@@ -151,22 +162,20 @@ def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detecto
     if segmentation not in SEGMENTATIONS:
         raise ValueError(f"segmentation must be one of {SEGMENTATIONS}, got {segmentation!r}")
     vocab = default_bow_vocabulary() if vocab is None else vocab
-    room = load_spec_room(room_id, spec)
-    path = build_views([room_id], spec, root=root, progress=False)[room_id]  # renders it when missing
-    scores = load_scores(room_id, describer, spec, detector, score, root=root)
+    room = load_spec_room(views.room_id, views.spec)
+    scores = load_scores(views, describer, detector, score)
     bow = np.stack([vocab.encode(c) for c in scores.captions])
-    v, s = len(scores.captions), spec.size
-    key = views_key(room_id, spec)
+    v, s = len(scores.captions), views.spec.size
     # the images are read when first used and can be dropped again (RoomWorld.release_images):
     # a list of rooms costs their small tables, not their renders
-    rgb = LazyArray(lambda: load_npz_member(path, key, "rgb"), (v, s, s, 3), np.uint8)
-    class_ids = LazyArray(lambda: load_npz_member(path, key, "class_ids"), (v, s, s), np.uint8)
+    rgb = LazyArray(lambda: views.read("rgb"), (v, s, s, 3), np.uint8)
+    class_ids = LazyArray(lambda: views.read("class_ids"), (v, s, s), np.uint8)
     if segmentation == "oracle":
         seen, source = class_ids, "oracle"
     else:
-        seen = LazyArray(lambda: load_predicted_classes(room_id, spec, root=root), (v, s, s), np.uint8,
-                         prepare=lambda: ensure_predicted_classes(room_id, spec, root=root))
+        seen = LazyArray(lambda: load_predicted_classes(views), (v, s, s), np.uint8,
+                         prepare=lambda: ensure_predicted_classes(views))
         source = "segmenter:" + segmenter_sha256()[:16]
     return RoomWorld(room=room, rgb=rgb, class_ids=class_ids, segmentation=seen, bow=bow,
                      score=scores.score.astype(np.float32), transitions=transition_table(room), scores=scores,
-                     segmentation_source=source, views_key=key, cache_dir=cache_root() if root is None else Path(root))
+                     segmentation_source=source, views_key=views.key, cache_dir=views.root)

@@ -40,7 +40,7 @@ from esd_lib.perception.segmentation import (
     segmenter_sha256,
 )
 from esd_lib.renders.stats import view_stats
-from esd_lib.renders.views import RoomViews, load_views
+from esd_lib.renders.views import RoomViews, views_file
 from esd_lib.scoring.scored_views import rescore
 from esd_lib.sim import CLASS_ID, NUM_CLASSES, room_split
 
@@ -179,9 +179,9 @@ def segmentation_figures(room_ids, spec, segmenter_path=DEFAULT_SEGMENTER, root=
     rooms (against the renderer's class maps), with the model's name and file."""
     confusion = None
     for room_id in room_ids:
-        views = load_views(room_id, spec, root=root)
-        pred = load_predicted_classes(room_id, spec, segmenter_path, root=root)
-        c = confusion_matrix(pred, views.class_ids)
+        views = views_file(room_id, spec, root)
+        pred = load_predicted_classes(views, segmenter_path)
+        c = confusion_matrix(pred, views.read("class_ids"))
         confusion = c if confusion is None else confusion + c
     _, meta = load_segmenter(segmenter_path)
     return {"model": meta.get("name", "segmenter"), "file": Path(segmenter_path).name,

@@ -22,7 +22,8 @@ confusion matrix), the weights files and the per-room cache of predicted class m
 is in :mod:`esd_lib.perception.segmentation_training`, the shipped weights are made by
 ``python tools/train_segmenter.py`` (``data/segmenter/REPORT.md``)::
 
-    classes = load_predicted_classes("FloorPlan26", load_config("paper").render)  # uint8 (V, S, S)
+    views = views_file("FloorPlan26", load_config("paper").render)  # esd_lib.renders.views
+    classes = load_predicted_classes(views)                          # uint8 (V, S, S)
 """
 from __future__ import annotations
 
@@ -35,11 +36,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from esd_lib.config import RenderSpec
-from esd_lib.core.cache import REPO, cache_root, content_key, file_sha256, get_or_build, key_hash
+from esd_lib.core.cache import REPO, content_key, file_sha256, get_or_build, key_hash
 from esd_lib.core.checkpoints import CheckpointError, load_model_file, save_model_file
 from esd_lib.core.runtime import default_device
-from esd_lib.renders.views import load_views, views_key
+from esd_lib.renders.views import ViewsFile
 from esd_lib.sim import CLASS_NAMES
 
 NUM_SEG_CLASSES = len(CLASS_NAMES)
@@ -307,42 +307,40 @@ def segmenter_sha256(path=DEFAULT_SEGMENTER) -> str:
     return file_sha256(path)
 
 
-def predictions_key(room_id: str, spec: RenderSpec, sha256: str) -> str:
-    return content_key(kind="segmentation", format=PREDICTIONS_FORMAT, views=views_key(room_id, spec),
-                       segmenter=sha256)
+def predictions_key(views: ViewsFile, sha256: str) -> str:
+    """The content key of a room's predicted classes: its renders' key and the segmenter file's hash."""
+    return content_key(kind="segmentation", format=PREDICTIONS_FORMAT, views=views.key, segmenter=sha256)
 
 
-def predictions_path(room_id: str, spec: RenderSpec, sha256: str, root: Path | None = None) -> Path:
-    root = cache_root() if root is None else Path(root)
-    return root / "segmentation" / f"{room_id}-{spec.size}px-{key_hash(predictions_key(room_id, spec, sha256))}.npz"
+def predictions_path(views: ViewsFile, sha256: str) -> Path:
+    key = predictions_key(views, sha256)
+    return views.root / "segmentation" / f"{views.room_id}-{views.spec.size}px-{key_hash(key)}.npz"
 
 
-def load_predicted_classes(room_id: str, spec: RenderSpec = RenderSpec(), segmenter_path=DEFAULT_SEGMENTER,
-                           root: Path | None = None) -> np.ndarray:
-    """Predicted class ids, uint8 (V, S, S), of every viewpoint of a room (the order of ``load_views``).
+def load_predicted_classes(views: ViewsFile, segmenter_path=DEFAULT_SEGMENTER) -> np.ndarray:
+    """Predicted class ids, uint8 (V, S, S), of every viewpoint of a room (``views``:
+    :func:`esd_lib.renders.views.views_file`; the order of its renders).
 
-    Cached under ``root/segmentation/`` (``root`` defaults to :func:`cache_root`, and also holds
-    the renders), keyed by the renders' key and the segmenter file's SHA-256: retraining or
-    re-rendering rebuilds, and so does a damaged file.
+    Cached under ``segmentation/`` beside the renders' ``views/``, keyed by the renders' key and the
+    segmenter file's SHA-256: retraining or re-rendering rebuilds, and so does a damaged file.
     """
     sha = segmenter_sha256(segmenter_path)
-    path = predictions_path(room_id, spec, sha, root)
 
     def build() -> dict[str, np.ndarray]:
         model = cached_segmenter(str(Path(segmenter_path).resolve()), sha)
-        return {"class_ids": predict_classes(model, load_views(room_id, spec, root=root).rgb)}
+        return {"class_ids": predict_classes(model, views.load().rgb)}
 
-    arrays = get_or_build(path, predictions_key(room_id, spec, sha), build, what=f"the predicted classes of {room_id}")
+    arrays = get_or_build(predictions_path(views, sha), predictions_key(views, sha), build,
+                          what=f"the predicted classes of {views.room_id}")
     return arrays["class_ids"]
 
 
-def ensure_predicted_classes(room_id: str, spec: RenderSpec = RenderSpec(), segmenter_path=DEFAULT_SEGMENTER,
-                             root: Path | None = None) -> None:
+def ensure_predicted_classes(views: ViewsFile, segmenter_path=DEFAULT_SEGMENTER) -> None:
     """Predict and cache a room's classes unless its cache file exists, keeping nothing in memory.
 
     Running the segmenter holds about 1 GB for a moment (256 images a batch); calling this for
     every room before filling a big buffer keeps that moment away from the full buffer. An existing
     but damaged file is left for :func:`load_predicted_classes` to name and rebuild.
     """
-    if not predictions_path(room_id, spec, segmenter_sha256(segmenter_path), root).exists():
-        load_predicted_classes(room_id, spec, segmenter_path, root)
+    if not predictions_path(views, segmenter_sha256(segmenter_path)).exists():
+        load_predicted_classes(views, segmenter_path)

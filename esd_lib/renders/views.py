@@ -1,8 +1,10 @@
 """The viewpoint cache: every viewpoint of a room rendered once, one file per room.
 
-room -> viewpoints (reachable positions x 8 headings) -> renders. ``build_views`` renders the
-rooms that are not cached yet, in parallel through any ``concurrent.futures.Executor`` (a
-process pool by default), with a progress bar; ``load_views`` reads one room back. Files are
+room -> viewpoints (reachable positions x 8 headings) -> renders. :func:`views_file` locates a
+room's file once (a :class:`ViewsFile`: its key, path and layout), and the stages below take it
+from there: the scores and the segmenter's predictions are keyed by its ``key``. ``build_views``
+renders the rooms that are not cached yet, in parallel through any ``concurrent.futures.Executor``
+(a process pool by default), with a progress bar; ``load_views`` reads one room back. Files are
 keyed by the room id, the backend (procedural by default, see :mod:`esd_lib.sim.backends`) and
 its versions, the render size and the camera, so changing any of them rebuilds instead of
 silently reusing old pixels. A killed build resumes: finished rooms are complete files,
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import functools
 import os
 import re
 import signal
@@ -35,6 +38,7 @@ from esd_lib.core.cache import (
     get_or_build,
     key_hash,
     load_npz,
+    load_npz_member,
     writable_subfolder,
 )
 from esd_lib.sim import DEFAULT_BACKEND, get_backend
@@ -79,17 +83,78 @@ def views_key(room_id: str, spec: RenderSpec) -> str:
     )
 
 
-def views_path(room_id: str, spec: RenderSpec, root: Path | None = None) -> Path:
+@dataclass(frozen=True)
+class ViewsFile:
+    """One room's render cache file, located once and passed down the data flow: every cache made
+    from the renders (scores, the segmenter's predictions, observation banks) is keyed by ``key``,
+    so re-rendering rebuilds them, and every reader checks the file against it.
+
+    Attributes:
+        room_id: the room.
+        spec: how its viewpoints are rendered (backend, size, camera).
+        key: the renders' content key (:func:`views_key`).
+        path: the file, ``<cache>/views/<room>[-<backend>]-<size>px-<hash of key>.npz``.
+    """
+
+    room_id: str
+    spec: RenderSpec
+    key: str
+    path: Path
+
+    @property
+    def root(self) -> Path:
+        """The cache folder the file lies in (``views/`` below it)."""
+        return self.path.parents[1]
+
+    @functools.cached_property
+    def layout(self) -> dict:
+        """name -> (shape, dtype) of each array: the room's viewpoints and the spec's size."""
+        v, s = len(load_spec_room(self.room_id, self.spec).all_viewpoints()), self.spec.size
+        return {"viewpoints": ((v, 3), np.float32), "rgb": ((v, s, s, 3), np.uint8),
+                "class_ids": ((v, s, s), np.uint8), "instance_ids": ((v, s, s), np.uint16),
+                "depth": ((v, s, s), np.float16)}
+
+    def check(self) -> None:
+        """CacheError naming the file unless it is readable, of this key and of this layout."""
+        check_npz(self.path, self.key, VIEW_ARRAYS, self.layout)
+
+    def is_cached(self) -> bool:
+        """True when a readable, up-to-date file exists."""
+        try:
+            self.check()
+            return True
+        except CacheError:
+            return False
+
+    def read(self, name: str) -> np.ndarray:
+        """One array of the file (``"rgb"``, ``"class_ids"``, ...), the others left on disk."""
+        return load_npz_member(self.path, self.key, name)
+
+    def write(self) -> None:
+        """Render every viewpoint and write the file atomically."""
+        atomic_savez(self.path, self.key, render_room(self.room_id, self.spec))
+
+    def load(self, build: bool = True) -> RoomViews:
+        """All arrays of the file; rendered first when missing or stale and ``build``."""
+        if build:
+            def render() -> dict[str, np.ndarray]:
+                writable_subfolder(self.root, "views")  # before rendering, not at the write
+                return render_room(self.room_id, self.spec)
+
+            arrays = get_or_build(self.path, self.key, render, what=f"the renders of {self.room_id}",
+                                  layout=self.layout)
+        else:
+            arrays = load_npz(self.path, self.key)
+            check_layout(self.path, {n: (a.shape, a.dtype) for n, a in arrays.items()}, self.layout)
+        return RoomViews(room_id=self.room_id, backend=self.spec.backend, **arrays)
+
+
+def views_file(room_id: str, spec: RenderSpec = RenderSpec(), root: Path | None = None) -> ViewsFile:
+    """The :class:`ViewsFile` of a room rendered with ``spec`` under ``root`` (default :func:`cache_root`)."""
     root = cache_root() if root is None else Path(root)
+    key = views_key(room_id, spec)
     tag = "" if spec.backend == DEFAULT_BACKEND else "-" + re.sub(r"[^A-Za-z0-9_.-]", "_", spec.backend)
-    return root / "views" / f"{room_id}{tag}-{spec.size}px-{key_hash(views_key(room_id, spec))}.npz"
-
-
-def views_layout(room_id: str, spec: RenderSpec) -> dict:
-    """name -> (shape, dtype) of each array of a room's cache file: its viewpoints and the spec's size."""
-    v, s = len(load_spec_room(room_id, spec).all_viewpoints()), spec.size
-    return {"viewpoints": ((v, 3), np.float32), "rgb": ((v, s, s, 3), np.uint8), "class_ids": ((v, s, s), np.uint8),
-            "instance_ids": ((v, s, s), np.uint16), "depth": ((v, s, s), np.float16)}
+    return ViewsFile(room_id, spec, key, root / "views" / f"{room_id}{tag}-{spec.size}px-{key_hash(key)}.npz")
 
 
 def load_spec_room(room_id: str, spec: RenderSpec = RenderSpec()):
@@ -131,38 +196,27 @@ def _terminate_workers(pool: ProcessPoolExecutor) -> None:
             process.terminate()
 
 
-def _build_one(room_id: str, spec: RenderSpec, root: str, threads: int | None) -> str:
+def _build_one(views: ViewsFile, threads: int | None) -> str:
     """Worker: render one room and write its cache file (runs in a pool process)."""
     if threads:
         torch.set_num_threads(threads)
-    path = views_path(room_id, spec, Path(root))
-    atomic_savez(path, views_key(room_id, spec), render_room(room_id, spec))
-    return room_id
+    views.write()
+    return views.room_id
 
 
-def is_cached(room_id: str, spec: RenderSpec, root: Path | None = None) -> bool:
-    """True when a readable, up-to-date cache file exists for the room."""
-    try:
-        check_npz(views_path(room_id, spec, root), views_key(room_id, spec), VIEW_ARRAYS, views_layout(room_id, spec))
-        return True
-    except CacheError:
-        return False
-
-
-def check_written(room_id: str, spec: RenderSpec, root: Path) -> None:
+def check_written(views: ViewsFile) -> None:
     """RuntimeError unless the cache file a worker of an outside executor wrote is visible here."""
-    path = views_path(room_id, spec, root)
-    if not path.exists():
-        raise RuntimeError(f"a worker rendered {room_id} but {path} is not visible here: the executor's workers "
-                           "must see the cache folder under the same path (ESD_CACHE on a shared filesystem) "
-                           "and run the same version of the kit")
+    if not views.path.exists():
+        raise RuntimeError(f"a worker rendered {views.room_id} but {views.path} is not visible here: the "
+                           "executor's workers must see the cache folder under the same path (ESD_CACHE on a "
+                           "shared filesystem) and run the same version of the kit")
 
 
 def build_views(
     room_ids, spec: RenderSpec = RenderSpec(), executor: Executor | None = None,
     root: Path | None = None, progress: bool = True,
-) -> dict[str, Path]:
-    """Render and cache every room of ``room_ids`` that is not cached yet; returns their paths.
+) -> dict[str, ViewsFile]:
+    """Render and cache every room of ``room_ids`` that is not cached yet; returns their files.
 
     Rooms already cached (readable, same key) are skipped, so a killed build resumes. A corrupt
     or stale file is reported and rebuilt. ``executor`` may be any ``concurrent.futures``
@@ -180,15 +234,15 @@ def build_views(
     for rid in room_ids:
         backend.check_room_id(rid)  # fail fast on bad ids, before any work starts
     root = cache_root() if root is None else Path(root)
+    files = {rid: views_file(rid, spec, root) for rid in room_ids}
     todo = []
-    for rid in room_ids:
-        path = views_path(rid, spec, root)
+    for views in files.values():
         try:
-            check_npz(path, views_key(rid, spec), VIEW_ARRAYS, views_layout(rid, spec))
+            views.check()
         except CacheError as err:
-            if path.exists():
-                warnings.warn(f"rebuilding {rid}: {err}", stacklevel=2)
-            todo.append(rid)
+            if views.path.exists():
+                warnings.warn(f"rebuilding {views.room_id}: {err}", stacklevel=2)
+            todo.append(views)
     if todo:
         writable_subfolder(root, "views")  # a read-only views/ fails here, not after the first room's rendering
         if executor is not None and not backend.parallel:
@@ -202,15 +256,15 @@ def build_views(
         try:
             bar = tqdm(total=len(todo), desc=f"rendering {len(todo)} rooms", disable=not progress)
             if executor is None:  # one room or one core: no pool needed
-                for rid in todo:
-                    _build_one(rid, spec, str(root), None)
+                for views in todo:
+                    _build_one(views, None)
                     bar.update()
             else:
-                futures = [executor.submit(_build_one, rid, spec, str(root), 1 if own else None) for rid in todo]
-                for rid, fut in zip(todo, futures):
+                futures = [executor.submit(_build_one, views, 1 if own else None) for views in todo]
+                for views, fut in zip(todo, futures):
                     fut.result()
                     if not own:
-                        check_written(rid, spec, root)
+                        check_written(views)
                     bar.update()
             bar.close()
         except BaseException:  # Ctrl-C or SIGTERM: end our workers now, not after their current room
@@ -220,21 +274,10 @@ def build_views(
         finally:
             if own and executor is not None:
                 executor.shutdown(cancel_futures=True)
-    return {rid: views_path(rid, spec, root) for rid in room_ids}
+    return files
 
 
 def load_views(room_id: str, spec: RenderSpec = RenderSpec(), root: Path | None = None,
                build: bool = True) -> RoomViews:
     """The cached renders of one room; renders it first when missing or stale and ``build``."""
-    path = views_path(room_id, spec, root)
-    key, layout = views_key(room_id, spec), views_layout(room_id, spec)
-    if build:
-        def render() -> dict[str, np.ndarray]:
-            writable_subfolder(path.parents[1], "views")  # before rendering, not at the write
-            return render_room(room_id, spec)
-
-        arrays = get_or_build(path, key, render, what=f"the renders of {room_id}", layout=layout)
-    else:
-        arrays = load_npz(path, key)
-        check_layout(path, {n: (a.shape, a.dtype) for n, a in arrays.items()}, layout)
-    return RoomViews(room_id=room_id, backend=spec.backend, **arrays)
+    return views_file(room_id, spec, root).load(build)

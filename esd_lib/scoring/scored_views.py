@@ -24,7 +24,7 @@ from esd_lib.describers.interface import Description, Region, regions_array, reg
 from esd_lib.lexicon import object_classes
 from esd_lib.paper import GAMMA
 from esd_lib.perception.detector import Detection, PackedDetections, detect_views, pack_detections
-from esd_lib.renders.views import RoomViews, load_views, views_key
+from esd_lib.renders.views import RoomViews, ViewsFile, views_file
 from esd_lib.scoring import vectors as vec
 from esd_lib.scoring.matching import dense_weights, noun_terms, object_terms, resolved_n, viewpoint_score
 from esd_lib.sim import get_backend
@@ -185,9 +185,10 @@ def rescore(scores: RoomScores, config: ScoreConfig, vectors=None) -> dict[str, 
     return {"sim": out[0], "richness": out[1], "score": out[2]}
 
 
-def scores_key(room_id: str, spec: RenderSpec, describer, detector: DetectorConfig, config: ScoreConfig) -> str:
+def scores_key(views: ViewsFile, describer, detector: DetectorConfig, config: ScoreConfig) -> str:
+    """The content key of a room's scores: its renders' key and everything that describes and scores them."""
     return content_key(
-        kind="scores", format=SCORES_FORMAT, views=views_key(room_id, spec), describer=describer.key,
+        kind="scores", format=SCORES_FORMAT, views=views.key, describer=describer.key,
         detector=dataclasses.asdict(detector), score={**dataclasses.asdict(config), "N": resolved_n(config)},
         vectors=vec.default_fingerprint(),
     )
@@ -209,31 +210,32 @@ def build_scores(room_ids, describer, spec: RenderSpec = RenderSpec(), detector:
     room_ids = list(dict.fromkeys(room_ids))
     paths = {}
     for rid in tqdm(room_ids, desc="describing and scoring", disable=not progress):
-        key = scores_key(rid, spec, describer, detector, config)
-        paths[rid] = scores_path(rid, key, root)
+        views = views_file(rid, spec, root)
+        key = scores_key(views, describer, detector, config)
+        paths[rid] = scores_path(rid, key, views.root)
         try:
             check_npz(paths[rid], key, SCORE_ARRAYS + (REGION_ARRAYS if describer.dense else ()))
         except CacheError:
-            _load_or_score(rid, describer, spec, detector, config, root)
+            _load_or_score(views, key, describer, detector, config)
     return paths
 
 
-def _load_or_score(room_id, describer, spec, detector, config, root) -> dict[str, np.ndarray]:
-    key = scores_key(room_id, spec, describer, detector, config)
-    return get_or_build(scores_path(room_id, key, root), key,
-                        lambda: score_views(load_views(room_id, spec, root=root), describer, detector, config),
-                        what=f"the scores of {room_id}")
+def _load_or_score(views: ViewsFile, key: str, describer, detector, config) -> dict[str, np.ndarray]:
+    return get_or_build(scores_path(views.room_id, key, views.root), key,
+                        lambda: score_views(views.load(), describer, detector, config),
+                        what=f"the scores of {views.room_id}")
 
 
-def load_scores(room_id: str, describer, spec: RenderSpec = RenderSpec(), detector: DetectorConfig = DetectorConfig(),
-                config: ScoreConfig = ScoreConfig(), root: Path | None = None, build: bool = True) -> RoomScores:
-    """The scored viewpoints of one room; computes them first when missing or stale and ``build``."""
+def load_scores(views: ViewsFile, describer, detector: DetectorConfig = DetectorConfig(),
+                config: ScoreConfig = ScoreConfig(), build: bool = True) -> RoomScores:
+    """The scored viewpoints of one room (``views``: :func:`esd_lib.renders.views.views_file`);
+    computes them first when missing or stale and ``build``."""
+    key = scores_key(views, describer, detector, config)
     if build:
-        arrays = _load_or_score(room_id, describer, spec, detector, config, root)
+        arrays = _load_or_score(views, key, describer, detector, config)
     else:
-        key = scores_key(room_id, spec, describer, detector, config)
-        arrays = load_npz(scores_path(room_id, key, root), key)
+        arrays = load_npz(scores_path(views.room_id, key, views.root), key)
     dets = PackedDetections(arrays)
     keep = SCORE_ARRAYS
     regions = regions_from_arrays(arrays, len(arrays["captions"])) if "region_view" in arrays else None
-    return RoomScores(room_id=room_id, detections=dets, regions=regions, **{k: arrays[k] for k in keep})
+    return RoomScores(room_id=views.room_id, detections=dets, regions=regions, **{k: arrays[k] for k in keep})

@@ -7,7 +7,7 @@ import pytest
 from esd_lib.config import RenderSpec
 from esd_lib.core.cache import load_npz
 from esd_lib.core.cluster import DaskMissing, dask_executor, require_distributed
-from esd_lib.renders.views import build_views, views_key
+from esd_lib.renders.views import build_views
 
 ROOMS = ("FloorPlan401", "FloorPlan426")  # two small bathrooms
 SPEC = RenderSpec(size=16)
@@ -20,8 +20,8 @@ def test_dask_build_equals_local_build(tmp_path):
         assert type(executor).__module__.startswith("distributed")
     local = build_views(ROOMS, SPEC, root=local_root, progress=False)
     for rid in ROOMS:
-        assert remote[rid].parent == remote_root / "views" and remote[rid].name == local[rid].name
-        a, b = load_npz(remote[rid], views_key(rid, SPEC)), load_npz(local[rid], views_key(rid, SPEC))
+        assert remote[rid].path.parent == remote_root / "views" and remote[rid].path.name == local[rid].path.name
+        a, b = load_npz(remote[rid].path, remote[rid].key), load_npz(local[rid].path, local[rid].key)
         assert set(a) == set(b) == {"viewpoints", "rgb", "class_ids", "instance_ids", "depth"}
         for name in a:
             assert a[name].dtype == b[name].dtype and a[name].shape == b[name].shape, (rid, name)

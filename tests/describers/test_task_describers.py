@@ -28,6 +28,7 @@ from esd_lib.describers.paragraph import (
 from esd_lib.describers.registry import describer_by_name
 from esd_lib.evaluation.dense_metrics import dense_ap, whole_view_baseline
 from esd_lib.perception.detector import Detection
+from esd_lib.renders.views import views_file
 from esd_lib.reproduce import run_dir_of
 from esd_lib.scoring import vectors
 from esd_lib.scoring.scored_views import MissingBoxesError, score_description, score_views, scores_key
@@ -163,7 +164,7 @@ def test_runs_and_caches_are_keyed_by_describer(dense_file, paragraph_file):
     folders = {run_dir_of(load_config("quick", [f"describer={d}"]), None).name for d in names}
     assert folders == {"quick", "quick-dense", "quick-paragraph"}
     assert run_dir_of(quick, "/tmp/x").name == "x"
-    keys = {scores_key("FloorPlan401", RenderSpec(), d, DetectorConfig(), ScoreConfig())
+    keys = {scores_key(views_file("FloorPlan401", RenderSpec()), d, DetectorConfig(), ScoreConfig())
             for d in (DenseDescriber(dense_file[0]), ParagraphDescriber(paragraph_file[0]))}
     assert len(keys) == 2
 

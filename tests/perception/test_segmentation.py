@@ -22,7 +22,7 @@ from esd_lib.perception.segmentation import (
     segmenter_sha256,
 )
 from esd_lib.perception.segmentation_training import class_weights, train_segmenter
-from esd_lib.renders.views import load_views
+from esd_lib.renders.views import load_views, views_file
 from esd_lib.sim import CLASS_NAMES
 
 ROOM = "FloorPlan401"  # a small bathroom, a train room of every preset
@@ -153,17 +153,17 @@ def test_bad_files_raise_naming_the_file(tmp_path):
     with pytest.raises(SegmenterFileError, match="class table"):
         load_segmenter(other_classes)
     with pytest.raises(SegmenterFileError, match="missing.pt"):
-        load_predicted_classes(ROOM, SPEC, tmp_path / "missing.pt", root=tmp_path)
+        load_predicted_classes(views_file(ROOM, SPEC, tmp_path), tmp_path / "missing.pt")
 
 
 def test_prediction_cache_is_reused_and_rebuilt(room_views, trained, tmp_path, monkeypatch):
     root, views = room_views
     weights = save_segmenter(tmp_path / "seg.pt", trained[0])
-    first = load_predicted_classes(ROOM, SPEC, weights, root=root)
+    first = load_predicted_classes(views_file(ROOM, SPEC, root), weights)
     model, _ = load_segmenter(weights)
     np.testing.assert_array_equal(first, predict_classes(model, views.rgb))
     assert first.dtype == np.uint8 and first.shape == views.class_ids.shape
-    path = predictions_path(ROOM, SPEC, segmenter_sha256(weights), root)
+    path = predictions_path(views_file(ROOM, SPEC, root), segmenter_sha256(weights))
     assert path.parent == root / "segmentation" and path.exists()
 
     def must_not_predict(*args, **kwargs):
@@ -172,16 +172,16 @@ def test_prediction_cache_is_reused_and_rebuilt(room_views, trained, tmp_path, m
     monkeypatch.setattr(seg, "predict_classes", must_not_predict)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        np.testing.assert_array_equal(load_predicted_classes(ROOM, SPEC, weights, root=root), first)
+        np.testing.assert_array_equal(load_predicted_classes(views_file(ROOM, SPEC, root), weights), first)
     monkeypatch.undo()
 
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # a damaged cache file
     with pytest.warns(UserWarning, match="rebuilding"):
-        again = load_predicted_classes(ROOM, SPEC, weights, root=root)
+        again = load_predicted_classes(views_file(ROOM, SPEC, root), weights)
     np.testing.assert_array_equal(again, first)
 
     other = save_segmenter(tmp_path / "other.pt", Segmenter(TINY))  # another segmenter: another file
-    assert predictions_path(ROOM, SPEC, segmenter_sha256(other), root) != path
+    assert predictions_path(views_file(ROOM, SPEC, root), segmenter_sha256(other)) != path
 
 
 def test_ensure_builds_a_missing_prediction_file_and_keeps_nothing(room_views, trained, tmp_path, monkeypatch):
@@ -191,12 +191,12 @@ def test_ensure_builds_a_missing_prediction_file_and_keeps_nothing(room_views, t
     for f in (views_root / "views").iterdir():
         (root / "views" / f.name).write_bytes(f.read_bytes())
     weights = save_segmenter(tmp_path / "seg.pt", trained[0])
-    path = predictions_path(ROOM, SPEC, segmenter_sha256(weights), root)
+    path = predictions_path(views_file(ROOM, SPEC, root), segmenter_sha256(weights))
     assert not path.exists()
-    assert ensure_predicted_classes(ROOM, SPEC, weights, root=root) is None and path.exists()
+    assert ensure_predicted_classes(views_file(ROOM, SPEC, root), weights) is None and path.exists()
     monkeypatch.setattr(seg, "predict_classes", lambda *a, **k: pytest.fail("an existing file must be reused"))
-    ensure_predicted_classes(ROOM, SPEC, weights, root=root)
+    ensure_predicted_classes(views_file(ROOM, SPEC, root), weights)
     model, _ = load_segmenter(weights)
     monkeypatch.undo()
-    np.testing.assert_array_equal(load_predicted_classes(ROOM, SPEC, weights, root=root),
+    np.testing.assert_array_equal(load_predicted_classes(views_file(ROOM, SPEC, root), weights),
                                   predict_classes(model, views.rgb))

@@ -7,7 +7,7 @@ import pytest
 
 from esd_lib.config import RenderSpec
 from esd_lib.core.cache import CacheError
-from esd_lib.renders.views import build_views, is_cached, load_views, views_path
+from esd_lib.renders.views import build_views, load_views, views_file
 from esd_lib.sim import Camera, load_room, render
 
 ROOM = "FloorPlan401"  # a small bathroom keeps this fast
@@ -18,7 +18,7 @@ def test_round_trip_matches_direct_render(tmp_path):
     paths = build_views([ROOM], SPEC, root=tmp_path, progress=False)
     views = load_views(ROOM, SPEC, root=tmp_path, build=False)
     room = load_room(ROOM)
-    assert paths[ROOM].exists()
+    assert paths[ROOM].path.exists() and paths[ROOM].key == views_file(ROOM, SPEC).key
     np.testing.assert_array_equal(views.viewpoints, room.all_viewpoints())
     direct = render(room, views.viewpoints[:40], size=SPEC.size)
     np.testing.assert_array_equal(views.rgb[:40], direct["rgb"])
@@ -28,10 +28,10 @@ def test_round_trip_matches_direct_render(tmp_path):
 
 
 def test_key_changes_with_size_and_camera():
-    a = views_path(ROOM, SPEC)
-    assert views_path(ROOM, RenderSpec(size=32)) != a
-    assert views_path(ROOM, RenderSpec(size=16, camera=Camera(horizon_deg=0.0))) != a
-    assert views_path("FloorPlan402", SPEC) != a
+    a = views_file(ROOM, SPEC).path
+    assert views_file(ROOM, RenderSpec(size=32)).path != a
+    assert views_file(ROOM, RenderSpec(size=16, camera=Camera(horizon_deg=0.0))).path != a
+    assert views_file("FloorPlan402", SPEC).path != a
 
 
 def test_missing_cache_raises_without_build(tmp_path):
@@ -40,10 +40,10 @@ def test_missing_cache_raises_without_build(tmp_path):
 
 
 def test_corrupt_file_is_detected_and_rebuilt(tmp_path):
-    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM].path
     good = load_views(ROOM, SPEC, root=tmp_path, build=False).rgb
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # a truncated file
-    assert not is_cached(ROOM, SPEC, root=tmp_path)
+    assert not views_file(ROOM, SPEC, tmp_path).is_cached()
     with pytest.raises(CacheError, match="damaged"):
         load_views(ROOM, SPEC, root=tmp_path, build=False)
     with pytest.warns(UserWarning, match="rebuilding"):
@@ -52,28 +52,28 @@ def test_corrupt_file_is_detected_and_rebuilt(tmp_path):
 
 
 def test_stale_file_is_detected(tmp_path):
-    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
-    other = build_views(["FloorPlan402"], SPEC, root=tmp_path, progress=False)["FloorPlan402"]
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM].path
+    other = build_views(["FloorPlan402"], SPEC, root=tmp_path, progress=False)["FloorPlan402"].path
     path.write_bytes(other.read_bytes())  # right name, content of another room
     with pytest.raises(CacheError, match="stale"):
         load_views(ROOM, SPEC, root=tmp_path, build=False)
 
 
 def test_finished_rooms_are_not_rebuilt(tmp_path):
-    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM].path
     before = path.stat().st_mtime_ns
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         build_views([ROOM, "FloorPlan402"], SPEC, root=tmp_path, progress=False)
     assert path.stat().st_mtime_ns == before
-    assert is_cached("FloorPlan402", SPEC, root=tmp_path)
+    assert views_file("FloorPlan402", SPEC, tmp_path).is_cached()
     assert not list(tmp_path.rglob("*.tmp")), "no temporary files are left behind"
 
 
 def test_any_executor_can_build(tmp_path):
     with ThreadPoolExecutor(max_workers=2) as pool:
         build_views(["FloorPlan403", "FloorPlan404"], SPEC, executor=pool, root=tmp_path, progress=False)
-    assert is_cached("FloorPlan403", SPEC, root=tmp_path) and is_cached("FloorPlan404", SPEC, root=tmp_path)
+    assert all(views_file(rid, SPEC, tmp_path).is_cached() for rid in ("FloorPlan403", "FloorPlan404"))
 
 
 def test_bad_room_id_fails_before_any_work(tmp_path):
@@ -100,10 +100,10 @@ def _damage_member(path, member: str) -> None:
 
 @pytest.mark.parametrize("member", ["rgb", "_key", "class_ids"])
 def test_damage_inside_a_member_is_named_and_rebuilt(tmp_path, member):
-    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM].path
     good = load_views(ROOM, SPEC, root=tmp_path, build=False).rgb
     _damage_member(path, member)
-    assert not is_cached(ROOM, SPEC, root=tmp_path)  # the CRC check finds it without a full load
+    assert not views_file(ROOM, SPEC, tmp_path).is_cached()  # the CRC check finds it without a full load
     with pytest.raises(CacheError, match=f"{path.name}.*damaged"):
         load_views(ROOM, SPEC, root=tmp_path, build=False)
     with pytest.warns(UserWarning, match=f"rebuilding {ROOM}.*damaged"):
@@ -117,7 +117,7 @@ def test_cache_files_follow_the_umask(tmp_path):
 
     old = os.umask(0o022)
     try:
-        path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+        path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM].path
     finally:
         os.umask(old)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644  # group and others may read, as the umask allows
@@ -132,22 +132,22 @@ def test_members_of_the_wrong_shape_or_dtype_are_named_and_rebuilt(tmp_path, mem
     from esd_lib.core.cache import atomic_savez
     from esd_lib.renders.views import views_key
 
-    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM]
+    path = build_views([ROOM], SPEC, root=tmp_path, progress=False)[ROOM].path
     good = load_views(ROOM, SPEC, root=tmp_path, build=False)
     arrays = {name: getattr(good, name) for name in ("viewpoints", "rgb", "class_ids", "instance_ids", "depth")}
     arrays[member] = change(arrays[member])
     atomic_savez(path, views_key(ROOM, SPEC), arrays)
-    assert not is_cached(ROOM, SPEC, root=tmp_path)
+    assert not views_file(ROOM, SPEC, tmp_path).is_cached()
     with pytest.raises(CacheError, match=f"{path.name} has {member} of shape"):
         load_views(ROOM, SPEC, root=tmp_path, build=False)
     with pytest.warns(UserWarning, match=f"rebuilding the renders of {ROOM}: .*{member}"):
         rebuilt = load_views(ROOM, SPEC, root=tmp_path)
     np.testing.assert_array_equal(rebuilt.rgb, good.rgb)
-    assert rebuilt.depth.dtype == np.float16 and is_cached(ROOM, SPEC, root=tmp_path)
+    assert rebuilt.depth.dtype == np.float16 and views_file(ROOM, SPEC, tmp_path).is_cached()
     atomic_savez(path, views_key(ROOM, SPEC), {**arrays})
     with pytest.warns(UserWarning, match=f"rebuilding {ROOM}: .*{member}"):
         build_views([ROOM], SPEC, root=tmp_path, progress=False)
-    assert is_cached(ROOM, SPEC, root=tmp_path)
+    assert views_file(ROOM, SPEC, tmp_path).is_cached()
 
 
 def test_a_read_only_or_file_views_fails_before_rendering(tmp_path, monkeypatch):

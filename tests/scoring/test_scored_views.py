@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
-from esd_lib.renders.views import load_views
+from esd_lib.renders.views import load_views, views_file
 from esd_lib.scoring.scored_views import build_scores, load_scores, rescore, scores_key, scores_path
 
 from worlds import MeanColourDescriber
@@ -13,7 +13,7 @@ SPEC = RenderSpec(size=16)
 
 
 def test_scores_cover_every_view_and_are_consistent(tmp_path):
-    scores = load_scores(ROOM, MeanColourDescriber(), SPEC, root=tmp_path)
+    scores = load_scores(views_file(ROOM, SPEC, tmp_path), MeanColourDescriber())
     views = load_views(ROOM, SPEC, root=tmp_path)
     assert len(scores.score) == len(scores.captions) == len(scores.detections) == len(views)
     np.testing.assert_allclose(scores.score, scores.sim + scores.richness, rtol=1e-6)
@@ -36,11 +36,11 @@ def test_cached_scores_are_reused_and_invalidated(tmp_path):
     build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)
     assert d.calls == calls, "a valid cache must not be recomputed"
     keys = {
-        scores_key(ROOM, SPEC, d, DetectorConfig(), ScoreConfig()),
-        scores_key(ROOM, SPEC, MeanColourDescriber("other-weights"), DetectorConfig(), ScoreConfig()),
-        scores_key(ROOM, SPEC, d, DetectorConfig(noise=False), ScoreConfig()),
-        scores_key(ROOM, SPEC, d, DetectorConfig(), ScoreConfig(lam=2.0)),
-        scores_key(ROOM, RenderSpec(size=32), d, DetectorConfig(), ScoreConfig()),
+        scores_key(views_file(ROOM, SPEC), d, DetectorConfig(), ScoreConfig()),
+        scores_key(views_file(ROOM, SPEC), MeanColourDescriber("other-weights"), DetectorConfig(), ScoreConfig()),
+        scores_key(views_file(ROOM, SPEC), d, DetectorConfig(noise=False), ScoreConfig()),
+        scores_key(views_file(ROOM, SPEC), d, DetectorConfig(), ScoreConfig(lam=2.0)),
+        scores_key(views_file(ROOM, RenderSpec(size=32)), d, DetectorConfig(), ScoreConfig()),
     }
     assert len(keys) == 5, "describer, detector, score config and renders all key the file"
 
@@ -48,17 +48,17 @@ def test_cached_scores_are_reused_and_invalidated(tmp_path):
 def test_corrupt_scores_are_rebuilt(tmp_path):
     d = MeanColourDescriber()
     path = build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)[ROOM]
-    good = load_scores(ROOM, d, SPEC, root=tmp_path).score
+    good = load_scores(views_file(ROOM, SPEC, tmp_path), d).score
     path.write_bytes(b"not a zip file")
     with pytest.warns(UserWarning, match="rebuilding the scores of"):
         build_scores([ROOM], d, SPEC, root=tmp_path, progress=False)
-    np.testing.assert_array_equal(load_scores(ROOM, d, SPEC, root=tmp_path, build=False).score, good)
-    assert path == scores_path(ROOM, scores_key(ROOM, SPEC, d, DetectorConfig(), ScoreConfig()), tmp_path)
+    np.testing.assert_array_equal(load_scores(views_file(ROOM, SPEC, tmp_path), d, build=False).score, good)
+    assert path == scores_path(ROOM, scores_key(views_file(ROOM, SPEC), d, DetectorConfig(), ScoreConfig()), tmp_path)
 
 
 def test_dense_regions_weight_the_matching(tmp_path):
-    plain = load_scores(ROOM, MeanColourDescriber(), SPEC, root=tmp_path)
-    dense = load_scores(ROOM, MeanColourDescriber("dense", regions=True), SPEC, root=tmp_path)
+    plain = load_scores(views_file(ROOM, SPEC, tmp_path), MeanColourDescriber())
+    dense = load_scores(views_file(ROOM, SPEC, tmp_path), MeanColourDescriber("dense", regions=True))
     # k = IoU * confidence <= 1 can only lower the matched weights
     assert np.all(dense.sim <= plain.sim + 1e-6)
     assert (dense.sim < plain.sim - 1e-6).any()
@@ -66,22 +66,22 @@ def test_dense_regions_weight_the_matching(tmp_path):
 
 def test_rescore_equals_scoring_from_scratch(tmp_path):
     d = MeanColourDescriber()
-    scores = load_scores(ROOM, d, SPEC, root=tmp_path)
+    scores = load_scores(views_file(ROOM, SPEC, tmp_path), d)
     for config in (ScoreConfig(), ScoreConfig(lam=3.0, normalise="max", units="words"),
                    ScoreConfig(structural="openings")):
         again = rescore(scores, config)
-        fresh = load_scores(ROOM, d, SPEC, config=config, root=tmp_path)
+        fresh = load_scores(views_file(ROOM, SPEC, tmp_path), d, config=config)
         np.testing.assert_allclose(again["score"], fresh.score, rtol=1e-6)
         np.testing.assert_allclose(again["sim"], fresh.sim, rtol=1e-6)
 
 
 def test_rescore_keeps_dense_regions(tmp_path):
     d = MeanColourDescriber("dense", regions=True)
-    scores = load_scores(ROOM, d, SPEC, root=tmp_path)
+    scores = load_scores(views_file(ROOM, SPEC, tmp_path), d)
     assert scores.regions is not None and any(scores.regions)
     v = next(i for i, r in enumerate(scores.regions) if r)
     assert scores.description(v).regions[0].text == "a toilet"
     for config in (ScoreConfig(), ScoreConfig(lam=3.0, normalise="max")):
         again = rescore(scores, config)
-        fresh = load_scores(ROOM, d, SPEC, config=config, root=tmp_path)
+        fresh = load_scores(views_file(ROOM, SPEC, tmp_path), d, config=config)
         np.testing.assert_allclose(again["sim"], fresh.sim, rtol=1e-6)  # k = IoU * C, not 1

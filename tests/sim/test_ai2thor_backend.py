@@ -18,7 +18,7 @@ from esd_lib.agent.navigation import transition_table
 from esd_lib.agent.world import load_world
 from esd_lib.config import DemoConfig, ILConfig, PolicyConfig, RenderSpec
 from esd_lib.evaluation.table import Run, evaluate_runs, evaluation_starts
-from esd_lib.renders.views import build_views, load_views, views_path
+from esd_lib.renders.views import build_views, load_views, views_file
 from esd_lib.sim import BACKENDS, CLASS_ID, CLASS_NAMES, Camera, get_backend, load_room, register_backend, render
 from esd_lib.sim.ai2thor_backend import AI2ThorBackend
 from esd_lib.sim.ai2thor_room import ThorRoom, name_class_id, snap_positions, thor_class_id
@@ -223,8 +223,8 @@ def test_pipeline_end_to_end_on_the_fake(tmp_path):
         spec = RenderSpec(size=16, backend="ai2thor-fake")
         rooms = ["FloorPlan401", ROOM]  # a training room and a val/test room
         paths = build_views(rooms, spec, root=tmp_path, progress=False)
-        assert all("ai2thor-fake" in p.name for p in paths.values())
-        assert views_path(ROOM, spec) != views_path(ROOM, RenderSpec(size=16)), "caches never mix backends"
+        assert all("ai2thor-fake" in views.path.name for views in paths.values())
+        assert views_file(ROOM, spec).path != views_file(ROOM, RenderSpec(size=16)).path, "caches never mix backends"
         assert load_views(ROOM, spec, root=tmp_path, build=False).backend == "ai2thor-fake"
         describer = MeanColourDescriber()
         train, valtest = (load_world(r, describer, spec, segmentation="oracle", root=tmp_path) for r in rooms)
@@ -274,6 +274,6 @@ def test_simulator_backends_ignore_executors(tmp_path):
         spec = RenderSpec(size=8, backend="ai2thor-fake-exec")
         with ThreadPoolExecutor(2) as pool, pytest.warns(UserWarning, match="executor is not used"):
             paths = build_views([ROOM], spec, executor=pool, root=tmp_path, progress=False)
-        assert paths[ROOM].exists()
+        assert paths[ROOM].path.exists()
     finally:
         BACKENDS.pop("ai2thor-fake-exec", None)
