@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import ClassVar
 
 from esd_lib import paper
 from esd_lib.config.checks import MAX_IMAGE_SIZE, bounded, choice, device_name, finite, integer, require
@@ -68,18 +69,54 @@ class PolicyConfig:
         return cls(**{**d, "widths": tuple(d["widths"])})
 
 
-def _check_training(prefix: str, cfg) -> None:
-    """Checks shared by ILConfig, RLConfig and LookaheadConfig."""
-    device_name(f"{prefix}.device", cfg.device)
-    finite(f"{prefix}.lr", cfg.lr, 0, low_open=True)
-    finite(f"{prefix}.grad_clip", cfg.grad_clip, 0)
-    if cfg.threads is not None:
-        integer(f"{prefix}.threads", cfg.threads)
+@dataclass(frozen=True)
+class TrainerSettings:
+    """What imitation learning, REINFORCE and the look-ahead's regression share: the optimiser's
+    step size and clipping, the seed, the device, the CPU threads and the progress bar. Each
+    trainer's settings extend it; ``PREFIX`` names their section of the run configuration in
+    messages, ``LENGTH`` the field that counts a run's rounds."""
+
+    PREFIX: ClassVar[str] = "train"
+    LENGTH: ClassVar[str] = "epochs"
+
+    lr: float = 1e-3
+    """Learning rate (> 0)."""
+    grad_clip: float = 5.0
+    """Clip the gradient norm to this (0 = no clipping)."""
+    seed: int = 0
+    """Seeds everything random in the run: the initial weights, the held-out split, each round's
+    draw of examples or starts, the sampled actions."""
+    device: str | None = None
+    """Torch device: None (CUDA when available, else CPU), "cpu", "cuda" or "cuda:N" (checked to exist)."""
+    threads: int | None = 1
+    """torch CPU threads during the run (None = torch's default, one per core). Part of the run
+    key: trained numbers are reproducible for a given thread count (on CPU)."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def __post_init__(self):
+        device_name(f"{self.PREFIX}.device", self.device)
+        finite(f"{self.PREFIX}.lr", self.lr, 0, low_open=True)
+        finite(f"{self.PREFIX}.grad_clip", self.grad_clip, 0)
+        if self.threads is not None:
+            integer(f"{self.PREFIX}.threads", self.threads)
+
+    def run_key(self) -> dict:
+        """What must match to resume a run: everything but its length, device and progress. The
+        thread count is part of it: torch's CPU kernels sum in another order with another count,
+        so a run resumed with other threads would not give the numbers of an uninterrupted one."""
+        d = dataclasses.asdict(self)
+        for k in (self.LENGTH, "device", "progress"):
+            d.pop(k)
+        return d
 
 
 @dataclass(frozen=True)
-class ILConfig:
-    """Imitation learning (:func:`esd_lib.train.il.train_il`); the network is ``RunConfig.policy``."""
+class ILConfig(TrainerSettings):
+    """Imitation learning (:func:`esd_lib.train.il.train_il`); the network is ``RunConfig.policy``,
+    the optimiser Adam with ``lr`` (the settings every trainer has are :class:`TrainerSettings`)."""
+
+    PREFIX: ClassVar[str] = "il"
 
     stop_weight: float = 1.0
     """Weight of the STOP steps in the imitation loss relative to the moves (> 0)."""
@@ -87,28 +124,15 @@ class ILConfig:
     """Passes over the training demonstrations (>= 1); raise it later to continue a finished run."""
     batch_trajectories: int = 100
     """Demonstration trajectories per optimiser step (K in the paper's loss; >= 1)."""
-    lr: float = 1e-3
-    """Adam learning rate (> 0)."""
     weight_decay: float = 0.0
     """Adam weight decay (>= 0)."""
-    grad_clip: float = 5.0
-    """Clip the gradient norm to this (0 = no clipping)."""
     val_fraction: float = 0.05
     """Fraction in [0, 1) of the demonstrations held out for the validation loss."""
     val_every: int = 1
     """Validate (held-out loss and greedy SoL from the validation starts) every n epochs (>= 1)."""
-    seed: int = 0
-    """Seeds the initial weights, the held-out split and each epoch's shuffle."""
-    device: str | None = None
-    """Torch device: None (CUDA when available, else CPU), "cpu", "cuda" or "cuda:N" (checked to exist)."""
-    progress: bool = True
-    """Show a progress bar."""
-    threads: int | None = 1
-    """torch CPU threads during the run (None = torch's default, one per core). Part of the run
-    key: trained numbers are reproducible for a given thread count (on CPU)."""
 
     def __post_init__(self):
-        _check_training("il", self)
+        super().__post_init__()
         finite("il.stop_weight", self.stop_weight, 0, low_open=True)
         for name in ("epochs", "batch_trajectories", "val_every"):
             integer(f"il.{name}", getattr(self, name))
@@ -116,27 +140,20 @@ class ILConfig:
         finite("il.val_fraction", self.val_fraction, 0)
         require(self.val_fraction < 1, f"il.val_fraction must be < 1, got {self.val_fraction!r}")
 
-    def run_key(self) -> dict:
-        """What must match to resume a run: everything but epochs, device and progress. The
-        thread count is part of it: torch's CPU kernels sum in another order with another count,
-        so a run resumed with other threads would not give the numbers of an uninterrupted one."""
-        d = dataclasses.asdict(self)
-        for k in ("epochs", "device", "progress"):
-            d.pop(k)
-        return d
-
 
 @dataclass(frozen=True)
-class RLConfig:
+class RLConfig(TrainerSettings):
     """REINFORCE fine-tuning (:func:`esd_lib.train.rl.train_rl`); the defaults are the paper's recipe.
     From scratch the network is ``RunConfig.policy``; from a checkpoint, the checkpoint's."""
 
+    PREFIX: ClassVar[str] = "rl"
+    LENGTH: ClassVar[str] = "updates"
+
+    lr: float = paper.RL_LR  # the paper's SGD step
     updates: int = 60
     """Policy-gradient steps (>= 1)."""
     episodes_per_update: int = 64
     """Episodes sampled (batched) per step from random train starts (>= 1)."""
-    lr: float = paper.RL_LR
-    """Learning rate (> 0)."""
     optimizer: str = "sgd"
     """"sgd" (the paper) or "adam"."""
     rho: float = paper.RHO
@@ -147,21 +164,11 @@ class RLConfig:
     """Moving-average baseline per time step: b_t <- decay * b_t + (1 - decay) * mean G_t; in [0, 1)."""
     entropy_coef: float = 0.0
     """Weight of an entropy bonus (>= 0; 0 in the paper's recipe)."""
-    grad_clip: float = 5.0
-    """Clip the gradient norm (0 = off)."""
     val_every: int = 10
     """Greedy validation SoL (and a checkpoint) every n updates (>= 1)."""
-    seed: int = 0
-    """Seeds a from-scratch policy's weights and every update's starts and action samples."""
-    device: str | None = None
-    """Torch device: None (CUDA when available), "cpu", "cuda" or "cuda:N" (checked to exist)."""
-    threads: int | None = 1
-    """torch CPU threads during the run (None = torch's default)."""
-    progress: bool = True
-    """Show a progress bar."""
 
     def __post_init__(self):
-        _check_training("rl", self)
+        super().__post_init__()
         for name in ("updates", "episodes_per_update", "val_every"):
             integer(f"rl.{name}", getattr(self, name))
         choice("rl.optimizer", self.optimizer, ("sgd", "adam"))
@@ -171,19 +178,14 @@ class RLConfig:
         require(self.baseline_decay < 1, f"rl.baseline_decay must be < 1, got {self.baseline_decay!r}")
         finite("rl.entropy_coef", self.entropy_coef, 0)
 
-    def run_key(self) -> dict:
-        """What must match to resume a run: everything but updates, device and progress (the thread
-        count included, see :meth:`ILConfig.run_key`)."""
-        d = dataclasses.asdict(self)
-        for k in ("updates", "device", "progress"):
-            d.pop(k)
-        return d
-
 
 @dataclass(frozen=True)
-class LookaheadConfig:
+class LookaheadConfig(TrainerSettings):
     """The kit's own agent, *Learned look-ahead* (:mod:`esd_lib.agent.lookahead`), beyond the paper.
-    Its encoder is ``RunConfig.policy`` with this ``variant`` as input."""
+    Its encoder is ``RunConfig.policy`` with this ``variant`` as input; Adam with ``lr``. The margin
+    is part of the run key: the agent that picks best.pt acts with it."""
+
+    PREFIX: ClassVar[str] = "lookahead"
 
     variant: str = "rgb+segm"
     """Input of the look-ahead network: "rgb", "segm" or "rgb+segm"."""
@@ -193,35 +195,15 @@ class LookaheadConfig:
     """Viewpoints drawn per epoch (>= 1; None: all of them; the paper preset's train rooms hold about 250k)."""
     batch: int = 256
     """Viewpoints per optimiser step (>= 1)."""
-    lr: float = 1e-3
-    """Adam learning rate (> 0)."""
-    grad_clip: float = 5.0
-    """Clip the gradient norm (0 = off)."""
     margin: float = 0.0
     """Step to the predicted best neighbour only if it is predicted at least this much above the
     best view seen (finite; the agent returns when the view it reaches is worse, so 0 is safe)."""
-    seed: int = 0
-    """Seeds the weights and each epoch's draw."""
-    device: str | None = None
-    """Torch device: None (CUDA when available), "cpu", "cuda" or "cuda:N" (checked to exist)."""
-    threads: int | None = 1
-    """torch CPU threads during training (None = torch's default)."""
-    progress: bool = True
-    """Show a progress bar."""
 
     def __post_init__(self):
-        _check_training("lookahead", self)
+        super().__post_init__()
         choice("lookahead.variant", self.variant, VARIANTS)
         for name in ("epochs", "batch"):
             integer(f"lookahead.{name}", getattr(self, name))
         if self.views_per_epoch is not None:
             integer("lookahead.views_per_epoch", self.views_per_epoch)
         finite("lookahead.margin", self.margin)
-
-    def run_key(self) -> dict:
-        """What must match to resume a run: everything but epochs, device and progress (the margin
-        is part of it: the agent that picks best.pt acts with it)."""
-        d = dataclasses.asdict(self)
-        for k in ("epochs", "device", "progress"):
-            d.pop(k)
-        return d

@@ -16,6 +16,7 @@ import json
 import math
 import pickle
 import warnings
+from dataclasses import asdict, fields
 from pathlib import Path
 
 import torch
@@ -78,6 +79,20 @@ def load_checkpoint(path: Path | str, device=None) -> tuple[dict, dict]:
         raise CheckpointError(f"checkpoint {path} is damaged: its weights are not the ones saved with its metadata")
     return obj, meta
 
+
+class JsonSettings:
+    """``to_json``/``from_json`` of a model's settings dataclass (a describer's, the segmenter's),
+    stored in its model file: tuples are written as lists and read back as tuples; keys of fields
+    dropped in later versions are ignored."""
+
+    def to_json(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_json(cls, d: dict):
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: tuple(v) if isinstance(getattr(cls, k, None), tuple) else v
+                      for k, v in d.items() if k in names})
 
 
 def save_model_file(path: Path | str, model: torch.nn.Module, meta: dict, half: bool = True) -> Path:

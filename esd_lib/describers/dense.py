@@ -35,7 +35,7 @@ from esd_lib.core.cache import REPO
 from esd_lib.core.fitting import TrainingRun, fit_epochs, optimizer_step
 from esd_lib.core.runtime import default_device
 from esd_lib.describers.decoder import Vocabulary, WordDecoder, decode_texts, token_table, words_loss
-from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
+from esd_lib.describers.files import TrainingSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description, Region
 from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
 from esd_lib.describers.show_and_tell_training import start_training
@@ -48,8 +48,9 @@ STRIDE = 8  # pixels per grid cell
 
 
 @dataclass
-class DenseConfig(JsonSettings):
-    """Hyperparameters of the dense captioner and its training."""
+class DenseConfig(TrainingSettings):
+    """Hyperparameters of the dense captioner and its training (the optimisation settings are
+    those of :class:`~esd_lib.describers.files.TrainingSettings`)."""
 
     image_size: int = 64
     """side of the square uint8 RGB images (others are resized; boxes are in these pixels)"""
@@ -67,12 +68,6 @@ class DenseConfig(JsonSettings):
     pos_weight: float = 4.0
     box_weight: float = 1.0
     jitter: float = 0.08
-    lr: float = 2e-3
-    grad_clip: float = 5.0
-    batch_size: int = 64
-    epochs: int = 6
-    seed: int = 0
-    deterministic: bool = True
 
 
 
@@ -201,7 +196,7 @@ def train_dense(images, regions: list[list[TrueRegion]], config: DenseConfig | N
     images, rng = start_training(images, regions, "region lists", config.seed)
     vocab = Vocabulary.build((p for regs in regions for r in regs for p in r.phrases), config.min_word_count)
     model = DenseCaptioner(vocab, config).to(default_device(device))
-    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     keys = ("objectness", "box", "phrase")
     history = {"train_loss": [], "val_loss": [], "epoch_s": [], **{k: [] for k in keys},
                "num_parameters": num_parameters(model), "vocab_size": len(vocab)}

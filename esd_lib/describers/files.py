@@ -1,7 +1,7 @@
 """The describer models' one settings/files helper: settings as JSON, model files, describer keys.
 
 Each describer model (Show and Tell, the dense captioner, the paragraph model) keeps its
-hyperparameters in a dataclass with :class:`JsonSettings` and is saved with
+hyperparameters in a dataclass extending :class:`TrainingSettings` and is saved with
 :func:`save_model_file`: a kit checkpoint (:mod:`esd_lib.core.checkpoints`) with the weights
 (float16 by default) under ``"model"`` and JSON metadata (format, version, vocabulary, settings,
 training report). It loads with ``torch.load(weights_only=True)``; :func:`load_model_file` raises
@@ -14,29 +14,36 @@ everything derived from it, through the describer's :func:`describer_key`::
 """
 from __future__ import annotations
 
-from dataclasses import asdict, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 from esd_lib.core import checkpoints
 from esd_lib.core.cache import content_key, file_sha256, key_hash
-from esd_lib.core.checkpoints import CheckpointError
+from esd_lib.core.checkpoints import CheckpointError, JsonSettings
 from esd_lib.core.runtime import default_device
 from esd_lib.describers.decoder import Vocabulary
 
 
-class JsonSettings:
-    """``to_json``/``from_json`` of a describer's settings dataclass, stored in its model file:
-    tuples are written as lists and read back as tuples; keys of fields dropped in later versions
-    are ignored."""
+@dataclass
+class TrainingSettings(JsonSettings):
+    """The optimisation settings every describer model shares, read by its training loop
+    (:func:`esd_lib.core.fitting.fit_epochs`, seeding, Adam, batches, clipping). A model's
+    settings extend it with its architecture and may change these defaults."""
 
-    def to_json(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_json(cls, d: dict):
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: tuple(v) if isinstance(getattr(cls, k, None), tuple) else v
-                      for k, v in d.items() if k in names})
+    lr: float = 2e-3
+    """Adam learning rate."""
+    weight_decay: float = 0.0
+    """Adam L2 weight decay."""
+    grad_clip: float = 5.0
+    """Clip the gradient norm to this (LSTMs occasionally spike); 0 disables."""
+    batch_size: int = 64
+    """Images per optimisation step."""
+    epochs: int = 6
+    """Passes over the training images."""
+    seed: int = 0
+    """Seeds model initialisation, dropout, shuffling and target sampling."""
+    deterministic: bool = True
+    """Use torch's deterministic algorithms while training (cheap on CPU)."""
 
 
 def save_model_file(path, model, file_format: str, version: int, report: dict | None = None,

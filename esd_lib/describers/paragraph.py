@@ -33,7 +33,7 @@ from esd_lib.core.cache import REPO
 from esd_lib.core.fitting import TrainingRun, fit_epochs, optimizer_step
 from esd_lib.core.runtime import default_device, seed_everything
 from esd_lib.describers.decoder import PAD_ID, Vocabulary, WordDecoder, decode_texts, token_table
-from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
+from esd_lib.describers.files import TrainingSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description
 from esd_lib.describers.show_and_tell import check_images, conv_block, num_parameters
 
@@ -44,8 +44,9 @@ FILE_VERSION = 1
 
 
 @dataclass
-class ParagraphConfig(JsonSettings):
-    """Hyperparameters of the paragraph model and its training."""
+class ParagraphConfig(TrainingSettings):
+    """Hyperparameters of the paragraph model and its training (the optimisation settings are
+    those of :class:`~esd_lib.describers.files.TrainingSettings`)."""
 
     image_size: int = 64
     """side of the square uint8 RGB images the CNN sees (others are resized)"""
@@ -66,12 +67,7 @@ class ParagraphConfig(JsonSettings):
     RNNs on its pooled features, computed once (Krause et al. also start from a trained image model)"""
     stop_weight: float = 1.0
     """weight of the stop cross-entropy beside the words' cross-entropy"""
-    lr: float = 2e-3
-    grad_clip: float = 5.0
     batch_size: int = 96
-    epochs: int = 6
-    seed: int = 0
-    deterministic: bool = True
 
 
 
@@ -166,7 +162,8 @@ def train_paragraph(images, paragraphs: list[list[list[str]]], config: Paragraph
         model.cnn.requires_grad_(False)
         feats = pooled_features(model, images)
     tables = [[encode_paragraph(p, vocab, config) for p in ps] for ps in paragraphs]
-    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=config.lr)
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=config.lr,
+                           weight_decay=config.weight_decay)
     history = {"train_loss": [], "val_loss": [], "epoch_s": [], "num_parameters": num_parameters(model),
                "vocab_size": len(vocab)}
     n = len(images)

@@ -33,7 +33,7 @@ from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import CheckpointError, state_dict_sha256
 from esd_lib.core.runtime import default_device
 from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID, Vocabulary, greedy_ids, word_step
-from esd_lib.describers.files import JsonSettings, describer_key, file_fingerprint, load_model_file, save_model_file
+from esd_lib.describers.files import TrainingSettings, describer_key, file_fingerprint, load_model_file, save_model_file
 from esd_lib.describers.interface import Description, as_images
 
 #: The shipped captioner weights (made by ``tools/train_captioner.py``, see data/README.md).
@@ -44,8 +44,9 @@ FILE_VERSION = 2  # 2: the kit's checkpoint layout ("model" + "meta")
 
 # ----------------------------------------------------------------------------- config
 @dataclass
-class CaptionerConfig(JsonSettings):
-    """Hyperparameters of the captioner and its training (one place, cleanrl style)."""
+class CaptionerConfig(TrainingSettings):
+    """Hyperparameters of the captioner and its training (one place, cleanrl style; the optimisation
+    settings are those of :class:`~esd_lib.describers.files.TrainingSettings`)."""
 
     image_size: int = 64
     """side of the square uint8 RGB images the CNN sees; other sizes are resized to it"""
@@ -61,20 +62,8 @@ class CaptionerConfig(JsonSettings):
     """words rarer than this in the training references become <unk>"""
     max_len: int = 16
     """longest caption in words: training references are cut to it, decoding stops at it"""
-    lr: float = 2e-3
-    """Adam learning rate"""
-    weight_decay: float = 0.0
-    """Adam L2 weight decay"""
-    grad_clip: float = 5.0
-    """clip the gradient norm to this (LSTMs occasionally spike); 0 disables"""
     batch_size: int = 128
-    """images per optimisation step"""
-    epochs: int = 20
-    """passes over the training images (one random reference per image per pass)"""
-    seed: int = 0
-    """seeds model initialisation, dropout, shuffling and reference sampling"""
-    deterministic: bool = True
-    """use torch's deterministic algorithms while training (cheap on CPU)"""
+    epochs: int = 20  # one random reference per image per pass
 
 
 # ----------------------------------------------------------------------------- model

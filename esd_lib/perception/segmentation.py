@@ -28,7 +28,7 @@ is in :mod:`esd_lib.perception.segmentation_training`, the shipped weights are m
 from __future__ import annotations
 
 import functools
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +37,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from esd_lib.core.cache import REPO, content_key, file_sha256, get_or_build, key_hash
-from esd_lib.core.checkpoints import CheckpointError, load_model_file, save_model_file
+from esd_lib.core.checkpoints import CheckpointError, JsonSettings, load_model_file, save_model_file
 from esd_lib.core.runtime import default_device
 from esd_lib.renders.views import ViewsFile
 from esd_lib.sim import CLASS_NAMES
@@ -56,7 +56,7 @@ class SegmenterFileError(CheckpointError):
 
 # ----------------------------------------------------------------------------- config
 @dataclass(frozen=True)
-class SegmenterConfig:
+class SegmenterConfig(JsonSettings):
     """Architecture and training settings of the segmenter (one place, cleanrl style)."""
 
     widths: tuple[int, ...] = (16, 32, 64, 128)
@@ -117,14 +117,6 @@ class SegmenterConfig:
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"segmenter {name} is out of range: {getattr(self, name)!r} (see SegmenterConfig)")
-
-    def to_json(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_json(cls, d: dict) -> SegmenterConfig:
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in known})
 
 
 # ----------------------------------------------------------------------------- model
