@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from esd_lib.agent.actions import Move, action_index
-from esd_lib.agent.policy import NavPolicy, ResNet10, built_config, observe
+from esd_lib.agent.policy import ViewEncoder, built_config, observe
 from esd_lib.agent.world import RoomWorld
 from esd_lib.agent.yardsticks import PlannedPolicy, Walk
 from esd_lib.config import PolicyConfig
@@ -39,22 +39,18 @@ from esd_lib.paper import NUM_HEADINGS
 FORWARD_THEN_TURN = np.array([action_index(Move.FORWARD, r) for r in range(NUM_HEADINGS)])
 
 
-class LookaheadNet(nn.Module):
+class LookaheadNet(ViewEncoder, nn.Module):
     """Observation of a view (images uint8 (N, C, S, S), bag of words (N, L)) -> predicted scores (N, 8)."""
 
     def __init__(self, config: PolicyConfig = PolicyConfig()):
         super().__init__()
         self.config = config = built_config(config)
-        self.cnn = ResNet10(config.in_channels, config.widths, config.norm)
-        self.bow = nn.EmbeddingBag(config.vocab_size, config.bow_embed, mode="mean", padding_idx=0)
-        self.head = nn.Sequential(nn.Linear(self.cnn.out_features + config.bow_embed, 128), nn.ReLU(),
-                                  nn.Linear(128, NUM_HEADINGS))
+        features = self.build_encoder(config)  # the navigation policy's encoder
+        self.head = nn.Sequential(nn.Linear(features, 128), nn.ReLU(), nn.Linear(128, NUM_HEADINGS))
 
     @property
     def device(self) -> torch.device:
         return self.head[0].weight.device
-
-    encode = NavPolicy.encode  # the navigation policy's features: ResNet on the view, mean bag of words
 
     def forward(self, obs) -> torch.Tensor:
         return self.head(self.encode(obs))

@@ -258,24 +258,17 @@ def masked_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return logits.masked_fill(~mask.bool(), torch.finfo(logits.dtype).min)
 
 
-class NavPolicy(nn.Module):
-    """The navigation model; see the module docstring. ``state`` is the LSTM's (h, c), each (1, B, hidden)."""
+class ViewEncoder:
+    """What the navigation policy and the look-ahead network (:mod:`esd_lib.agent.lookahead`) see
+    of a view: a small ResNet on its image beside the mean embedding of its caption's words. A
+    mixin of ``nn.Module`` classes: :meth:`build_encoder` makes the two layers as ``cnn`` and ``bow``
+    (the names in their checkpoints), :meth:`encode` runs them."""
 
-    def __init__(self, config: PolicyConfig = PolicyConfig()):
-        super().__init__()
-        self.config = config = built_config(config)
+    def build_encoder(self, config: PolicyConfig) -> int:
+        """Make ``self.cnn`` and ``self.bow`` for a built ``config``; returns the feature width."""
         self.cnn = ResNet10(config.in_channels, config.widths, config.norm)
         self.bow = nn.EmbeddingBag(config.vocab_size, config.bow_embed, mode="mean", padding_idx=0)
-        feat = self.cnn.out_features + config.bow_embed
-        if config.use_prev_action:
-            self.prev_action = nn.Embedding(NUM_ACTIONS + 1, config.action_embed)
-            feat += config.action_embed
-        self.lstm = nn.LSTM(feat, config.hidden, batch_first=True)
-        self.head = nn.Linear(config.hidden, NUM_ACTIONS)
-
-    @property
-    def device(self) -> torch.device:
-        return self.head.weight.device
+        return self.cnn.out_features + config.bow_embed
 
     def encode(self, obs: Observation) -> torch.Tensor:
         """(N, 256 + bow_embed) features of flat observations: images uint8 (N, C, S, S), bow (N, L)."""
@@ -285,6 +278,24 @@ class NavPolicy(nn.Module):
         x = (x.float() / 255.0 - 0.5) / 0.25  # roughly zero-mean, unit-scale pixels
         bow = self.bow(obs.bow.to(self.device))
         return torch.cat([self.cnn(x), bow], dim=-1)
+
+
+class NavPolicy(ViewEncoder, nn.Module):
+    """The navigation model; see the module docstring. ``state`` is the LSTM's (h, c), each (1, B, hidden)."""
+
+    def __init__(self, config: PolicyConfig = PolicyConfig()):
+        super().__init__()
+        self.config = config = built_config(config)
+        feat = self.build_encoder(config)
+        if config.use_prev_action:
+            self.prev_action = nn.Embedding(NUM_ACTIONS + 1, config.action_embed)
+            feat += config.action_embed
+        self.lstm = nn.LSTM(feat, config.hidden, batch_first=True)
+        self.head = nn.Linear(config.hidden, NUM_ACTIONS)
+
+    @property
+    def device(self) -> torch.device:
+        return self.head.weight.device
 
     def forward_features(self, features, mask, prev_actions, state=None):
         """Logits (B, T, 72) and the new state from encoded features (B, T, F).
