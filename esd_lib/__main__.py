@@ -19,13 +19,10 @@ import signal
 import sys
 import time
 
+# Only the configuration is imported before the arguments are checked: torch, papermill and the
+# library's stages are imported in _run once the settings are known to be good, so a bad argument
+# or --help answers at once.
 from esd_lib.config import PRESETS, ConfigError, load_config
-from esd_lib.core.cache import cache_root, remove_stale_temporaries, writable_folder
-from esd_lib.core.cluster import dask_client, dask_executor
-from esd_lib.evaluation.java import require_java
-from esd_lib.renders.views import build_views
-from esd_lib.reproduce import NotebookFailed, reproduce, run_dir_of, select_notebooks
-from esd_lib.sim import get_backend
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -74,6 +71,8 @@ def _positive_int(text: str) -> int:
 def check_workers(workers: int | None, scheduler: str | None) -> int:
     """The worker count (default: the cores); a one-line warning for more workers than cores, a
     RuntimeError for an unreachable scheduler, both before any work."""
+    from esd_lib.core.cluster import dask_client
+
     cores = os.cpu_count() or 1
     if scheduler is not None:
         with dask_client(scheduler, connect_timeout=10.0):
@@ -89,6 +88,8 @@ def check_workers(workers: int | None, scheduler: str | None) -> int:
 def check_backend(name: str) -> None:
     """ValueError for a backend that is not registered, ImportError (one line, how to install it) for
     one whose simulator package is missing: before any work, not in the first notebook."""
+    from esd_lib.sim import get_backend
+
     backend = get_backend(name)
     check = getattr(backend, "check_available", None)  # backends may offer a cheap check
     if check is not None:
@@ -124,6 +125,9 @@ def _run(args) -> int:
     if getattr(args, "no_meteor", False):
         overrides.append("meteor=false")
     config = load_config(args.preset, overrides)  # a bad key or value fails here, before any work
+    from esd_lib.core.cache import cache_root, remove_stale_temporaries, writable_folder
+    from esd_lib.reproduce import NotebookFailed, reproduce, run_dir_of, select_notebooks
+
     check_backend(config.render.backend)
     cache = cache_root()  # CacheError when $ESD_CACHE is a file or not writable
     for option in ("out", "scheduler"):
@@ -135,6 +139,8 @@ def _run(args) -> int:
         select_notebooks(args.only)  # ValueError naming what matched nothing
         out_dir = writable_folder(run_dir_of(config, args.out), "the run folder (--out)")
         if config.meteor:
+            from esd_lib.evaluation.java import require_java
+
             require_java("METEOR in the results table (or run with --no-meteor)")
         workers = check_workers(args.workers, args.scheduler)
         removed = remove_stale_temporaries(cache, out_dir)
@@ -148,6 +154,9 @@ def _run(args) -> int:
         print(f"[reproduce] all notebooks ran; outputs in {out}")
         return 0
     if args.command == "build-views":
+        from esd_lib.core.cluster import dask_executor
+        from esd_lib.renders.views import build_views
+
         remove_stale_temporaries(cache / "views")
         start = time.perf_counter()
         if args.dask or args.scheduler:

@@ -122,7 +122,7 @@ def test_more_workers_than_cores_warns_and_an_unreachable_scheduler_fails_first(
     assert "more than this machine's" in capsys.readouterr().err
     assert cli.check_workers(None, None) == os.cpu_count()
     calls = []
-    monkeypatch.setattr(cli, "reproduce", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr("esd_lib.reproduce.reproduce", lambda *a, **k: calls.append(a))
     assert main(["reproduce", "--no-meteor", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "r")]) == 1
     assert "cannot reach the dask scheduler" in one_line_error(capsys) and not calls
 
@@ -192,3 +192,19 @@ def test_ctrl_c_of_a_notebook_prints_one_line_not_the_kernels_traceback(tmp_path
         "[reproduce] interrupted; finished work is kept and the next run resumes"], err.decode()
     _, alive = psutil.wait_procs(kernels, timeout=30)
     assert not alive
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["reproduce", "--set", "score.lam=abc"],
+                                  ["reproduce", "--set", "nosuch.key=1"], ["build-views", "--preset", "nosuch"]])
+def test_bad_arguments_and_help_answer_before_torch_is_imported(argv):
+    """The arguments and every --set are checked before torch, papermill or the library's stages are
+    imported, so a typo is reported at once (issue 32: 5 s of CPU before)."""
+    code = ("import sys\nfrom esd_lib.__main__ import main\ntry:\n    code = main(sys.argv[1:])\n"
+            "except SystemExit as e:\n    code = e.code\n"
+            "heavy = [m for m in ('torch', 'papermill', 'matplotlib', 'esd_lib.sim.render') if m in sys.modules]\n"
+            "print('HEAVY', heavy)\nsys.exit(code)")
+    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=60)
+    assert done.returncode == (0 if argv == ["--help"] else (2 if "--preset" in argv else 1)), done.stderr
+    assert "HEAVY []" in done.stdout, done.stdout
+    if "--set" in argv:  # argparse's own errors (an unknown preset) come with its usage line
+        assert done.stderr.count("\n") == 1, done.stderr

@@ -17,6 +17,10 @@ LAYERS = ["paper", "core", "sim", "config", "lexicon", "renders", "annotations",
 MAX_MODULES = 10
 #: Third-party packages that are optional extras: the only imports allowed inside functions.
 OPTIONAL = {"transformers", "ai2thor", "dask", "distributed", "sb3_contrib", "stable_baselines3"}
+#: Modules allowed to import inside functions, and why: the command line checks its arguments and the
+#: run configuration before torch and the library's stages are imported (issue 32: a bad --set answers
+#: at once), so the configuration and the backend registry it names must load without torch.
+DEFERRED_IMPORTS = {"esd_lib.__main__", "esd_lib.config.checks", "esd_lib.sim"}
 
 
 def modules():
@@ -53,7 +57,7 @@ def test_imports_run_one_way(path):
     tree = ast.parse(path.read_text())
     for line, target, names, local in kit_imports(tree, name):
         top = target.split(".")[0]
-        if local:
+        if local and name not in DEFERRED_IMPORTS:
             assert top in OPTIONAL, f"{name}:{line}: function-local import of {target}; import at the top " \
                                     "(only optional extras may be imported inside functions)"
         if top != "esd_lib":
@@ -166,4 +170,4 @@ def test_the_readme_layout_diagram_names_every_module():
     named = set(re.findall(r"([a-z0-9_]+)\.py", diagram))
     present = {p.stem for p in PACKAGE.rglob("*.py") if p.stem != "__init__"}
     assert present - named == set(), f"modules missing from the README's diagram: {sorted(present - named)}"
-    assert named - present == set(), f"the README's diagram names modules that do not exist: {sorted(named - present)}"
+    assert named - present - {"__init__"} == set(), f"the README's diagram names modules that do not exist: {sorted(named - present)}"

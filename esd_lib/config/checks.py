@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 import re
 
-import torch
-
 MAX_RENDER_SIZE = 512  # render.size: a room of 1,560 viewpoints at 512 px is 3.3 GB of frames
 MAX_IMAGE_SIZE = 256  # il/rl.image_size: the paper preset's observation bank at 256 px would be ~50 GB
 
@@ -55,6 +53,8 @@ def device_name(name: str, value) -> None:
     require(value is None or (isinstance(value, str) and _DEVICE.fullmatch(value) is not None),
              f"{name} must be None (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N', got {value!r}")
     if value is not None and value.startswith("cuda"):
+        import torch  # only a CUDA device needs torch to check: the configuration loads without it
+
         count = torch.cuda.device_count() if torch.cuda.is_available() else 0
         index = int(value.partition(":")[2] or 0)
         have = f"{count} CUDA devices (cuda:0..cuda:{count - 1})" if count else "no CUDA device; use 'cpu' or None"

@@ -5,7 +5,7 @@ room's file once (a :class:`ViewsFile`: its key, path and layout), and the stage
 from there: the scores and the segmenter's predictions are keyed by its ``key``. ``build_views``
 renders the rooms that are not cached yet, in parallel through any ``concurrent.futures.Executor``
 (a process pool by default), with a progress bar; ``load_views`` reads one room back. Files are
-keyed by the room id, the backend (procedural by default, see :mod:`esd_lib.sim.backends`) and
+keyed by the room id, the backend (procedural by default, see :mod:`esd_lib.sim`) and
 its versions, the render size and the camera, so changing any of them rebuilds instead of
 silently reusing old pixels. A killed build resumes: finished rooms are complete files,
 unfinished ones do not exist.

@@ -4,11 +4,11 @@ render(room, viewpoints) -> rgb, class ids, instance ids and depth for every vie
 
 How a frame is made, per chunk of views:
 
-1. :func:`~esd_lib.sim.camera.camera_rays` gives one ray per pixel.
+1. :func:`~esd_lib.sim.rays.camera_rays` gives one ray per pixel.
 2. The room shell (floor, ceiling, four walls) is one box seen from inside, so each ray's exit
    from it is found in O(1) (:func:`_shell_hits`).
 3. The other boxes (furniture, things on walls) are culled per tile of 8x8 pixels by their
-   projection (:func:`esd_lib.sim.camera.screen_rects`); each tile's rays are slab-tested against its
+   projection (:func:`esd_lib.sim.rays.screen_rects`); each tile's rays are slab-tested against its
    candidates only (:func:`_box_hits`). A box wins over the shell on ties (a painting flush
    with the wall shows), and a lower box index over a higher one.
 4. The face hit, the hit point and the box give a Lambert-shaded, procedurally textured colour
@@ -28,8 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from esd_lib.sim.camera import (
-    Camera,
+from esd_lib.sim.camera import Camera
+from esd_lib.sim.classes import CLASS_ID, FABRIC, GLASS, METAL, PLASTER, TILES, WOOD
+from esd_lib.sim.rays import (
     camera_axes,
     camera_rays,
     group_by_count,
@@ -37,7 +38,6 @@ from esd_lib.sim.camera import (
     screen_rects,
     tile_candidates,
 )
-from esd_lib.sim.classes import CLASS_ID, FABRIC, GLASS, METAL, PLASTER, TILES, WOOD
 from esd_lib.sim.room import Room, check_viewpoints
 
 RENDERER_VERSION = 1  # bump whenever the pixels change: the frame cache keys on it
@@ -298,7 +298,7 @@ def _box_hits(scene: _Scene, eye, inv, t_near, candidates):
     Args:
         eye: (V, 3). inv: (3, N, Q) inverse ray directions of the Q pixels of each of the
             N = V * T tiles. t_near: (T, Q) smallest distance that counts, the same in every
-            view. candidates: (N, B) bool from :func:`~esd_lib.sim.camera.tile_candidates`.
+            view. candidates: (N, B) bool from :func:`~esd_lib.sim.rays.tile_candidates`.
     Returns:
         t (N, Q) entry distance, at least 1e6 where no box is hit; k (N, Q) int64 index among
         the room's boxes of the box hit; face (N, Q) uint8 face index by which the ray enters.
