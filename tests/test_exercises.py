@@ -16,7 +16,7 @@ import pytest
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import NavPolicy, ObservationBank
 from esd_lib.annotations.regions import target_corpus
-from esd_lib.app.exercises import EXERCISES, check, judge
+from esd_lib.app.exercises import EXERCISES, check, hint, judge
 from esd_lib.app.stepper import StepperModel
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
@@ -69,7 +69,7 @@ def test_every_exercise_is_checked_in_its_notebook_and_solved(stem):
     module = solutions(stem)
     for eid in registered:
         assert hasattr(module, "ex_" + eid.replace(".", "_")), f"no solution for {eid} in solutions/{stem}.py"
-        assert EXERCISES[eid].hint, eid
+        assert EXERCISES[eid].hints and all(EXERCISES[eid].hints), eid
 
 
 def test_a_placeholder_or_failing_answer_is_not_yet_and_raises_nothing(capsys):
@@ -80,7 +80,57 @@ def test_a_placeholder_or_failing_answer_is_not_yet_and_raises_nothing(capsys):
     assert "not yet" in capsys.readouterr().out
     check("03.3", (0, 0), world=stand_in_world("FloorPlan420", size=16))
     out = capsys.readouterr().out
-    assert out.startswith("03.3 not yet:") and "hint:" in out
+    assert out.startswith("03.3 not yet:") and "hint" in out and EXERCISES["03.3"].hints[0] in out
+
+
+#: The exercises whose one hint used to be the answer itself: now a nudge first, the recipe last.
+TIERED = ("02.1", "02.2", "03.3", "05.2", "06.2", "06.3", "07.2", "07.3")
+
+
+@pytest.mark.parametrize("eid", TIERED)
+def test_hints_go_from_a_nudge_to_the_answer(eid):
+    hints = EXERCISES[eid].hints
+    assert len(hints) >= 2, f"{eid} has one hint: {hints}"
+    recipe = re.findall(r"[A-Za-z_.]+\(", hints[-1])  # the calls the last hint spells out
+    assert not [c for c in recipe if c in hints[0]], f"{eid}'s first hint already names {recipe}"
+
+
+def test_hint_prints_the_next_tier_each_call_and_returns_nothing(capsys, monkeypatch):
+    from esd_lib.app import exercises_registry
+
+    monkeypatch.setattr(exercises_registry, "_hints_shown", {})
+    hints = EXERCISES["02.1"].hints
+    printed = []
+    for _ in range(len(hints) + 1):  # one call past the last tier repeats it
+        assert hint("02.1") is None
+        printed.append(capsys.readouterr().out)
+    assert [h in out for h, out in zip(hints, printed)] == [True] * len(hints)
+    assert printed[0].startswith(f"02.1 hint 1 of {len(hints)}") and hints[-1] not in printed[0]
+    assert hints[-1] in printed[-1] and hints[-1] in printed[-2]
+    hint("02.1", level=1)
+    assert hints[0] in capsys.readouterr().out
+    hint("02.1")  # counting goes on from the tier asked for
+    assert hints[1] in capsys.readouterr().out
+    hint("02.1", level=len(hints) + 1)
+    assert capsys.readouterr().out.strip() == f"02.1 has hints 1 to {len(hints)}, not {len(hints) + 1}"
+    hint("99.9")
+    assert capsys.readouterr().out.startswith("there is no exercise '99.9'")
+
+
+def test_check_shows_only_the_first_hint(capsys):
+    check("07.3", 0, world=stand_in_world("FloorPlan420", size=16))
+    out = capsys.readouterr().out
+    hints = EXERCISES["07.3"].hints
+    assert out.startswith("07.3 not yet:") and hints[0] in out and hints[-1] not in out, out
+
+
+def test_a_lone_string_for_a_set_of_names_gets_one_clear_line(quick):
+    room = load_room("FloorPlan401")
+    contexts = {"06.1": {}, "02.2": {"score": quick.score},
+                "00.2": {"room": room, "viewpoints": room.all_viewpoints()[:2], "size": 16}}
+    for eid, context in contexts.items():
+        ok, why = judge(eid, "METEOR", **context)  # a string, not {"METEOR"}: once split into its letters
+        assert not ok and why.startswith("expected a set of names") and "\n" not in why, (eid, why)
 
 
 @pytest.fixture(scope="module")
