@@ -191,7 +191,7 @@ assert seg["pixel_accuracy"] > 0.8, seg["pixel_accuracy"]
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/00_environment.py`.
 #
 # **1.** A larger living room: how many viewpoints does `"FloorPlan220"` have (add it to

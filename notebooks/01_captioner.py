@@ -201,7 +201,7 @@ for m in mistakes(val, cand_shipped, limit=5):
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/01_captioner.py`.
 #
 # **1.** Set `epochs = 10` in the parameters cell and re-run: what fraction of the shipped weights'

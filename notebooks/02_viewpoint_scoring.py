@@ -282,7 +282,7 @@ assert all_sim.max() <= 1 + 1e-9 and lam * all_rich.max() < all_sim.max()
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/02_viewpoint_scoring.py`.
 #
 # **1.** Weigh richness five times (`score.lam=5`): rescore the val/test rooms' cached captions and

@@ -276,7 +276,7 @@ assert draws["random"].lengths.mean() > draws["nearest"].lengths.mean()  # the p
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/03_demonstrations.py`.
 #
 # **1.** The other expert (`demos.expert=keep-heading`): what share of its demonstrations in the

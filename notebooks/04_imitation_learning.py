@@ -429,7 +429,7 @@ fig.tight_layout()
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/04_imitation_learning.py`.
 #
 # **1.** Make the expert turn late (`demos.expert=keep-heading`; re-running notebooks 03 and 04

@@ -317,7 +317,7 @@ print(f"paper recipe: the selection score moves at most {max(abs(x - paper_curve
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/05_rl_finetuning.py`.
 #
 # **1.** More updates (`rl.updates=240`)? Read the budget study above first: at which update does

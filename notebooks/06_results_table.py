@@ -402,7 +402,7 @@ display(Markdown(
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/06_results_table.py`.
 #
 # **1.** Evaluate with `overrides = ["meteor=false"]` (no Java needed): which columns of the table

@@ -251,7 +251,7 @@ print(f"{m.room_id}: the best and the worst of the 8 headings of a position diff
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/07_manual_agent.py`.
 #
 # **1.** Play an episode from a random start (Reset with the start box empty) and Stop where you

@@ -387,7 +387,7 @@ display(Markdown("\n".join(lines)))
 #
 # Each exercise ends in a code cell: put your answer in place of `None` and run it. The check
 # computes the expected answer from the library and this run's data and prints **right** or
-# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, then more each call). Worked solutions:
+# **not yet**, with why and a hint (`hint("NN.k")` prints a nudge, more each call). Solutions:
 # `notebooks/solutions/08_other_description_tasks.py`.
 #
 # **1.** A stricter dense describer: how many regions does `DenseDescriber(min_confidence=0.6)` keep

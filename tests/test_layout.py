@@ -170,4 +170,5 @@ def test_the_readme_layout_diagram_names_every_module():
     named = set(re.findall(r"([a-z0-9_]+)\.py", diagram))
     present = {p.stem for p in PACKAGE.rglob("*.py") if p.stem != "__init__"}
     assert present - named == set(), f"modules missing from the README's diagram: {sorted(present - named)}"
-    assert named - present - {"__init__"} == set(), f"the README's diagram names modules that do not exist: {sorted(named - present)}"
+    missing = named - present - {"__init__"}
+    assert missing == set(), f"the README's diagram names modules that do not exist: {sorted(missing)}"
