@@ -1,7 +1,7 @@
 """Notebooks are stored clean: ``NN_name.py`` (jupytext percent format) is the only committed form.
 
 The ``NN_name.ipynb`` beside each is made on demand (``make notebooks``, or JupyterLab through the
-jupytext pairing in ``pyproject.toml``) and git-ignored, so running and saving a notebook in
+jupytext pairing in ``notebooks/jupytext.toml``) and git-ignored, so running and saving a notebook in
 JupyterLab can never put outputs or widget state into git. The ``.py`` must already be in the form
 jupytext writes (else saving in JupyterLab would change it), and the parameters cell must be tagged
 for papermill.
@@ -45,7 +45,7 @@ def test_script_is_in_the_form_jupytext_saves(script):
     """Saving in JupyterLab rewrites the .py with jupytext: a committed .py in another form would
     show as modified after a plain open-and-save."""
     text = script.read_text()
-    config = load_jupytext_config(str(NOTEBOOKS))  # pyproject.toml's [tool.jupytext], as JupyterLab reads it
+    config = load_jupytext_config(str(NOTEBOOKS))  # notebooks/jupytext.toml, as JupyterLab rooted there reads it
     assert config is not None and "ipynb,py:percent" in config.formats, "the jupytext pairing is not configured"
     assert jupytext.writes(jupytext.reads(text, fmt="py:percent"), fmt="py:percent", config=config) == text, (
         f"{script.name} is not in jupytext's own form: run `make notebooks` and commit the .py")

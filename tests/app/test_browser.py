@@ -6,7 +6,9 @@ Installs Debian's chromium when /usr/bin/chromium is missing (CI installs it bef
 outputs or checkpoints into notebooks/; it is shut down in a ``finally`` even when the test
 fails. For each window size of :data:`WINDOWS` (the notebook is run once, then the window is
 resized) the test measures the app's buttons and images and takes a screenshot,
-``$ESD_RUN_DIR/manual_agent_<W>x<H>.png`` (default runs/browser/).
+``$ESD_RUN_DIR/manual_agent_<W>x<H>.png`` (default runs/browser/). The copy carries the kit's own
+jupytext configuration, the file JupyterLab finds when rooted where ``make lab`` roots it, and the
+test ends by editing a cell and saving: the edit must reach the ``.py``.
 """
 from __future__ import annotations
 
@@ -318,8 +320,7 @@ def try_start_box_and_policy_episode(page, screenshot: Path) -> dict:
     return seen
 
 
-# The repository's [tool.jupytext] settings (pyproject.toml), for the copy the server opens.
-JUPYTEXT_PAIRING = 'formats = "ipynb,py:percent"\nnotebook_metadata_filter = "-all,kernelspec"\n'
+EDIT_MARK = "An edit saved in JupyterLab."  # typed into the first markdown cell, then saved
 
 
 def _is_dirty(page) -> bool:
@@ -342,19 +343,43 @@ def save_and_read_back(page, script: Path, ipynb: Path) -> dict:
             "saved_ipynb_outputs": sum(len(c.get("outputs", [])) for c in saved.cells if c.cell_type == "code")}
 
 
+def edit_and_save(page, script: Path) -> dict:
+    """Type :data:`EDIT_MARK` at the end of the first markdown cell and press Ctrl+S, as a person
+    editing the notebook would; what the committed .py holds afterwards."""
+    cell = page.locator(".jp-MarkdownCell").first
+    cell.scroll_into_view_if_needed()
+    cell.dblclick()  # a rendered markdown cell opens its editor on a double click
+    editor = cell.locator(".cm-content")
+    editor.click()
+    page.keyboard.press("Control+End")
+    page.keyboard.type(f"\n\n{EDIT_MARK}")
+    page.keyboard.press("Escape")
+    page.keyboard.press("Control+s")
+    page.wait_for_function("() => !document.querySelector('.lm-TabBar-tab.lm-mod-current.jp-mod-dirty')",
+                           timeout=30_000)
+    page.wait_for_timeout(1000)
+    return {"script_after_edit": script.read_text()}
+
+
 def drive_stepper_notebook(notebook: Path, screenshots: Path, tmp: Path) -> dict:
     """Open ``notebook`` in JupyterLab, run all cells, click a move, then measure the app in each
     window of :data:`WINDOWS` (screenshots into the folder ``screenshots``); returns what was seen."""
     from playwright.sync_api import sync_playwright
 
     chromium = ensure_chromium()
+    from test_jupytext_pairing import lab_root, pairing_seen_by_lab
+
     from esd_lib.reproduce import write_ipynb
 
     root = tmp / "notebooks"
     root.mkdir()
-    # the layout of a checkout: the committed .py, the jupytext pairing, the .ipynb made from them
+    # the layout of a checkout as `make lab` serves it: the committed .py, the kit's own jupytext
+    # configuration (the file JupyterLab rooted where `make lab` roots it finds), the .ipynb
+    config_file, _ = pairing_seen_by_lab(lab_root(), f"{notebook.stem}.ipynb")
+    assert config_file is not None, f"JupyterLab rooted at {lab_root()} finds no jupytext configuration"
+    (root / config_file).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(lab_root() / config_file, root / config_file)
     shutil.copy(notebook, root / notebook.name)
-    (root / "jupytext.toml").write_text(JUPYTEXT_PAIRING)
     ipynb = write_ipynb(notebook, root)
     seen = {"windows": {}}
     screenshots.mkdir(parents=True, exist_ok=True)
@@ -394,6 +419,7 @@ def drive_stepper_notebook(notebook: Path, screenshots: Path, tmp: Path) -> dict
                 seen["windows"][f"{width}x{height}"] = measure_layout(page, stepper, width, height, shot)
             seen.update(try_start_box_and_policy_episode(page, screenshots / "manual_agent_policy_episode.png"))
             seen.update(save_and_read_back(page, root / notebook.name, ipynb))
+            seen.update(edit_and_save(page, root / notebook.name))
         except Exception:
             try:  # whatever the page showed when it went wrong, for the person debugging
                 page.screenshot(path=str(screenshots / "manual_agent_failed.png"))
@@ -426,7 +452,8 @@ def test_manual_agent_notebook_in_a_real_browser(tmp_path):
         pytest.fail(f"notebook 07 needs the shipped captioner {DEFAULT_CAPTIONER}")
     run_dir = Path(os.environ.get("ESD_RUN_DIR") or REPO / "runs" / "browser")
     seen = drive_stepper_notebook(NOTEBOOK, run_dir, tmp_path)
-    print(json.dumps({k: v for k, v in seen.items() if k != "windows"}, indent=1, ensure_ascii=False))
+    print(json.dumps({k: v for k, v in seen.items() if k not in ("windows", "script_after_edit")}, indent=1,
+                     ensure_ascii=False))
     print(json.dumps({k: summarise(w) for k, w in seen["windows"].items()}, indent=1))
     assert seen["step_before"] == "step 0", seen
     assert seen["step_after"] == "step 1", seen
@@ -449,6 +476,8 @@ def test_manual_agent_notebook_in_a_real_browser(tmp_path):
     assert seen["dirty_after_open"] is False, seen
     assert seen["script_unchanged_by_save"], "saving in JupyterLab changed the committed .py"
     assert seen["saved_ipynb_outputs"] > 0, seen  # the save did happen, into the .ipynb
+    # an edited cell saved with Ctrl+S reaches the committed .py (the pairing works as `make lab` starts Lab)
+    assert f"# {EDIT_MARK}" in seen.pop("script_after_edit"), "saving in JupyterLab did not write the .py"
 
 
 # Every executed notebook of a run, as a student opens it: no MathJax error, and no figure shrunk
