@@ -35,6 +35,7 @@ from esd_lib.evaluation.methods import IL_ROWS, LEARNED_METHODS, LOOKAHEAD_ROWS,
 from esd_lib.evaluation.table import evaluation_starts
 from esd_lib.perception.segmentation import ensure_predicted_classes, predictions_path, segmenter_sha256
 from esd_lib.renders.views import build_views
+from esd_lib.evaluation.trained import check_trained
 from esd_lib.train.il import train_il
 from esd_lib.train.lookahead import load_lookahead, train_lookahead
 from esd_lib.train.rl import literature_recipe, train_rl
@@ -45,6 +46,8 @@ METHOD_DIRS = {name: REGISTRY[name].folder for name in LEARNED_METHODS}
 IL_METHODS = {name: (REGISTRY[name].variant, REGISTRY[name].segmentation or "learned") for name in IL_ROWS}
 
 
+#: The IL row whose best.pt the IL+RL rows fine-tune.
+RL_INIT = "IL (RGB+Segm.)"
 def segmentation_of(method: str, config: RunConfig) -> str:
     """The Segm. input a method's policy reads: "oracle" for the oracle-segmentation row, else the run's."""
     m = REGISTRY.get(method)
@@ -137,13 +140,19 @@ def checkpoint_dir(run_dir: Path | str, method: str, seed: int) -> Path:
     return Path(run_dir) / "checkpoints" / METHOD_DIRS[method] / f"seed{seed}"
 
 
-def best_checkpoint(run_dir: Path | str, method: str, seed: int) -> Path:
+def best_checkpoint(run_dir: Path | str, method: str, seed: int, config: RunConfig | None = None) -> Path:
     """The best.pt of a trained method, or its last.pt when the run never validated (its last.pt records
-    no best score); FileNotFoundError naming the file otherwise, never a silent fall-back to last.pt."""
+    no best score); FileNotFoundError naming the file otherwise, never a silent fall-back to last.pt.
+
+    With ``config`` the run must also be finished and made with its settings
+    (:func:`esd_lib.evaluation.trained.check_trained`; a TrainedMismatch names what differs)."""
     folder = checkpoint_dir(run_dir, method, seed)
     best, last = folder / "best.pt", folder / "last.pt"
     if best.exists():
         return best
+    if config is not None and (best.exists() or last.exists()):
+        init = best_checkpoint(run_dir, RL_INIT, seed, config) if REGISTRY[method].training == "il+rl" else None
+        check_trained(folder, method, seed, config, init)
     if last.exists():
         score = load_checkpoint(last)[1].get("best")
         if not (isinstance(score, (int, float)) and math.isfinite(score)):  # never validated: last.pt is the result
@@ -159,7 +168,7 @@ def load_method_policy(run_dir: Path | str, method: str, seed: int, config: RunC
     """The trained policy of a learned method from its best checkpoint, ready for
     :func:`~esd_lib.agent.episodes.run_episodes`: a NavPolicy, or for the kit recipe a
     LookaheadPolicy acting with the run's ``lookahead.margin``."""
-    path = best_checkpoint(run_dir, method, seed)
+    path = best_checkpoint(run_dir, method, seed, config)  # refused unless finished with config's settings
     if REGISTRY[method].training == "lookahead":
         return LookaheadPolicy(load_lookahead(path), config.lookahead.margin, name=method)
     return load_policy(path)
@@ -249,7 +258,7 @@ def rl_jobs(config: RunConfig, run_dir: Path | str) -> list[TrainingJob]:
     and IL+RL with the literature's recipe (an extra row); the IL+RL ones start from IL (RGB+Segm.)."""
     jobs = []
     for s in config.seeds:
-        il = str(best_checkpoint(run_dir, "IL (RGB+Segm.)", s))
+        il = str(best_checkpoint(run_dir, RL_INIT, s, config))  # never fine-tune an unfinished or other IL run
         jobs += [TrainingJob("IL+RL (RGB+Segm.)", s, config, str(run_dir), config.rl, il),
                  TrainingJob("RL (RGB+Segm.)", s, config, str(run_dir), config.rl),
                  TrainingJob("IL+RL (RGB+Segm.), entropy + Adam", s, config, str(run_dir),

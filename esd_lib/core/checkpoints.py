@@ -157,7 +157,7 @@ def resume(run_dir: Path | str, run_key: dict, device=None, files=("last.pt", "b
         state, meta = load_checkpoint(last, device)
         if meta.get("run_key") != json.loads(json.dumps(run_key)):
             reason = "it was made by another run (settings or inputs differ: " + ", ".join(
-                _differences(meta.get("run_key"), json.loads(json.dumps(run_key)))) + ")"
+                differences(meta.get("run_key"), json.loads(json.dumps(run_key)))) + ")"
         elif (run_dir / "best.pt").exists():
             load_checkpoint(run_dir / "best.pt")  # a damaged best.pt must not survive a resume
             return state, meta
@@ -179,13 +179,13 @@ def _validated(meta: dict) -> bool:
     return isinstance(best, (int, float)) and math.isfinite(best)
 
 
-def _differences(old, new, prefix: str = "") -> list[str]:
-    """Dotted names of the entries that differ between two run keys (nested dicts)."""
+def differences(old, new, prefix: str = "") -> list[str]:
+    """Dotted names of the entries that differ between two nested dicts (run keys, configurations)."""
     if not isinstance(old, dict) or not isinstance(new, dict):
         return [prefix.rstrip(".") or "run key"] if old != new else []
     out = []
     for k in sorted(set(old) | set(new)):
-        out += _differences(old.get(k), new.get(k), f"{prefix}{k}.")
+        out += differences(old.get(k), new.get(k), f"{prefix}{k}.")
     return out
 
 
