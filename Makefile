@@ -32,7 +32,8 @@ notebooks: setup  # make (or bring up to date) the git-ignored notebooks/NN_name
 
 lab: notebooks  # JupyterLab on the series; saving writes the .ipynb (ignored) and the .py (its text only)
 	$(PY) -c "from esd_lib.reproduce import ensure_kernel; ensure_kernel()"  # "Python (ESD kit)"
-	$(VENV)/bin/jupyter lab notebooks/
+	# lab-settings/overrides.json: the kit's JupyterLab defaults (a saved notebook keeps its widgets' state)
+	$(VENV)/bin/jupyter lab --LabApp.app_settings_dir=$(CURDIR)/lab-settings notebooks/
 
 bench: setup
 	$(PY) benchmarks/bench_render.py

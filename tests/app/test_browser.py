@@ -84,6 +84,8 @@ def _descendants(pid: int) -> list:
 @contextmanager
 def jupyter_lab(root_dir: Path, work: Path):
     """A JupyterLab server on a free port with a random token; yields (base url, token, log path)."""
+    from test_lab_config import lab_flags
+
     from esd_lib.reproduce import ensure_kernel
 
     ensure_kernel()  # the notebook's kernelspec "esd-kit", pointing at this interpreter
@@ -96,6 +98,7 @@ def jupyter_lab(root_dir: Path, work: Path):
     cmd = [str(jupyter), "lab"] if jupyter.exists() else [sys.executable, "-m", "jupyterlab"]
     cmd += ["--no-browser", "--ServerApp.ip=127.0.0.1", f"--ServerApp.port={port}",
             f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={root_dir}", "--ServerApp.port_retries=0"]
+    cmd += lab_flags()  # the kit's JupyterLab settings, as `make lab` passes them
     if os.geteuid() == 0:  # CI and this machine run as root
         cmd.append("--allow-root")
     env = {**os.environ, "JUPYTERLAB_SETTINGS_DIR": str(work / "settings"),
@@ -320,6 +323,7 @@ def try_start_box_and_policy_episode(page, screenshot: Path) -> dict:
     return seen
 
 
+WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
 EDIT_MARK = "An edit saved in JupyterLab."  # typed into the first markdown cell, then saved
 
 
@@ -339,8 +343,23 @@ def save_and_read_back(page, script: Path, ipynb: Path) -> dict:
                            timeout=30_000)
     page.wait_for_timeout(1000)
     saved = nbformat.read(ipynb, as_version=4)
-    return {**seen, "script_unchanged_by_save": script.read_text() == before, "saved_metadata": saved.metadata,
-            "saved_ipynb_outputs": sum(len(c.get("outputs", [])) for c in saved.cells if c.cell_type == "code")}
+    return {**seen, "script_unchanged_by_save": script.read_text() == before,
+            "saved_metadata_keys": sorted(saved.metadata),
+            "saved_ipynb_outputs": sum(len(c.get("outputs", [])) for c in saved.cells if c.cell_type == "code"),
+            "saved_widget_views": len(widget_views(saved)), "widget_models_not_saved": unsaved_widget_models(saved)}
+
+
+def widget_views(nb) -> list[str]:
+    """The model ids the widget outputs of ``nb`` display."""
+    return [o["data"][WIDGET_VIEW]["model_id"] for c in nb.cells if c.cell_type == "code"
+            for o in c.get("outputs", []) if WIDGET_VIEW in o.get("data", {})]
+
+
+def unsaved_widget_models(nb) -> list[str]:
+    """Model ids shown by an output but absent from the saved widget state: a reopened notebook
+    shows "Error displaying widget: model not found" for each."""
+    state = nb.metadata.get("widgets", {}).get("application/vnd.jupyter.widget-state+json", {}).get("state", {})
+    return sorted(set(widget_views(nb)) - set(state))
 
 
 def edit_and_save(page, script: Path) -> dict:
@@ -367,7 +386,7 @@ def drive_stepper_notebook(notebook: Path, screenshots: Path, tmp: Path) -> dict
     from playwright.sync_api import sync_playwright
 
     chromium = ensure_chromium()
-    from test_jupytext_pairing import lab_root, pairing_seen_by_lab
+    from test_lab_config import lab_root, pairing_seen_by_lab
 
     from esd_lib.reproduce import write_ipynb
 
@@ -476,6 +495,8 @@ def test_manual_agent_notebook_in_a_real_browser(tmp_path):
     assert seen["dirty_after_open"] is False, seen
     assert seen["script_unchanged_by_save"], "saving in JupyterLab changed the committed .py"
     assert seen["saved_ipynb_outputs"] > 0, seen  # the save did happen, into the .ipynb
+    # the saved .ipynb keeps its widgets' state: reopened, the app shows instead of "model not found"
+    assert seen["saved_widget_views"] > 0 and seen["widget_models_not_saved"] == [], seen
     # an edited cell saved with Ctrl+S reaches the committed .py (the pairing works as `make lab` starts Lab)
     assert f"# {EDIT_MARK}" in seen.pop("script_after_edit"), "saving in JupyterLab did not write the .py"
 
