@@ -23,11 +23,16 @@ from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
 from jupyter_client.manager import AsyncKernelManager
 
 from esd_lib.config import RunConfig, load_config
-from esd_lib.core.cache import REPO
+from esd_lib.core.cache import REPO, atomic_write
+from esd_lib.core.checkpoints import differences
 
 NOTEBOOKS = REPO / "notebooks"
 KERNEL = "esd-kit"
 RESULT_FILES = ("results.json", "results.csv", "results.md")
+#: The other files of notebook 06's table.
+TABLE_EXTRAS = ("results_meta.json", "results_extra.json")
+#: Which notebook writes each key of ``perception.json``.
+PERCEPTION_KEYS = {"segmentation": "00", "score": "02"}
 
 
 class NotebookFailed(RuntimeError):
@@ -149,8 +154,6 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     series = select_notebooks(only)
     out_dir = run_dir_of(config, out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "config.json").write_text(json.dumps(
-        {"preset": preset, "overrides": list(overrides), "config": config.to_dict()}, indent=1) + "\n")
     kernel = ensure_kernel()
     params = {"preset": preset, "overrides": list(overrides), "run_dir": str(out_dir), "workers": workers,
               "scheduler": scheduler}
@@ -161,15 +164,58 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
         run_notebook(path, out_dir, params, kernel)
         print(f"[reproduce] {path.stem}.ipynb done in {time.perf_counter() - start:.1f} s", flush=True)
     print(f"[reproduce] {len(series)} notebooks in {(time.perf_counter() - started) / 60:.1f} min", flush=True)
-    if any(p.name.startswith("02") for p in series):
-        path = out_dir / "perception.json"
-        perception = json.loads(path.read_text()) if path.exists() else {}
-        missing = [k for k in ("segmentation", "score") if k not in perception]
-        if missing:
-            raise NotebookFailed(f"notebooks 00 and 02 ran but {path} lacks {missing}")
+    check_outputs(out_dir, series)
+    record_config(out_dir, {"preset": preset, "overrides": list(overrides), "config": config.to_dict()}, series)
     if any(p.name.startswith("06") for p in series):
+        print((out_dir / "results.md").read_text(), flush=True)
+    return out_dir
+
+
+def check_outputs(out_dir: Path, series: list[Path]) -> None:
+    """NotebookFailed when a notebook that ran did not write its outputs: its key of
+    ``perception.json`` (:data:`PERCEPTION_KEYS`), or notebook 06's results files. A key whose
+    notebook did not run is only noted: ``--only 02`` is not a failure of notebook 00."""
+    ran = {p.name[:2] for p in series}
+    path = out_dir / "perception.json"
+    perception = read_json(path) if path.exists() else {}
+    for key, notebook in PERCEPTION_KEYS.items():
+        if key in perception:
+            continue
+        if notebook in ran:
+            raise NotebookFailed(f"notebook {notebook} ran but {path} lacks {key!r}, which it writes")
+        if ran & set(PERCEPTION_KEYS.values()):
+            print(f"[reproduce] note: {path} has no {key!r} yet; notebook {notebook} writes it", flush=True)
+    if "06" in ran:
         missing = [n for n in RESULT_FILES if not (out_dir / n).exists()]
         if missing:
             raise NotebookFailed(f"06_results_table.ipynb ran but did not write {missing} into {out_dir}")
-        print((out_dir / "results.md").read_text(), flush=True)
-    return out_dir
+
+
+def record_config(out_dir: Path, record: dict, series: list[Path]) -> None:
+    """Write ``config.json`` (preset, overrides, resolved configuration) once the series has run.
+
+    Written after the run, not before, so a refused or failed run leaves the record of the run
+    whose results the folder holds. A run with other settings that does not remake the table
+    removes the old table: those numbers were not made with the settings config.json now names."""
+    path, record = out_dir / "config.json", json.loads(json.dumps(record))  # tuples as JSON reads them back
+    old = read_json(path).get("config") if path.exists() else None
+    if old is not None and old != record["config"] and not any(p.name.startswith("06") for p in series):
+        stale = [n for n in (*RESULT_FILES, *TABLE_EXTRAS) if (out_dir / n).exists()]
+        for name in stale:
+            (out_dir / name).unlink()
+        if stale:
+            print(f"[reproduce] removed {', '.join(stale)}: made with other settings than this run's "
+                  f"({', '.join(differences(old, record['config']))}); --only 06 makes them again", flush=True)
+    atomic_write(path, lambda f: f.write((json.dumps(record, indent=1) + "\n").encode()))
+
+
+def read_json(path: Path) -> dict:
+    """A JSON object file of the run folder; NotebookFailed naming it when it is not one."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as err:
+        raise NotebookFailed(f"{path} is not valid JSON ({err}); delete it and rerun the notebook that "
+                             "writes it") from None
+    if not isinstance(data, dict):
+        raise NotebookFailed(f"{path} holds a {type(data).__name__}, not a JSON object; delete it and rerun")
+    return data

@@ -1,0 +1,84 @@
+"""Issue 36, "Nothing silently wrong, third round": each fault case, reproduced, and what the kit does now."""
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from esd_lib.agent.demonstrations import make_demonstrations
+from esd_lib.agent.episodes import all_starts
+from esd_lib.config import DemoConfig, load_config
+from esd_lib.evaluation.trained import TrainedMismatch
+from esd_lib.pipeline import checkpoint_dir, load_method_policy
+from esd_lib.reproduce import NotebookFailed, check_outputs, record_config
+from esd_lib.train.il import train_il
+
+TINY = ["policy.image_size=16", "policy.hidden=64", "il.epochs=2", "il.batch_trajectories=20", "il.val_every=100",
+        "il.device=cpu"]
+
+
+@pytest.fixture(scope="module")
+def il_run(stand_in_pair, tmp_path_factory):
+    """A run folder whose IL (RGB) seed 0 was trained for 2 epochs with the TINY settings."""
+    run_dir = tmp_path_factory.mktemp("run")
+    config = load_config("quick", TINY)
+    demos = make_demonstrations(stand_in_pair, DemoConfig(per_room=40, seed=0))
+    train_il(stand_in_pair, demos, stand_in_pair, all_starts(stand_in_pair, "train")[::16],
+             dataclasses.replace(config.il, seed=0, progress=False), checkpoint_dir(run_dir, "IL (RGB)", 0),
+             dataclasses.replace(config.policy, variant="rgb"))
+    return run_dir
+
+
+# ------------------------------------------------------------------ 1, 2: results only from their checkpoints
+def test_1_a_checkpoint_of_other_settings_is_refused_naming_the_keys(il_run):
+    assert load_method_policy(il_run, "IL (RGB)", 0, load_config("quick", TINY)).config.variant == "rgb"
+    other = load_config("quick", [*TINY, "il.epochs=1", "il.lr=0.5"])
+    with pytest.raises(TrainedMismatch, match=r"il\.lr \(checkpoint 0\.001, run 0\.5\); il\.epochs \(checkpoint 2, "
+                                              r"run 1\).*rerun notebook 04"):
+        load_method_policy(il_run, "IL (RGB)", 0, other)
+    with pytest.raises(TrainedMismatch, match=r"policy\.hidden \(checkpoint 64, run 32\)"):
+        load_method_policy(il_run, "IL (RGB)", 0, load_config("quick", [*TINY, "policy.hidden=32"]))
+
+
+def test_2_an_unfinished_run_is_refused_never_tabled(il_run):
+    longer = load_config("quick", [*TINY, "il.epochs=3"])  # the folder holds epoch 2 of 3: killed before the end
+    with pytest.raises(TrainedMismatch, match=r"last\.pt holds 2 of the 3 epochs of 'IL \(RGB\)' seed 0: its training "
+                                              r"did not finish; rerun notebook 04 to resume it"):
+        load_method_policy(il_run, "IL (RGB)", 0, longer)
+    last = checkpoint_dir(il_run, "IL (RGB)", 0) / "last.pt"
+    saved = last.read_bytes()
+    last.unlink()
+    try:
+        with pytest.raises(TrainedMismatch, match="last.pt is missing, so whether 'IL \\(RGB\\)' seed 0 finished"):
+            load_method_policy(il_run, "IL (RGB)", 0, load_config("quick", TINY))
+    finally:
+        last.write_bytes(saved)
+
+
+def test_1_a_refused_run_leaves_the_record_of_the_run_whose_numbers_the_folder_holds(tmp_path, capsys):
+    table = [Path("06_results_table.py")]
+    first = {"preset": "quick", "overrides": [], "config": load_config("quick").to_dict()}
+    record_config(tmp_path, first, table)
+    (tmp_path / "results.json").write_text("{}")
+    # reproduce writes config.json only after the series ran: a refused `--only 06 --set il.lr=0.5` never gets here
+    assert json.loads((tmp_path / "config.json").read_text()) == json.loads(json.dumps(first))
+    record_config(tmp_path, first, [Path("04_imitation_learning.py")])  # the same settings: the table stays
+    assert (tmp_path / "results.json").exists()
+    retrained = {"preset": "quick", "overrides": ["il.lr=0.5"], "config": load_config("quick", ["il.lr=0.5"]).to_dict()}
+    record_config(tmp_path, retrained, [Path("04_imitation_learning.py")])  # 04 retrained; the table is not remade
+    assert json.loads((tmp_path / "config.json").read_text()) == json.loads(json.dumps(retrained))
+    assert not (tmp_path / "results.json").exists()
+    assert "removed results.json: made with other settings than this run's (il.lr)" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ 8: what is missing, which notebook makes it
+def test_8_only_02_is_not_a_failure_of_00_and_a_missing_key_names_its_notebook(tmp_path, capsys):
+    (tmp_path / "perception.json").write_text(json.dumps({"score": {}}))
+    check_outputs(tmp_path, [Path("02_viewpoint_scoring.py")])
+    assert "has no 'segmentation' yet; notebook 00 writes it" in capsys.readouterr().out
+    (tmp_path / "perception.json").write_text(json.dumps({"segmentation": {}}))
+    with pytest.raises(NotebookFailed, match="notebook 02 ran but .*perception.json lacks 'score', which it writes"):
+        check_outputs(tmp_path, [Path("02_viewpoint_scoring.py")])
+    (tmp_path / "perception.json").write_text("{not json")
+    with pytest.raises(NotebookFailed, match="perception.json is not valid JSON"):
+        check_outputs(tmp_path, [Path("00_environment.py")])
