@@ -82,3 +82,55 @@ def test_8_only_02_is_not_a_failure_of_00_and_a_missing_key_names_its_notebook(t
     (tmp_path / "perception.json").write_text("{not json")
     with pytest.raises(NotebookFailed, match="perception.json is not valid JSON"):
         check_outputs(tmp_path, [Path("00_environment.py")])
+
+
+# ----------------------------------------------------------------------------- 3: the word vectors carry a checksum
+@pytest.fixture
+def vectors_copy(tmp_path):
+    """A copy of the shipped vectors and their checksums in ``tmp_path/vectors``."""
+    from esd_lib.scoring import vectors
+
+    copy = tmp_path / "vectors"
+    copy.mkdir()
+    for p in (*vectors.default_paths(), vectors.DEFAULT_DIR / vectors.CHECKSUMS):
+        (copy / p.name).write_bytes(p.read_bytes())
+    return copy
+
+
+def _swap_first_lines(text: bytes) -> bytes:
+    lines = text.split(b"\n")
+    return b"\n".join([lines[1], lines[0], *lines[2:]])
+
+
+@pytest.mark.parametrize("damage", ["swap", "duplicate", "truncate"])
+def test_3_a_damaged_word_list_or_matrix_is_refused_by_its_checksum(vectors_copy, damage):
+    from esd_lib.scoring import vectors
+
+    npy, txt = vectors.default_paths(vectors_copy)
+    if damage == "truncate":
+        npy.write_bytes(npy.read_bytes()[:1000])
+    else:
+        text = txt.read_bytes()
+        txt.write_bytes(_swap_first_lines(text) if damage == "swap" else text.replace(b"\nsofa\n", b"\nthe\n", 1))
+    bad = npy if damage == "truncate" else txt
+    with pytest.raises(vectors.VectorsError, match=rf"{bad.name} is damaged or changed: .*tools/make_vectors\.py"):
+        vectors.load_shipped(vectors_copy)
+
+
+@pytest.mark.parametrize("damage", ["duplicate", "garbage npy", "not utf-8"])
+def test_3_files_unreadable_even_with_matching_checksums_get_one_error_naming_them(vectors_copy, damage):
+    from esd_lib.scoring import vectors
+
+    npy, txt = vectors.default_paths(vectors_copy)
+    if damage == "duplicate":
+        txt.write_bytes(txt.read_bytes().replace(b"\nsofa\n", b"\nthe\n", 1))
+    elif damage == "garbage npy":
+        npy.write_bytes(b"\x93NUMPY garbage" * 100)
+    else:
+        txt.write_bytes(b"\xff\xfe" + txt.read_bytes())
+    vectors.write_checksums(vectors_copy)  # as if the tool had written them
+    message = {"duplicate": "word 'the' is given twice", "garbage npy": f"{npy.name} cannot be read",
+               "not utf-8": rf"{txt.name} cannot be read \(UnicodeDecodeError"}[damage]
+    with pytest.raises(vectors.VectorsError, match=rf"{message}.*tools/make_vectors\.py"):
+        vectors.load_shipped(vectors_copy)
+    assert vectors.load_shipped(vectors.DEFAULT_DIR).vectors.shape == (30143, 50)  # the shipped files pass

@@ -13,7 +13,8 @@ Kept words (in GloVe's order, which is roughly by frequency):
   :mod:`esd_lib.lexicon`, their regular plurals, and the common caption words below.
 
 The matrix is stored as float16 (cosines change by about 1e-3) with ``np.save`` (no pickle;
-the output is byte-for-byte reproducible). Run: ``python tools/make_vectors.py``.
+the output is byte-for-byte reproducible), and ``glove6b50d_subset.sha256.json`` beside them
+records both files' sha256, which every load checks. Run: ``python tools/make_vectors.py``.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ import numpy as np
 from esd_lib import lexicon as text
 from esd_lib.core.cache import REPO, file_sha256
 from esd_lib.lexicon import label_words
-from esd_lib.scoring.vectors import DEFAULT_DIR, DEFAULT_STEM
+from esd_lib.scoring.vectors import CHECKSUMS, DEFAULT_DIR, DEFAULT_STEM, write_checksums
 from esd_lib.sim.classes import CLASS_NAMES
 
 #: Frequent words of COCO-style captions of indoor scenes (colours, materials, verbs, places).
@@ -107,9 +108,10 @@ def main(argv: list[str] | None = None) -> None:
     txt = args.out / f"{DEFAULT_STEM}.words.txt"
     np.save(npy, matrix[keep].astype(np.float16), allow_pickle=False)
     txt.write_text("".join(words[i] + "\n" for i in keep), encoding="utf-8")
+    write_checksums(args.out)  # checked on every load: a damaged or edited file is refused by name
     print(f"kept {len(keep)} of {len(words)} words ({len(keep) - args.top} beyond the top "
           f"{args.top} alphabetic)")
-    for p in (npy, txt):
+    for p in (npy, txt, args.out / CHECKSUMS):
         print(f"{p.relative_to(REPO) if p.is_relative_to(REPO) else p}: "
               f"{p.stat().st_size} bytes sha256 {file_sha256(p)}")
 

@@ -14,17 +14,22 @@ from __future__ import annotations
 
 import functools
 import gzip
+import json
 from pathlib import Path
 
 import numpy as np
 from gensim.models import KeyedVectors
 
-from esd_lib.core.cache import REPO, file_sha256, key_hash
+from esd_lib.core.cache import REPO, atomic_write, file_sha256, key_hash
 
 #: Folder of the shipped subset (repository root / data / vectors).
 DEFAULT_DIR = REPO / "data" / "vectors"
 #: Stem of the shipped files: ``<stem>.npy`` (float16 matrix, (V, 50)) and ``<stem>.words.txt``.
 DEFAULT_STEM = "glove6b50d_subset"
+
+#: Beside the shipped files: their sha256, written by ``tools/make_vectors.py``, checked on every load.
+CHECKSUMS = f"{DEFAULT_STEM}.sha256.json"
+REMAKE = "regenerate them with `python tools/make_vectors.py` (see data/README.md)"
 
 _BINARY_EXT = (".bin", ".bin.gz")
 _TEXT_EXT = (".txt", ".txt.gz", ".vec", ".vec.gz", ".w2v", ".w2v.gz")
@@ -48,14 +53,23 @@ def check_matrix(matrix: np.ndarray, words, source: str = "the vectors") -> None
 
 def from_arrays(words: list[str], matrix: np.ndarray) -> KeyedVectors:
     """KeyedVectors from V ``words`` and a (V, d) matrix (stored as float32); ValueError for
-    NaN, infinite or all-zero rows."""
+    NaN, infinite or all-zero rows, and for a word given twice (gensim would keep one of its rows
+    and shift every later word onto the wrong vector)."""
     matrix = np.asarray(matrix, dtype=np.float32)
     if matrix.ndim != 2 or matrix.shape[0] != len(words):
         raise ValueError(f"matrix shape {matrix.shape} does not fit {len(words)} words")
+    seen: dict[str, int] = {}
+    for i, w in enumerate(words):
+        if seen.setdefault(w, i) != i:
+            raise ValueError(f"word {w!r} is given twice (rows {seen[w]} and {i}): one row per word")
     check_matrix(matrix, list(words))
     kv = KeyedVectors(vector_size=matrix.shape[1])
     kv.add_vectors(list(words), matrix)
     return kv
+
+
+class VectorsError(ValueError):
+    """The shipped word vectors are missing, damaged or not the files their checksums name."""
 
 
 @functools.lru_cache(maxsize=None)
@@ -64,16 +78,58 @@ def load_default() -> KeyedVectors:
 
     Callers share the returned object; do not modify it.
     """
-    npy, txt = default_paths()
+    return load_shipped()
+
+
+def load_shipped(directory: Path | str | None = None) -> KeyedVectors:
+    """The subset in ``directory`` (default :data:`DEFAULT_DIR`), after checking both files against
+    their :data:`CHECKSUMS`: a swapped, duplicated or changed word would otherwise silently move
+    every score onto other vectors. VectorsError (or FileNotFoundError) names the file."""
+    npy, txt = default_paths(directory)
     for p in (npy, txt):
         if not p.is_file():
-            raise FileNotFoundError(f"shipped word vectors missing: {p}; regenerate them with "
-                                    "`python tools/make_vectors.py` (see data/README.md)")
-    matrix = np.load(npy, allow_pickle=False)  # no pickle: the file is plain data
-    words = txt.read_text(encoding="utf-8").split("\n")
+            raise FileNotFoundError(f"shipped word vectors missing: {p}; {REMAKE}")
+    verify_checksums(directory)
+    matrix = _read(npy, lambda: np.load(npy, allow_pickle=False))  # no pickle: the file is plain data
+    words = _read(txt, lambda: txt.read_text(encoding="utf-8").split("\n"))
     if words and words[-1] == "":
         words.pop()
-    return from_arrays(words, matrix)
+    try:
+        return from_arrays(words, matrix)
+    except ValueError as err:
+        raise VectorsError(f"{txt} and {npy}: {err}; {REMAKE}") from None
+
+
+def _read(path: Path, read):
+    """``read()`` of a shipped file; VectorsError naming it when it is not what it should be (files that
+    pass their checksums fail here only when the checksums were written for damaged files)."""
+    try:
+        return read()
+    except (ValueError, OSError, EOFError, UnicodeDecodeError) as err:
+        raise VectorsError(f"{path} cannot be read ({type(err).__name__}: {err}); {REMAKE}") from None
+
+
+def write_checksums(directory: Path | str | None = None) -> Path:
+    """Write :data:`CHECKSUMS` (each shipped file's sha256) beside the files (``tools/make_vectors.py``)."""
+    sums = {p.name: file_sha256(p) for p in default_paths(directory)}
+    path = Path(DEFAULT_DIR if directory is None else directory) / CHECKSUMS
+    return atomic_write(path, lambda f: f.write((json.dumps(sums, indent=1) + "\n").encode()))
+
+
+def verify_checksums(directory: Path | str | None = None) -> None:
+    """VectorsError naming the first shipped file whose sha256 is not the one :data:`CHECKSUMS` records."""
+    sums_path = Path(DEFAULT_DIR if directory is None else directory) / CHECKSUMS
+    try:
+        sums = json.loads(sums_path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"the word vectors' checksums are missing: {sums_path}; {REMAKE}") from None
+    except (ValueError, UnicodeDecodeError) as err:
+        raise VectorsError(f"{sums_path} is not a JSON file of checksums ({err}); {REMAKE}") from None
+    for p in default_paths(directory):
+        expected, actual = sums.get(p.name) if isinstance(sums, dict) else None, file_sha256(p)
+        if actual != expected:
+            raise VectorsError(f"{p} is damaged or changed: its sha256 {actual[:16]}... is not the "
+                               f"{str(expected)[:16]}... that {sums_path.name} records; {REMAKE}")
 
 
 @functools.lru_cache(maxsize=None)
