@@ -25,6 +25,7 @@ from jupyter_client.manager import AsyncKernelManager
 from esd_lib.config import RunConfig, load_config
 from esd_lib.core.cache import REPO, atomic_write
 from esd_lib.core.checkpoints import differences
+from esd_lib.core.timings import TIMINGS, slowest_cells, write_timings
 
 NOTEBOOKS = REPO / "notebooks"
 KERNEL = "esd-kit"
@@ -147,8 +148,9 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     notebook; ``workers`` / ``scheduler`` say where the training jobs of notebooks 04 and 05 run
     (:func:`esd_lib.pipeline.run_training_jobs`). After a full run the results table is in
     ``DIR/results.json``, ``results.csv`` and ``results.md`` (notebook 06), the segmentation and
-    score figures in ``DIR/perception.json`` (notebooks 00 and 02), and ``DIR/config.json`` holds
-    the resolved configuration.
+    score figures in ``DIR/perception.json`` (notebooks 00 and 02), ``DIR/config.json`` holds
+    the resolved configuration and ``DIR/timings.json`` the seconds per notebook, cell and training
+    job (:mod:`esd_lib.core.timings`); the five slowest cells are printed at the end.
     """
     config = load_config(preset, overrides)  # ConfigError before any work
     series = select_notebooks(only)
@@ -157,13 +159,20 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     kernel = ensure_kernel()
     params = {"preset": preset, "overrides": list(overrides), "run_dir": str(out_dir), "workers": workers,
               "scheduler": scheduler}
-    started = time.perf_counter()
+    started, seconds, timings = time.perf_counter(), {}, {}
     for path in series:
         start = time.perf_counter()
         print(f"[reproduce] {path.stem}.ipynb ...", flush=True)
-        run_notebook(path, out_dir, params, kernel)
-        print(f"[reproduce] {path.stem}.ipynb done in {time.perf_counter() - start:.1f} s", flush=True)
-    print(f"[reproduce] {len(series)} notebooks in {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+        try:
+            run_notebook(path, out_dir, params, kernel)
+        finally:  # a failed notebook's cells up to the failure still say where its time went
+            seconds[path.stem] = time.perf_counter() - start
+            timings = write_timings(out_dir, seconds, preset)
+        print(f"[reproduce] {path.stem}.ipynb done in {seconds[path.stem]:.1f} s", flush=True)
+    print(f"[reproduce] {len(series)} notebooks in {(time.perf_counter() - started) / 60:.1f} min "
+          f"(per notebook, cell and training job: {out_dir / TIMINGS})", flush=True)
+    for c in slowest_cells(timings):
+        print(f"[reproduce]   {c['seconds']:7.1f} s  {c['notebook']} cell {c['cell']}: {c['source']}", flush=True)
     check_outputs(out_dir, series)
     record_config(out_dir, {"preset": preset, "overrides": list(overrides), "config": config.to_dict()}, series)
     if any(p.name.startswith("06") for p in series):

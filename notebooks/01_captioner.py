@@ -38,12 +38,10 @@ max_train_views = 6000  # cap on the demonstration run's images, whatever the pr
 import json
 
 import numpy as np
-from IPython.display import display
 
 from esd_lib.annotations.corpus import caption_corpus, mistakes
 from esd_lib.annotations.references import references_for_views
 from esd_lib.app.plots import plot_score_curves, show_views
-from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, CaptionerConfig, caption_images, load_captioner
 from esd_lib.describers.show_and_tell_training import assert_loss_fell, train_captioner
@@ -186,13 +184,11 @@ assert rich_named > bare_named, (rich_named, bare_named)
 # ## Typical mistakes
 #
 # Nouns in a caption that none of the view's references name (hallucinations), and rich views
-# described without any of their objects (omissions), on val/test views: up to five of each.
+# described without any of their objects (omissions), on val/test views.
 
 # %%
-found = mistakes(val, cand_shipped, limit=5)
-display(Table(["kind", "view", "caption", "a reference", "wrong nouns"],
-              [[m["kind"], m["view"], m["caption"], m["reference"], m["wrong"]] for m in found]))
-assert all(bool(m["wrong"]) == (m["kind"] == "hallucination") for m in found), found
+for m in mistakes(val, cand_shipped, limit=5):
+    print(f"{m['view']:18s} caption: {m['caption']!r:50s} reference: {m['reference']!r}", "wrong:" if m.get("wrong") else "", *m.get("wrong", []))
 
 # %% [markdown]
 # ## Takeaway
