@@ -1,5 +1,6 @@
 """Issue 36, "Nothing silently wrong, third round": each fault case, reproduced, and what the kit does now."""
 import dataclasses
+import importlib.util
 import json
 from pathlib import Path
 
@@ -8,6 +9,7 @@ import pytest
 from esd_lib.agent.demonstrations import make_demonstrations
 from esd_lib.agent.episodes import all_starts
 from esd_lib.config import DemoConfig, load_config
+from esd_lib.core.cache import REPO
 from esd_lib.evaluation.trained import TrainedMismatch
 from esd_lib.pipeline import checkpoint_dir, load_method_policy
 from esd_lib.reproduce import NotebookFailed, check_outputs, record_config
@@ -134,3 +136,41 @@ def test_3_files_unreadable_even_with_matching_checksums_get_one_error_naming_th
     with pytest.raises(vectors.VectorsError, match=rf"{message}.*tools/make_vectors\.py"):
         vectors.load_shipped(vectors_copy)
     assert vectors.load_shipped(vectors.DEFAULT_DIR).vectors.shape == (30143, 50)  # the shipped files pass
+
+
+# ----------------------------------------------------------------------------- 4: no NaN or raw KeyError in the README
+def _readme_results():
+    spec = importlib.util.spec_from_file_location("readme_results", REPO / "tools" / "readme_results.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture
+def table_run(tmp_path):
+    """A run folder with a complete table: the committed quick one, plus a kit-recipe row (it predates it)."""
+    tool, source = _readme_results(), REPO / "data" / "results" / "quick-captioner"
+    results = json.loads((source / "results.json").read_text())
+    meta = json.loads((source / "results_meta.json").read_text())
+    results[tool.KIT] = dict(results["IL (RGB+Segm.)"])
+    template = next(c for c in meta["comparisons"])
+    meta["comparisons"] += [{**template, "better": tool.KIT, "worse": y} for y in tool.YARDSTICKS]
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    (tmp_path / "results_meta.json").write_text(json.dumps(meta))
+    return tool, tmp_path, results
+
+
+def test_4_readme_results_refuses_nan_and_missing_rows_naming_the_row(table_run):
+    tool, run, results = table_run
+    assert "### Results table, quick preset" in tool.quick_section(run)
+    results[tool.KIT]["NoS"] = float("nan")
+    (run / "results.json").write_text(json.dumps(results))
+    with pytest.raises(SystemExit, match=r"row 'Learned \(kit recipe\)' holds NaN, infinite or non-numbers in \['NoS'"):
+        tool.quick_section(run)
+    del results["Look around"]
+    (run / "results.json").write_text(json.dumps(results))
+    with pytest.raises(SystemExit, match=r"results.json has no row 'Look around': rerun notebook 06"):
+        tool.quick_section(run)
+    (run / "results_meta.json").unlink()
+    with pytest.raises(SystemExit, match=r"results_meta.json is missing"):
+        tool.quick_section(run)

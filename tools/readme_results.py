@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 from pathlib import Path
 
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
-from esd_lib.evaluation.table import compact_markdown
+from esd_lib.evaluation.table import COMPACT_COLUMNS, METHODS, compact_markdown
 
 YARDSTICKS = ("Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
               "Nearest band (privileged)")
@@ -40,9 +41,49 @@ def standing(results: dict, meta: dict) -> list[str]:
     return lines
 
 
+def check_results(path: Path, results: dict, meta: dict) -> None:
+    """SystemExit (one line naming the row) unless every row of the table is in ``results`` with
+    finite numbers in the columns the README shows, and ``meta`` holds the comparisons and the
+    IL+RL selection the text quotes: a missing row or a NaN never reaches the README."""
+    for m in METHODS:
+        row = results.get(m)
+        if not isinstance(row, dict):
+            raise SystemExit(f"{path} has no row {m!r}: rerun notebook 06 (--only 06) to remake the table")
+        bad = [k for k in COMPACT_COLUMNS if k in row and not _finite(row[k])]
+        if bad:
+            raise SystemExit(f"{path}: row {m!r} holds NaN, infinite or non-numbers in {bad}; the README "
+                             "is not rewritten from it")
+    pairs = {(c.get("better"), c.get("worse")) for c in meta.get("comparisons", [])}
+    wanted = [(m, y) for m in LEARNED_METHODS if REGISTRY[m].in_table for y in YARDSTICKS]
+    missing = [p for p in wanted if p not in pairs]
+    if missing:
+        raise SystemExit(f"{path.parent / 'results_meta.json'} has no comparison of {missing[0][0]!r} with "
+                         f"{missing[0][1]!r}: rerun notebook 06 (--only 06)")
+    if not any(s.get("method") == "IL+RL (RGB+Segm.)" for s in meta.get("rl_selection", [])):
+        raise SystemExit(f"{path.parent / 'results_meta.json'} has no rl_selection of 'IL+RL (RGB+Segm.)': "
+                         "rerun notebook 06 (--only 06)")
+
+
+def read_json(path: Path) -> dict:
+    """A JSON object file of the run; SystemExit naming it when it is missing or not one."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SystemExit(f"{path} is missing: run notebook 06 (reproduce --only 06) for that run first") from None
+    except (ValueError, UnicodeDecodeError) as err:
+        raise SystemExit(f"{path} is not valid JSON ({err}): rerun notebook 06 (--only 06)") from None
+    if not isinstance(data, dict):
+        raise SystemExit(f"{path} holds a {type(data).__name__}, not a JSON object: rerun notebook 06 (--only 06)")
+    return data
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def quick_section(run: Path) -> str:
-    results = json.loads((run / "results.json").read_text())
-    meta = json.loads((run / "results_meta.json").read_text())
+    results, meta = read_json(run / "results.json"), read_json(run / "results_meta.json")
+    check_results(run / "results.json", results, meta)
     config = load_config(meta["preset"])
     pairs = {(c["better"], c["worse"]): c for c in meta["comparisons"]}
     kit, around = results[KIT], pairs[(KIT, "Look around")]
