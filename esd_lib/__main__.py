@@ -70,10 +70,14 @@ def _positive_int(text: str) -> int:
 
 def check_workers(workers: int | None, scheduler: str | None) -> int:
     """The worker count (default: the cores); a one-line warning for more workers than cores, a
-    RuntimeError for an unreachable scheduler, both before any work."""
+    RuntimeError for an unreachable scheduler (or a server there that is not dask), a ValueError for
+    both ``workers`` and ``scheduler``: all before any work."""
     from esd_lib.core.cluster import dask_client
 
     cores = os.cpu_count() or 1
+    if scheduler is not None and workers is not None:  # the scheduler's own workers run the jobs
+        raise ValueError("--workers and --scheduler exclude each other: with --scheduler the jobs run on that "
+                         "scheduler's workers (start more with `dask worker ADDRESS --nthreads 1`)")
     if scheduler is not None:
         with dask_client(scheduler, connect_timeout=10.0):
             pass  # reachable, and has workers

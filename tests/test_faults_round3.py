@@ -1,7 +1,10 @@
 """Issue 36, "Nothing silently wrong, third round": each fault case, reproduced, and what the kit does now."""
 import dataclasses
+import http.server
 import importlib.util
 import json
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -174,3 +177,44 @@ def test_4_readme_results_refuses_nan_and_missing_rows_naming_the_row(table_run)
     (run / "results_meta.json").unlink()
     with pytest.raises(SystemExit, match=r"results_meta.json is missing"):
         tool.quick_section(run)
+
+
+# ----------------------------------------------------------------------------- 5: a scheduler that is not dask
+@pytest.fixture
+def web_server():
+    """``tcp://127.0.0.1:PORT`` of a plain HTTP server (not dask) running in this process."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"tcp://127.0.0.1:{server.server_address[1]}"
+    server.shutdown()
+    server.server_close()
+
+
+def test_5_a_server_that_is_not_dask_is_refused_within_the_timeout(web_server):
+    import distributed
+
+    from esd_lib.core.cluster import dask_client, probe_scheduler
+
+    start = time.perf_counter()
+    with pytest.raises(RuntimeError, match=r"cannot reach the dask scheduler at .* \(no dask handshake within 1 s"):
+        with dask_client(web_server, connect_timeout=1.0):
+            pass
+    assert time.perf_counter() - start < 10  # it hung forever before
+    cluster = distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp", dashboard_address=None,
+                                       host="127.0.0.1")
+    try:
+        probe_scheduler(cluster.scheduler_address, 5.0)  # a real scheduler passes the probe
+    finally:
+        cluster.close()
+
+
+def test_5_workers_with_scheduler_is_refused_in_one_line(tmp_path, capsys, monkeypatch):
+    from esd_lib.__main__ import main
+
+    monkeypatch.setattr("esd_lib.reproduce.reproduce", lambda *a, **k: pytest.fail("must not run"))
+    argv = ["reproduce", "--no-meteor", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path)]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["[reproduce] error: --workers and --scheduler exclude each other: with --scheduler the jobs run "
+                   "on that scheduler's workers (start more with `dask worker ADDRESS --nthreads 1`)"]

@@ -15,9 +15,10 @@ one-line :class:`DaskMissing`.
 """
 from __future__ import annotations
 
+import asyncio
 import os
 from collections.abc import Iterator
-from concurrent.futures import Executor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from contextlib import contextmanager
 
 import torch
@@ -45,6 +46,32 @@ def set_torch_threads(n: int) -> int:
     return n
 
 
+def probe_scheduler(scheduler: str, timeout: float) -> None:
+    """RuntimeError unless a dask scheduler answers dask's handshake at ``scheduler`` within ``timeout`` s.
+
+    ``distributed.Client(timeout=...)`` bounds the TCP connect but then waits for the handshake
+    with no limit, so a server that is not dask (a web server on that port) hung it forever. The
+    probe runs on its own thread and event loop: a notebook's kernel already runs one."""
+    distributed = require_distributed()
+
+    async def handshake():
+        comm = await distributed.comm.connect(scheduler, timeout=timeout)
+        await comm.close()
+
+    def probe():
+        asyncio.run(asyncio.wait_for(handshake(), timeout))
+
+    with ThreadPoolExecutor(1) as pool:
+        try:
+            pool.submit(probe).result()
+        except (OSError, asyncio.TimeoutError, TimeoutError) as err:
+            reason = (f"no dask handshake within {timeout:g} s: is that a `dask scheduler`, not another server?"
+                      if isinstance(err, TimeoutError) else str(err))
+            raise RuntimeError(f"cannot reach the dask scheduler at {scheduler!r} ({reason})") from None
+        except ValueError as err:  # a malformed address
+            raise RuntimeError(f"{scheduler!r} is not a dask scheduler address ({err}); give tcp://HOST:PORT") from None
+
+
 @contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int = 2, threads_per_worker: int = 1,
                 connect_timeout: float = 30.0, torch_threads: int | None = None):
@@ -68,6 +95,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = 2, threads_per_wo
         share = max(1, (os.cpu_count() or 1) // (n_workers * threads_per_worker))
         client.run(set_torch_threads, torch_threads or share)
     else:
+        probe_scheduler(scheduler, connect_timeout)
         try:
             client = distributed.Client(scheduler, timeout=connect_timeout)
         except OSError as err:
