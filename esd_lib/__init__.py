@@ -19,4 +19,7 @@ The packages follow the data flow, each stage importing only from the stages bef
 """
 import gymnasium
 
-gymnasium.register(id="ESD-v0", entry_point="esd_lib.pipeline:make_env")
+# No passive env checker on gymnasium.make: it marks its first reset() checked before running it, so a
+# failed first reset (reset(seed=-1)) left every later step() raising a TypeError after applying the
+# action. ESDEnv checks its own arguments, and tests/agent/test_env.py runs gymnasium's full check_env.
+gymnasium.register(id="ESD-v0", entry_point="esd_lib.pipeline:make_env", disable_env_checker=True)

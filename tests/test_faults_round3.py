@@ -7,6 +7,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from esd_lib.agent.demonstrations import make_demonstrations
@@ -218,3 +219,18 @@ def test_5_workers_with_scheduler_is_refused_in_one_line(tmp_path, capsys, monke
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["[reproduce] error: --workers and --scheduler exclude each other: with --scheduler the jobs run "
                    "on that scheduler's workers (start more with `dask worker ADDRESS --nthreads 1`)"]
+
+
+# ----------------------------------------------------------------------------- 7: a failed first reset
+def test_7_a_failed_first_reset_leaves_esd_v0_resettable(small_worlds):
+    import gymnasium as gym
+
+    env = gym.make("ESD-v0", worlds=small_worlds)
+    with pytest.raises(ValueError):
+        env.reset(seed=-1)
+    obs, info = env.reset(seed=0)
+    action = int(np.flatnonzero(obs["action_mask"])[1])  # an available move, not STOP
+    obs2, reward, terminated, truncated, info2 = env.step(action)
+    assert info2["steps"] == 1 and not terminated and np.isfinite(reward)
+    assert info2["viewpoint"] == small_worlds[[w.room_id for w in small_worlds].index(info["room_id"])].transitions[
+        info["viewpoint"], action]

@@ -93,7 +93,10 @@ class ESDEnv(gym.Env):
 
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Start an episode. ``options`` may fix ``room`` (id or index) and ``viewpoint`` (index)."""
+        """Start an episode. ``options`` may fix ``room`` (id or index) and ``viewpoint`` (index);
+        ``seed`` is None or an integer >= 0 (else a ValueError, before anything changes)."""
+        if seed is not None and not (is_integer(seed) and seed >= 0):
+            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
         super().reset(seed=seed)
         options = {} if options is None else options
         if not isinstance(options, dict):
