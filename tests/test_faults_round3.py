@@ -234,3 +234,40 @@ def test_7_a_failed_first_reset_leaves_esd_v0_resettable(small_worlds):
     assert info2["steps"] == 1 and not terminated and np.isfinite(reward)
     assert info2["viewpoint"] == small_worlds[[w.room_id for w in small_worlds].index(info["room_id"])].transitions[
         info["viewpoint"], action]
+
+
+# ----------------------------------------------------------------------------- 9: the small ones
+def test_9_a_blank_esd_cache_is_one_line_not_a_folder_named_by_a_space(tmp_path, capsys, monkeypatch):
+    from esd_lib.__main__ import main
+    from esd_lib.core.cache import CacheError, cache_root
+
+    monkeypatch.setenv("ESD_CACHE", " ")
+    with pytest.raises(CacheError, match=r"ESD_CACHE=' ' is blank: set it to a folder, or unset it"):
+        cache_root()
+    assert main(["reproduce", "--no-meteor", "--out", str(tmp_path / "run")]) == 1
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (REPO / " ").exists()
+
+
+def test_9_random_bytes_are_not_called_pickled_objects(tmp_path):
+    from esd_lib.core.checkpoints import CheckpointError, load_checkpoint
+
+    noise = tmp_path / "best.pt"
+    noise.write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(CheckpointError, match=r"best.pt is not a torch checkpoint \(not a zip file\)") as err:
+        load_checkpoint(noise)
+    assert "pickled" not in str(err.value)
+
+
+def test_9_a_full_disk_names_the_file_and_its_folder(tmp_path):
+    import errno
+
+    from esd_lib.core.cache import atomic_write
+
+    def full(f):
+        raise OSError(errno.ENOSPC, "No space left on device")  # what a write to a full disk raises: no file name
+
+    target = tmp_path / "views" / "room.npz"
+    with pytest.raises(OSError, match=rf"No space left on device writing {target} \(folder {target.parent}\)") as err:
+        atomic_write(target, full)
+    assert err.value.errno == errno.ENOSPC and list(target.parent.iterdir()) == []  # no temporary left

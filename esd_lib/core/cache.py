@@ -37,6 +37,8 @@ def cache_root() -> Path:
     CacheError when it exists but is not a writable folder.
     """
     env = os.environ.get(CACHE_ENV)
+    if env and not env.strip():  # a blank value would silently become a folder named by spaces
+        raise CacheError(f"{CACHE_ENV}={env!r} is blank: set it to a folder, or unset it for cache/")
     root = Path(env).expanduser() if env else REPO / "cache"
     root = root if root.is_absolute() else REPO / root
     named = f"{CACHE_ENV}={env!r}" if env else "the cache folder"
@@ -195,6 +197,11 @@ def atomic_write(path: Path, write) -> Path:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        if err.filename is None:  # a write error (a full disk) names no file: name the one being written
+            raise OSError(err.errno, f"{err.strerror or err} writing {path} (folder {path.parent})") from err
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -24,6 +24,7 @@ import torch
 from esd_lib.core.cache import atomic_write
 
 WEIGHTS_SHA = "weights_sha256"  # metadata key: SHA-256 of the saved "model" state dict
+ZIP_MAGIC = b"PK\x03\x04"  # how every file torch.save writes begins (a zip archive)
 
 
 class CheckpointError(RuntimeError):
@@ -59,6 +60,10 @@ def load_checkpoint(path: Path | str, device=None) -> tuple[dict, dict]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} not found")
+    with open(path, "rb") as f:
+        if f.read(4) != ZIP_MAGIC:  # torch would read it as a legacy pickle and call it "pickled objects"
+            raise CheckpointError(f"checkpoint {path} is not a torch checkpoint (not a zip file): damaged, "
+                                  "truncated at the start, or another kind of file")
     try:
         obj = torch.load(path, map_location=device or "cpu", weights_only=True)
     except pickle.UnpicklingError:  # torch's own message advises weights_only=False: never do that here
