@@ -12,6 +12,7 @@ its trained policy with :func:`load_method_policy`.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -30,12 +31,13 @@ from esd_lib.config import SEGMENTATIONS, RLConfig, RunConfig, load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.core.cluster import dask_client, require_distributed
+from esd_lib.core.timings import record_training_jobs
 from esd_lib.describers.registry import describer_by_name
 from esd_lib.evaluation.methods import IL_ROWS, LEARNED_METHODS, LOOKAHEAD_ROWS, REGISTRY
 from esd_lib.evaluation.table import evaluation_starts
+from esd_lib.evaluation.trained import check_trained
 from esd_lib.perception.segmentation import ensure_predicted_classes, predictions_path, segmenter_sha256
 from esd_lib.renders.views import build_views
-from esd_lib.evaluation.trained import check_trained
 from esd_lib.train.il import train_il
 from esd_lib.train.lookahead import load_lookahead, train_lookahead
 from esd_lib.train.rl import literature_recipe, train_rl
@@ -44,10 +46,10 @@ from esd_lib.train.rl import literature_recipe, train_rl
 METHOD_DIRS = {name: REGISTRY[name].folder for name in LEARNED_METHODS}
 #: The imitation-learning rows: (policy input, where its Segm. channels come from).
 IL_METHODS = {name: (REGISTRY[name].variant, REGISTRY[name].segmentation or "learned") for name in IL_ROWS}
-
-
 #: The IL row whose best.pt the IL+RL rows fine-tune.
 RL_INIT = "IL (RGB+Segm.)"
+
+
 def segmentation_of(method: str, config: RunConfig) -> str:
     """The Segm. input a method's policy reads: "oracle" for the oracle-segmentation row, else the run's."""
     m = REGISTRY.get(method)
@@ -148,11 +150,11 @@ def best_checkpoint(run_dir: Path | str, method: str, seed: int, config: RunConf
     (:func:`esd_lib.evaluation.trained.check_trained`; a TrainedMismatch names what differs)."""
     folder = checkpoint_dir(run_dir, method, seed)
     best, last = folder / "best.pt", folder / "last.pt"
-    if best.exists():
-        return best
     if config is not None and (best.exists() or last.exists()):
         init = best_checkpoint(run_dir, RL_INIT, seed, config) if REGISTRY[method].training == "il+rl" else None
         check_trained(folder, method, seed, config, init)
+    if best.exists():
+        return best
     if last.exists():
         score = load_checkpoint(last)[1].get("best")
         if not (isinstance(score, (int, float)) and math.isfinite(score)):  # never validated: last.pt is the result
@@ -266,14 +268,57 @@ def rl_jobs(config: RunConfig, run_dir: Path | str) -> list[TrainingJob]:
     return jobs
 
 
+#: This process's train worlds: {run configuration: {segmentation: worlds}}, one configuration at a time.
+_PROCESS_WORLDS: dict[str, dict[str, list[RoomWorld]]] = {}
+
+
+def process_train_worlds(job: TrainingJob) -> list[RoomWorld]:
+    """The job's train worlds, loaded once per process: a dask worker that runs several jobs of a run
+    loads the rooms (and fills their lazily computed tables) for the first only, as the notebook's
+    own loop does, so a job costs the same on a worker as in the kernel."""
+    key, seg = json.dumps(job.config.to_dict(), sort_keys=True), segmentation_of(job.method, job.config)
+    if key not in _PROCESS_WORLDS:
+        _PROCESS_WORLDS.clear()  # a new run: never hold two runs' worlds
+        _PROCESS_WORLDS[key] = {}
+    worlds = _PROCESS_WORLDS[key]
+    if seg not in worlds:
+        if seg == "oracle" and "learned" in worlds:  # shares every table, as load_worlds_by_segmentation
+            worlds[seg] = with_oracle_segmentation(worlds["learned"])
+        else:
+            worlds[seg] = load_worlds(job.config, "train", segmentation=seg)
+    return worlds[seg]
+
+
+#: Seconds per unit of work on one thread (the quick preset's jobs in the notebooks' own loop on a
+#: 2-core machine, ``runs/quick/training_jobs.json``): an IL demonstration-epoch, a look-ahead
+#: viewpoint-epoch, a REINFORCE episode-update. Only their ratios matter: they order the jobs.
+SECONDS_PER_UNIT = {"il": 0.005, "lookahead": 0.0005, "rl": 0.033}
+#: How much longer an episode-update of REINFORCE from scratch takes than one from an IL policy.
+FROM_SCRATCH = 4.0
+
+
+def expected_seconds(job: TrainingJob) -> float:
+    """A rough training time of ``job`` on one thread (seconds), from its length and data:
+    :func:`run_training_jobs` starts the longest first, so no worker idles at the end."""
+    kind, c = REGISTRY[job.method].training, job.config
+    if kind == "il":
+        units = c.il.epochs * c.demos.per_room * len(c.rooms("train"))
+    elif kind == "lookahead":
+        units = c.lookahead.epochs * (c.lookahead.views_per_epoch or 0)
+    else:  # REINFORCE, from IL ("il+rl") or from scratch
+        rl, kind = job.rl or c.rl, "rl"
+        units = rl.updates * rl.episodes_per_update * (1 if job.init else FROM_SCRATCH)
+    return units * SECONDS_PER_UNIT[kind]
+
+
 def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, progress: bool = True) -> dict:
     """Train one job (or resume it, or load it when finished): ``{"method", "seed", "history",
-    "seconds"}``. ``worlds``: the job's train worlds when the caller has them (else built from the
-    caches, with the Segm. input the method reads)."""
+    "seconds"}``. ``worlds``: the job's train worlds when the caller has them (else this process's,
+    :func:`process_train_worlds`, with the Segm. input the method reads)."""
     t0 = time.perf_counter()
     m = REGISTRY[job.method]
     if worlds is None:
-        worlds = load_worlds(job.config, "train", segmentation=segmentation_of(job.method, job.config))
+        worlds = process_train_worlds(job)
     select = evaluation_starts(worlds, "select")
     policy = job.config.policy if m.variant is None else dataclasses.replace(job.config.policy, variant=m.variant)
     if m.training == "il":
@@ -304,15 +349,22 @@ def run_training_jobs(jobs: list[TrainingJob], workers: int = 1, scheduler: str 
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if workers == 1 and scheduler is None:
-        return [run_training_job(j, worlds_of(j) if worlds_of else None) for j in jobs]
+        results = []
+        for j in jobs:
+            results.append(run_training_job(j, worlds_of(j) if worlds_of else None))
+            record_training_jobs(j.run_dir, results[-1:], "kernel")
+        return results
     distributed = require_distributed()
     with dask_client(scheduler, workers) as client:
-        futures = client.map(run_training_job, jobs, progress=False, pure=False)
+        # the scheduler hands queued tasks out by priority: the longest job starts first
+        futures = [client.submit(run_training_job, j, progress=False, pure=False, priority=expected_seconds(j))
+                   for j in jobs]
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[dict | None] = [None] * len(jobs)
         for future in distributed.as_completed(futures):
             out = future.result()
             results[index[future.key]] = out
+            record_training_jobs(jobs[index[future.key]].run_dir, [out], "worker")
             print(f"[jobs] {out['method']} seed {out['seed']} done in {out['seconds']:.0f} s "
                   f"({sum(r is not None for r in results)}/{len(jobs)})", flush=True)
     return results

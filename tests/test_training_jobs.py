@@ -92,3 +92,40 @@ def test_segmenter_on_dask_workers_predicts_what_the_serial_loop_does(tiny, tmp_
         assert np.array_equal(serial, load_predicted_classes(views_file(rid, tiny.render))), rid
     with pytest.raises(ValueError, match="workers must be >= 1"):
         predict_segmentations(tiny, "train", workers=0)
+
+
+def test_jobs_start_longest_first_and_record_where_they_ran(tiny, tmp_path):
+    import json
+
+    from esd_lib.core.timings import TRAINING_JOBS
+    from esd_lib.pipeline import expected_seconds, rl_jobs
+
+    quick = load_config("quick")
+    il = {j.method: expected_seconds(j) for j in il_jobs(quick, tmp_path)}
+    assert max(il, key=il.get) == "Learned (kit recipe)" and len({il[m] for m in il if m.startswith("IL")}) == 1
+    rl = {j.method: expected_seconds(TrainingJob(j.method, 0, quick, str(tmp_path), quick.rl, j.init))
+          for j in [TrainingJob("IL+RL (RGB+Segm.)", 0, quick, "", quick.rl, "il.pt"),
+                    TrainingJob("RL (RGB+Segm.)", 0, quick, "", quick.rl)]}
+    assert rl["RL (RGB+Segm.)"] > rl["IL+RL (RGB+Segm.)"] > 0
+    assert callable(rl_jobs)
+    run_training_jobs([TrainingJob("IL (RGB)", 0, tiny, str(tmp_path))], workers=1)
+    record = json.loads((tmp_path / TRAINING_JOBS).read_text())
+    assert record["IL (RGB) / seed 0"]["where"] == "kernel" and record["IL (RGB) / seed 0"]["seconds"] > 0
+
+
+def test_a_process_loads_a_runs_train_worlds_once(tiny, monkeypatch):
+    import esd_lib.pipeline as pipeline
+
+    calls = []
+    real = pipeline.load_worlds
+    monkeypatch.setattr(pipeline, "_PROCESS_WORLDS", {})
+    monkeypatch.setattr(pipeline, "load_worlds", lambda *a, **k: calls.append(k) or real(*a, **k))
+    rgb, segm = (TrainingJob(m, 0, tiny, "") for m in ("IL (RGB)", "IL (RGB+oracle Segm.)"))
+    first = pipeline.process_train_worlds(rgb)
+    assert pipeline.process_train_worlds(rgb) is first  # the same objects: their lazy tables filled once
+    assert pipeline.process_train_worlds(segm) is first  # tiny's own input is the oracle's: one list
+    assert [w.segmentation_source for w in first] == ["oracle"] * len(first)
+    assert len(calls) == 1
+    other = TrainingJob("IL (RGB)", 0, tiny.replace(seeds=(1,)), "")  # another run's configuration
+    pipeline.process_train_worlds(other)
+    assert len(calls) == 2 and len(pipeline._PROCESS_WORLDS) == 1  # never two runs' worlds at once
