@@ -315,10 +315,8 @@ fig.tight_layout()
 # `benchmarks/bench_il_study.py` trains IL (RGB+Segm.) once per setting, changing one at a time
 # from the quick preset. Each variant gets two numbers: the **selection** score, greedy SoL / s_max
 # on the train rooms' held-out starts (what choices are made by), and the **test** score on the
-# val/test rooms' test starts (reported, never used to choose). The gap between the two is not
-# only what the policy fails to carry over to unseen rooms: the two sets of starts differ in how
-# far they begin from the band, which shows in Stay, an agent that learns nothing. The cell prints
-# Stay on both, and each variant's gap beside Stay's. Its committed result is
+# val/test rooms' test starts (reported, never used to choose; the gap between the two is what the
+# policy fails to carry over to unseen rooms). Its committed result is
 # `benchmarks/results/il_study.json`.
 
 # %%
@@ -329,13 +327,7 @@ print(f"{'variant':40s} {'select':>7s} {'test':>7s} {'± se':>6s} {'NoS':>5s} {'
 for name, row in rows.items():
     print(f"{name:40s} {row.get('select_SoL/s_max', np.nan):7.3f} {row['SoL/s_max']:7.3f} {row['SoL/s_max_se']:6.3f} "
           f"{row['NoS']:5.1f} {row.get('train_seconds', np.nan):8.1f}")
-stay_gap = stay["SoL/s_max"] - rows["Stay"]["SoL/s_max"]
-print(f"Stay: selection {stay['SoL/s_max']:.3f} (this run's train rooms), test {rows['Stay']['SoL/s_max']:.3f}: "
-      f"the starts alone make a gap of {stay_gap:+.3f}")
 names = [n for n in rows if "select_SoL/s_max" in rows[n]]
-for name in names:
-    gap = rows[name]["select_SoL/s_max"] - rows[name]["SoL/s_max"]
-    print(f"{name:40s} selection - test {gap:+.3f}, {gap - stay_gap:+.3f} beyond Stay's")
 fig, ax = plt.subplots(figsize=(8, 0.36 * len(names) + 1.2))
 y = np.arange(len(names))[::-1]
 ax.barh(y + 0.2, [rows[n]["select_SoL/s_max"] for n in names], 0.4, color="#2171b5",

@@ -74,7 +74,8 @@ def record_training_jobs(run_dir: Path | str, results: list[dict], where: str) -
     """Add finished training jobs' times to ``<run_dir>/training_jobs.json``, keyed by method and seed.
 
     Args:
-        results: :func:`esd_lib.pipeline.run_training_job`'s dicts (``method``, ``seed``, ``seconds``).
+        results: :func:`esd_lib.pipeline.run_training_job`'s dicts (``method``, ``seed``, ``seconds``;
+            one with ``reused`` True was finished already and keeps its recorded training time).
         where: ``"kernel"`` (the notebook's own loop) or ``"worker"`` (a dask worker process).
     """
     path = Path(run_dir) / TRAINING_JOBS
@@ -82,7 +83,10 @@ def record_training_jobs(run_dir: Path | str, results: list[dict], where: str) -
     if not isinstance(jobs, dict):
         jobs = {}
     for r in results:
-        jobs[f"{r['method']} / seed {r['seed']}"] = {
+        key = f"{r['method']} / seed {r['seed']}"
+        if r.get("reused") and key in jobs:  # loaded, not trained: the record keeps what training took
+            continue
+        jobs[key] = {
             "method": r["method"], "seed": r["seed"], "seconds": round(float(r["seconds"]), 2), "where": where,
             "finished": dt.datetime.now().isoformat(timespec="seconds")}
     _write_json(path, jobs)

@@ -31,6 +31,7 @@ def test_write_timings_merges_notebooks_and_jobs_and_ranks_the_slowest(tmp_path)
     executed_notebook(tmp_path / "notebooks" / "00_a.ipynb", [3.0, 1.0])
     executed_notebook(tmp_path / "notebooks" / "04_b.ipynb", [0.5, 9.0, 2.0])
     record_training_jobs(tmp_path, [{"method": "IL (RGB)", "seed": 0, "seconds": 27.25}], "kernel")
+    record_training_jobs(tmp_path, [{"method": "IL (RGB)", "seed": 0, "seconds": 0.5, "reused": True}], "worker")
     first = write_timings(tmp_path, {"00_a": 4.5}, "quick")
     assert list(first["notebooks"]) == ["00_a"] and first["series_seconds"] == 4.5
     second = write_timings(tmp_path, {"04_b": 12.0}, "quick")  # an --only run keeps the others' entries
