@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import sys
 import time
@@ -26,14 +27,16 @@ from esd_lib.config import PRESETS, ConfigError, load_config
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m esd_lib", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m esd_lib", description=_plain(__doc__),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser("reproduce", help="run the notebook series headless through papermill")
     build = sub.add_parser("build-views", help="render the viewpoint cache of a preset")
     for p in (rep, build):
-        p.add_argument("--preset", default="quick", choices=sorted(PRESETS))
+        p.add_argument("--preset", default="quick", choices=sorted(PRESETS),
+                       help="the settings the run starts from, before any --set: quick (the kit's small "
+                            "run) or paper (the paper's protocol) (default: %(default)s)")
         p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                        help="show tracebacks (also before the command)")
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -55,6 +58,11 @@ def _parser() -> argparse.ArgumentParser:
     engine.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                         help="render on the workers of a running dask scheduler (they must share the cache folder)")
     return parser
+
+
+def _plain(text: str) -> str:
+    """A docstring as a terminal shows it: reST's ``code`` and :role:`target` markup removed."""
+    return re.sub(r":[a-z]+:`([^`]*)`", r"\1", text).replace("``", "")
 
 
 def _positive_int(text: str) -> int:

@@ -38,10 +38,12 @@ max_train_views = 6000  # cap on the demonstration run's images, whatever the pr
 import json
 
 import numpy as np
+from IPython.display import display
 
-from esd_lib.annotations.corpus import caption_corpus, mistakes
+from esd_lib.annotations.corpus import caption_corpus, mistake_kind, mistakes
 from esd_lib.annotations.references import references_for_views
 from esd_lib.app.plots import plot_score_curves, show_views
+from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, CaptionerConfig, caption_images, load_captioner
 from esd_lib.describers.show_and_tell_training import assert_loss_fell, train_captioner
@@ -152,15 +154,18 @@ for c in mine[:4]:
 # %% [markdown]
 # ## Captions on good and bad views
 #
-# The six richest views of a val/test room (most objects) and its six barest, with their captions;
-# the sentence below the list counts what the captions name. The score of notebook 02 exploits this
-# difference.
+# The six richest views of a val/test room and its six barest, with their captions. An object is
+# counted when its class covers at least `MIN_OBJECT_FRACTION` of the view, the objects a
+# reference caption would name; smaller ones are listed apart (the list says which), so a "bare"
+# view can still show furniture, each piece too small to be named. The sentence below the list
+# counts what the captions name. The score of notebook 02 exploits this difference.
 
 # %%
 from collections import Counter
 
-from esd_lib.annotations.contents import view_contents
+from esd_lib.annotations.contents import MIN_OBJECT_FRACTION, view_contents
 from esd_lib.scoring.matching import noun_terms
+from esd_lib.sim import CLASS_NAMES, STRUCTURAL
 
 room_id = config.rooms("valtest")[1]
 views = load_views(room_id, spec)
@@ -168,10 +173,23 @@ room = load_room(room_id)
 counts = np.array([len(view_contents(views.class_ids[v], views.instance_ids[v], room.instance_class).objects)
                    for v in range(len(views))])
 rich, bare = np.argsort(-counts, kind="stable")[:6], np.argsort(counts, kind="stable")[:6]
-captions = caption_images(shipped, views.rgb[np.concatenate([rich, bare])])
-show_views(views.rgb[np.concatenate([rich, bare])], titles=list(captions), ncols=4, size=2.1);
-for v, c in zip(np.concatenate([rich, bare]), captions):
-    print(f"{'rich' if v in rich else 'bare'} v{v:<5d} {counts[v]} objects: {c}")
+shown = np.concatenate([rich, bare])
+captions = caption_images(shipped, views.rgb[shown])
+
+
+def smaller_objects(v: int) -> list[str]:
+    """Classes of view ``v`` that are objects but cover less than MIN_OBJECT_FRACTION of it."""
+    ids, pixels = np.unique(views.class_ids[v], return_counts=True)
+    return [CLASS_NAMES[i] for i, n in zip(ids, pixels)
+            if i not in STRUCTURAL and n / views.class_ids[v].size < MIN_OBJECT_FRACTION]
+
+
+kinds = ["rich" if v in rich else "bare" for v in shown]
+titles = [f"{k} v{v}: {counts[v]} objects. {c}" for k, v, c in zip(kinds, shown, captions)]
+show_views(views.rgb[shown], titles=titles, ncols=4, size=2.1);
+for k, v, c in zip(kinds, shown, captions):
+    small = smaller_objects(v)
+    print(f"{k} v{v:<5d} {counts[v]} objects" + (f" (+ smaller: {', '.join(small)})" if small else "") + f": {c}")
 # object nouns as the score reads them (walls, floors, doors and windows are not objects)
 names_object = [bool(noun_terms(c, config.score)) for c in captions]
 rich_named, bare_named = sum(names_object[:len(rich)]), sum(names_object[len(rich):])
@@ -184,11 +202,16 @@ assert rich_named > bare_named, (rich_named, bare_named)
 # ## Typical mistakes
 #
 # Nouns in a caption that none of the view's references name (hallucinations), and rich views
-# described without any of their objects (omissions), on val/test views.
+# described without any of their objects (omissions), on val/test views: up to five of each.
 
 # %%
-for m in mistakes(val, cand_shipped, limit=5):
-    print(f"{m['view']:18s} caption: {m['caption']!r:50s} reference: {m['reference']!r}", "wrong:" if m.get("wrong") else "", *m.get("wrong", []))
+found = mistakes(val, cand_shipped, limit=5)
+display(Table(["kind", "view", "caption", "a reference", "wrong nouns"],
+              [[m["kind"], m["view"], m["caption"], m["reference"], m["wrong"]] for m in found]))
+kinds = Counter(mistake_kind(refs, c)[0] for refs, c in zip(val.references, cand_shipped))
+print(f"of the {len(val)} val/test views: {kinds['hallucination']} captions name a noun no reference "
+      f"names, {kinds['omission']} rich views are described without any of their objects")
+assert all(bool(m["wrong"]) == (m["kind"] == "hallucination") for m in found), found
 
 # %% [markdown]
 # ## Takeaway

@@ -44,6 +44,7 @@ from IPython.display import Markdown, display
 from scipy.optimize import linear_sum_assignment
 
 from esd_lib.app.plots import best_per_position, clipped_scale, draw_matching, plot_room_map, use_style, wrap
+from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.evaluation.perception import (
     MIN_VISIBLE_PIXELS,
@@ -160,15 +161,16 @@ train_worlds = load_worlds(config, "train")
 truths = truths_of(train_worlds, lambda r: load_views(r, config.render))
 readings = candidate_readings(config.score)
 figures = {name: reading_figures(train_worlds, truths, reading) for name, reading in readings.items()}
-cols = [("band_grounded_fraction", "grounded", ".2f"), ("band_mean_visible_objects", "band objects", ".2f"),
-        ("room_median_visible_objects", "median objects", ".2f"), ("rooms_with_band_above_median", "rooms above", "d"),
-        ("band_size", "band size", ".1f"), ("no_object_share", "no object", ".1%"),
-        ("stay_sol_over_smax", "Stay", ".3f"), ("random_sol_over_smax", "Random", ".3f")]
-print(f"{'reading':38s}" + "".join(f"{c[1]:>15s}" for c in cols))
-for name, f in figures.items():
-    print(f"{name:38s}" + "".join(f"{f[k]:>15{fmt}}" for k, _, fmt in cols))
+cols = [("band_grounded_fraction", "(a) grounded", ".2f"), ("band_mean_visible_objects", "(b) band objects", ".2f"),
+        ("room_median_visible_objects", "room median objects", ".2f"),
+        ("rooms_with_band_above_median", "rooms above median", "d"), ("band_size", "band size", ".1f"),
+        ("no_object_share", "(c) no object", ".1%"), ("stay_sol_over_smax", "(d) Stay", ".3f"),
+        ("random_sol_over_smax", "(d) Random", ".3f")]
+display(Table(["reading"] + [label for _, label, _ in cols],
+              [[name] + [f"{f[k]:{fmt}}" for k, _, fmt in cols] for name, f in figures.items()],
+              align="l" + "r" * len(cols)))
 default = figures["default"]
-print(f"\nvisible = at least {MIN_VISIBLE_PIXELS} pixels of the {config.render.size} x {config.render.size} view")
+print(f"visible = at least {MIN_VISIBLE_PIXELS} pixels of the {config.render.size} x {config.render.size} view")
 assert default["band_grounded_fraction"] >= 0.85, default
 if config.describer == "captioner":  # the default reading was chosen for captions (see above)
     assert default["rooms_with_band_above_median"] == len(train_worlds), default
@@ -233,21 +235,33 @@ display(Markdown(
     f"most of all from the darker cells."))
 assert 0 < turn_share <= 1
 
+# %% [markdown]
 # ## Score distribution over the run's rooms
 #
 # Per category: $s_{max}$, the share of viewpoints in the target band (the demonstrations'
-# targets) and the median score relative to $s_{max}$. The score must single out a few viewpoints.
+# targets) and the median score relative to $s_{max}$. For the band to be a target worth walking
+# to, it must be a small part of the room and the typical view well below the best; the cell
+# checks each category's mean band under 20 % of the viewpoints and its median view under
+# 0.9 $s_{max}$, and says which category comes closest.
 
 # %%
 from collections import defaultdict
 
 by_cat = defaultdict(list)
 for w in train_worlds + worlds:
-    by_cat[w.room.category].append((w.s_max, len(w.targets()) / w.num_viewpoints, float(np.median(w.score)) / w.s_max))
-for cat, vals in by_cat.items():
-    a = np.array(vals)
-    print(f"{cat:12s} rooms {len(a):3d}  s_max {a[:, 0].mean():.3f} (min {a[:, 0].min():.3f}, max {a[:, 0].max():.3f})  "
-          f"band {a[:, 1].mean():.2%} of the viewpoints  median score {a[:, 2].mean():.2f} s_max")
+    by_cat[w.room.category].append((w.s_max, len(w.targets()) / w.num_viewpoints,
+                                    float(np.median(w.score)) / w.s_max))
+by_cat = {cat: np.array(vals) for cat, vals in by_cat.items()}
+display(Table(["category", "rooms", "s_max mean", "s_max min", "s_max max", "band share", "median / s_max"],
+              [[cat, len(a), a[:, 0].mean(), a[:, 0].min(), a[:, 0].max(), f"{a[:, 1].mean():.1%}",
+                f"{a[:, 2].mean():.2f}"] for cat, a in by_cat.items()], align="lrrrrrr"))
+band_share = {cat: float(a[:, 1].mean()) for cat, a in by_cat.items()}
+widest = max(band_share, key=band_share.get)
+display(Markdown(
+    f"The band holds {min(band_share.values()):.1%} to {band_share[widest]:.1%} of a category's "
+    f"viewpoints on average; it is widest in the {widest} rooms, with {band_share[widest] * 8:.2f} "
+    f"band views per position (of its 8 headings) on average."))
+for cat, a in by_cat.items():
     assert a[:, 1].mean() < 0.2, f"{cat}: the target band holds too many viewpoints"
     assert a[:, 2].mean() < 0.9, f"{cat}: the median viewpoint is nearly as good as the best"
 

@@ -341,18 +341,26 @@ else:
 # %% [markdown]
 # ## The checks this table must pass, and the paper's orderings
 #
-# On every preset the oracle must be on top, and the learned agents must end above an agent that
-# stops at once and above Random (SoL / s_max, test starts): by 0.05 with the captioner and the
-# paragraph describer, and at all with dense captions (`describer=dense`), whose score favours views
-# of one large, well-boxed object (notebook 08 measures it). These are asserted. The paper's
+# On every preset the oracle must be on top, and the two imitation rows, IL (RGB+Segm.) and
+# IL+RL (RGB+Segm.), must end above an agent that stops at once and above Random (SoL / s_max,
+# test starts): by 0.05 with the captioner and the paragraph describer, and at all with dense
+# captions (`describer=dense`), whose score favours views of one large, well-boxed object
+# (notebook 08 measures it). These are asserted. The table's other learned rows that are not an
+# IL variant are printed beside them, without a margin to pass. The paper's
 # orderings are then judged by their paired intervals — each statement printed below is the
 # verdict of its intervals, not of the means — with the gaps beside the paper's.
 
 # %%
 r = {m: results[m]["SoL/s_max"] for m in METHODS}
 margin = 0.0 if config.describer == "dense" else 0.05
-for m in ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)"):
-    print(f"{m:18s} SoL/s_max {r[m]:.3f}: {r[m] - r['Random']:+.3f} over Random, {r[m] - r['Stay']:+.3f} over Stay")
+checked = ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)")
+others = [m for m in METHODS if REGISTRY[m].kind == "learned" and m not in checked and not m.startswith("IL (")]
+learned = [*checked, *others]  # the asserted rows, then RL from scratch and the kit's own agent
+for m in learned:
+    verdict = f"asserted >= {margin:+.2f}" if m in checked else "not asserted"
+    print(f"{m:30s} SoL/s_max {r[m]:.3f}: {r[m] - r['Random']:+.3f} over Random, "
+          f"{r[m] - r['Stay']:+.3f} over Stay ({verdict})")
+for m in checked:
     assert r[m] >= max(r["Random"], r["Stay"]) + margin, f"{m} is not {margin} above Random and Stay"
 assert r["Oracle"] >= max(r.values()), "the oracle must be on top"
 best_il = PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"]

@@ -36,9 +36,10 @@
 #   for the policy's steps.
 # * **room** switches to another val/test room of the preset (each labelled with its category).
 #
-# **The panels**: the agent's view $\boldsymbol I_t$ as the policy reads it (small, shown enlarged with its
-# pixels), a larger *human view* of the same viewpoint rendered by the same renderer and camera,
-# and the class segmentation $\tilde{\boldsymbol I}_t$ with a legend of the classes in view. Below: the
+# **The panels**: the agent's view $\boldsymbol I_t$, the render its observations are made from
+# (small, shown enlarged with its pixels; when the policy reads it resized to fewer pixels, the
+# panel's title gives the policy's size), a larger *human view* of the same viewpoint rendered
+# by the same renderer and camera, and the class segmentation $\tilde{\boldsymbol I}_t$ with a legend of the classes in view. Below: the
 # caption $\mathcal{U}(\boldsymbol I_t)$, the detections $\mathcal{O}(\boldsymbol I_t)$ with their confidences,
 # and the score the agent is judged by,
 #

@@ -208,3 +208,18 @@ def test_bad_arguments_and_help_answer_before_torch_is_imported(argv):
     assert "HEAVY []" in done.stdout, done.stdout
     if "--set" in argv:  # argparse's own errors (an unknown preset) come with its usage line
         assert done.stderr.count("\n") == 1, done.stderr
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["reproduce", "--help"], ["build-views", "--help"]])
+def test_help_is_plain_text_and_names_the_preset_default(argv, capsys):
+    """--help is read in a terminal: no reST markup (``--set``, :mod:`...`), and --preset says what
+    it is and its default."""
+    with pytest.raises(SystemExit) as done:
+        main(argv)
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert "``" not in out and ":mod:" not in out, out
+    if argv != ["--help"]:
+        options = out.split("\noptions:", 1)[1]
+        preset = " ".join(options.split("--preset {paper,quick}", 1)[1].split("--debug", 1)[0].split())
+        assert "quick" in preset and "paper" in preset and "(default: quick)" in preset, preset

@@ -53,21 +53,35 @@ def caption_corpus(room_ids, spec: RenderSpec = RenderSpec(), n_refs: int = 5, s
     return CaptionCorpus(np.concatenate(images), refs, index)
 
 
-def mistakes(corpus: CaptionCorpus, candidates: list[str], limit: int = 8) -> list[dict]:
-    """Typical errors: candidates naming an object noun that none of the references name.
+BARE_NOUNS = frozenset({"wall", "floor"})  # what even a view of no object shows
 
-    Returns up to ``limit`` examples of each kind: ``hallucination`` (a noun not in any
-    reference) and ``omission`` (a rich view described without any of its reference nouns).
-    """
+
+def mistake_kind(references: list[str], caption: str) -> tuple[str | None, list[str]]:
+    """(kind, wrong nouns) of one caption against its view's references: ``"hallucination"`` when
+    it names a noun that no reference names (those nouns, sorted), else ``"omission"`` when the
+    view is rich (its references name objects besides wall and floor) and the caption names none
+    of those objects, else ``None`` (no mistake of either kind)."""
+    ref_nouns = {n for r in references for n in caption_nouns(r)}
+    cand_nouns = set(caption_nouns(caption))
+    wrong = sorted(cand_nouns - ref_nouns)
+    if wrong:
+        return "hallucination", wrong
+    ref_objects = ref_nouns - BARE_NOUNS
+    if ref_objects and not cand_nouns & ref_objects:
+        return "omission", []
+    return None, []
+
+
+def mistakes(corpus: CaptionCorpus, candidates: list[str], limit: int = 8) -> list[dict]:
+    """Typical errors, up to ``limit`` examples of each kind (see :func:`mistake_kind`), the
+    hallucinations first: each a dict of ``kind``, ``view`` ("room_id/v"), ``caption``, its first
+    ``reference`` and the ``wrong`` nouns (empty for an omission). Views are visited in a fixed
+    random order, so the examples come from all rooms, not the first one."""
     out = {"hallucination": [], "omission": []}
-    order = np.random.default_rng(0).permutation(len(corpus))  # examples from all rooms, not the first one
-    for i in order:
+    for i in np.random.default_rng(0).permutation(len(corpus)):
         (rid, v), refs, cand = corpus.index[i], corpus.references[i], candidates[i]
-        ref_nouns = {n for r in refs for n in caption_nouns(r)}
-        cand_nouns = set(caption_nouns(cand))
-        extra = sorted(cand_nouns - ref_nouns)
-        if extra and len(out["hallucination"]) < limit:
-            out["hallucination"].append({"view": f"{rid}/{v}", "caption": cand, "reference": refs[0], "wrong": extra})
-        elif ref_nouns - {"wall", "floor"} and not cand_nouns & ref_nouns and len(out["omission"]) < limit:
-            out["omission"].append({"view": f"{rid}/{v}", "caption": cand, "reference": refs[0]})
+        kind, wrong = mistake_kind(refs, cand)
+        if kind is not None and len(out[kind]) < limit:
+            out[kind].append({"kind": kind, "view": f"{rid}/{v}", "caption": cand, "reference": refs[0],
+                              "wrong": wrong})
     return out["hallucination"] + out["omission"]
