@@ -311,11 +311,28 @@ def expected_seconds(job: TrainingJob) -> float:
     return units * SECONDS_PER_UNIT[kind]
 
 
+def checkpoint_stamp(folder) -> tuple[int, int] | None:
+    """(modification time in ns, size) of a job folder's ``last.pt``; None when it has none. The same
+    stamp before and after a job means the job trained nothing: it was finished already."""
+    try:
+        st = (Path(folder) / "last.pt").stat()
+    except FileNotFoundError:
+        return None
+    return st.st_mtime_ns, st.st_size
+
+
+def job_time(out: dict) -> str:
+    """A training job's time as a notebook says it: "reused" when it was finished already, else its seconds."""
+    return "reused" if out.get("reused") else f"{out['seconds']:.0f} s"
+
+
 def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, progress: bool = True) -> dict:
     """Train one job (or resume it, or load it when finished): ``{"method", "seed", "history",
-    "seconds"}``. ``worlds``: the job's train worlds when the caller has them (else this process's,
+    "seconds", "reused"}``, ``reused`` True when it was finished already (nothing trained or
+    written). ``worlds``: the job's train worlds when the caller has them (else this process's,
     :func:`process_train_worlds`, with the Segm. input the method reads)."""
     t0 = time.perf_counter()
+    before = checkpoint_stamp(job.folder)
     m = REGISTRY[job.method]
     if worlds is None:
         worlds = process_train_worlds(job)
@@ -332,7 +349,8 @@ def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, pr
         rl = dataclasses.replace(job.rl or job.config.rl, seed=job.seed, progress=progress)
         _, history = train_rl(worlds, all_starts(worlds, "train"), worlds, select, rl, run_dir=job.folder,
                               init=job.init, policy=policy)
-    return {"method": job.method, "seed": job.seed, "history": history, "seconds": time.perf_counter() - t0}
+    return {"method": job.method, "seed": job.seed, "history": history, "seconds": time.perf_counter() - t0,
+            "reused": before is not None and checkpoint_stamp(job.folder) == before}
 
 
 def run_training_jobs(jobs: list[TrainingJob], workers: int = 1, scheduler: str | None = None,

@@ -49,6 +49,7 @@ import json
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from IPython.display import display
 
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, run_episodes
@@ -56,6 +57,7 @@ from esd_lib.agent.lookahead import lookahead_targets
 from esd_lib.agent.policy import NavPolicy, ObservationBank, load_policy
 from esd_lib.agent.yardsticks import LookAroundPolicy
 from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, run_styles, use_style
+from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.runtime import seed_everything
@@ -65,6 +67,7 @@ from esd_lib.pipeline import (
     IL_METHODS,
     best_checkpoint,
     il_jobs,
+    job_time,
     load_method_policy,
     load_worlds,
     load_worlds_by_segmentation,
@@ -249,7 +252,7 @@ for job, out in zip(jobs, done):
     histories[(job.method, job.seed)] = history
     best = int(np.nanargmax([x if x is not None else np.nan for x in history["val_SoL/s_max"]]))
     print(f"{job.method:22s} seed {job.seed}: loss {history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}, "
-          f"best selection SoL/s_max {history['val_SoL/s_max'][best]:.3f} at epoch {best + 1} ({out['seconds']:.0f} s)")
+          f"best selection SoL/s_max {history['val_SoL/s_max'][best]:.3f} at epoch {best + 1} ({job_time(out)})")
 
 # %%
 stay = run_episodes(StayPolicy(), train_worlds, select).summary()
@@ -315,19 +318,27 @@ fig.tight_layout()
 # `benchmarks/bench_il_study.py` trains IL (RGB+Segm.) once per setting, changing one at a time
 # from the quick preset. Each variant gets two numbers: the **selection** score, greedy SoL / s_max
 # on the train rooms' held-out starts (what choices are made by), and the **test** score on the
-# val/test rooms' test starts (reported, never used to choose; the gap between the two is what the
-# policy fails to carry over to unseen rooms). Its committed result is
+# val/test rooms' test starts (reported, never used to choose). The gap between the two is not
+# only what the policy fails to carry over to unseen rooms: the two sets of starts differ in how
+# far they begin from the band, which shows in Stay, an agent that learns nothing. The cell prints
+# Stay on both, and each variant's gap beside Stay's. Its committed result is
 # `benchmarks/results/il_study.json`.
 
 # %%
 study = json.loads((REPO / "benchmarks" / "results" / "il_study.json").read_text())
 rows = {name: row for name, row in study["rows"].items() if "SoL/s_max" in row}
 print(f"preset {study['preset']} {' '.join(study['overrides'])}, {study['test_starts']} test starts")
-print(f"{'variant':40s} {'select':>7s} {'test':>7s} {'± se':>6s} {'NoS':>5s} {'train s':>8s}")
-for name, row in rows.items():
-    print(f"{name:40s} {row.get('select_SoL/s_max', np.nan):7.3f} {row['SoL/s_max']:7.3f} {row['SoL/s_max_se']:6.3f} "
-          f"{row['NoS']:5.1f} {row.get('train_seconds', np.nan):8.1f}")
+display(Table(["variant", "selection", "test", "± se", "NoS", "train s"],
+              [[name, row.get("select_SoL/s_max"), row["SoL/s_max"], row["SoL/s_max_se"], f"{row['NoS']:.1f}",
+                "" if "train_seconds" not in row else f"{row['train_seconds']:.1f}"] for name, row in rows.items()],
+              align="lrrrrr"))
+stay_gap = stay["SoL/s_max"] - rows["Stay"]["SoL/s_max"]
+print(f"Stay: selection {stay['SoL/s_max']:.3f} (this run's train rooms), test {rows['Stay']['SoL/s_max']:.3f}: "
+      f"the starts alone make a gap of {stay_gap:+.3f}")
 names = [n for n in rows if "select_SoL/s_max" in rows[n]]
+for name in names:
+    gap = rows[name]["select_SoL/s_max"] - rows[name]["SoL/s_max"]
+    print(f"{name:40s} selection - test {gap:+.3f}, {gap - stay_gap:+.3f} beyond Stay's")
 fig, ax = plt.subplots(figsize=(8, 0.36 * len(names) + 1.2))
 y = np.arange(len(names))[::-1]
 ax.barh(y + 0.2, [rows[n]["select_SoL/s_max"] for n in names], 0.4, color="#2171b5",

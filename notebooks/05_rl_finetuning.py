@@ -25,8 +25,8 @@
 # $$\nabla_\theta J \approx \frac{1}{N}\sum_{n}\sum_t (G^n_t - b_t)\,\nabla_\theta \log \pi_\theta(a^n_t \mid \text{history}).$$
 #
 # Three runs: **IL+RL** (the paper's recipe from the IL (RGB+Segm.) checkpoint), **RL** (the same
-# recipe from scratch) and one option beyond the paper (an entropy bonus, Adam and twice the
-# episodes). Each is validated on the train rooms' held-out starts, never on the starts notebook 06
+# recipe from scratch) and one option beyond the paper (an entropy bonus and Adam, with the
+# paper's budget of updates and episodes; the cell below checks it). Each is validated on the train rooms' held-out starts, never on the starts notebook 06
 # reports. The policy normalises with GroupNorm: an image is normalised alone, so the function the
 # rollouts sample from is the one REINFORCE differentiates and no BatchNorm statistics go stale.
 
@@ -55,7 +55,7 @@ from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
 from esd_lib.evaluation.table import evaluation_starts
-from esd_lib.pipeline import best_checkpoint, load_worlds, rl_jobs, run_folder, run_training_jobs
+from esd_lib.pipeline import best_checkpoint, job_time, load_worlds, rl_jobs, run_folder, run_training_jobs
 from esd_lib.train.rl import episode_returns, literature_recipe, policy_shift, reinforce_loss
 
 use_style()
@@ -69,6 +69,7 @@ paper = config.rl
 tuned = literature_recipe(paper)
 print("paper recipe:", paper)
 print("literature recipe (the extra row):", tuned)
+assert (tuned.updates, tuned.episodes_per_update) == (paper.updates, paper.episodes_per_update), tuned
 
 # %% [markdown]
 # ## Returns, baseline and loss, written out
@@ -191,7 +192,7 @@ for job, out in zip(jobs, done):
     print(f"{job.method:36s} seed {job.seed}: mean return {np.mean(history['mean_return'][:5]):+.3f} -> "
           f"{np.mean(history['mean_return'][-5:]):+.3f}; selection SoL/s_max {v[0]:.3f} at update "
           f"{history['val_update'][0]} (the initial policy) -> {v[-1]:.3f} at update {history['val_update'][-1]} "
-          f"(best of updates >= 1: {max(v[1:]):.3f}; {out['seconds']:.0f} s)")
+          f"(best of updates >= 1: {max(v[1:]):.3f}; {job_time(out)})")
 
 # %% [markdown]
 # ## How far did fine-tuning move the policy?
@@ -216,8 +217,11 @@ for job in jobs:
 # ## Learning curves
 #
 # The mean return $G_0$ of each update's episodes, the baseline $b_0$ and the greedy SoL / s_max on
-# the selection starts. The IL start is the dotted line: fine-tuning is worth it where the curve
-# rises above it.
+# the selection starts. The IL start is the dotted line. A curve above it is a policy better than
+# its IL start *on the selection starts*, the train rooms' held-out starts that pick each run's
+# best checkpoint; it need not hold on the unseen rooms' test starts, which only notebook 06
+# reports (the budget study below gives both for longer runs). The cell prints each run's best
+# selection score against the IL start.
 
 # %%
 # one colour, line style and marker per run (the method's colour first), so no two curves look alike
@@ -236,6 +240,11 @@ for ax, title in zip(axes, ["mean return G_0 per update", "moving-average baseli
 axes[3].axis("off")  # the fourth panel holds the legend, so the curves keep the full width
 axes[3].legend(*axes[2].get_legend_handles_labels(), loc="center", frameon=False)
 fig.tight_layout()
+il_select = il_start.summary()["SoL/s_max"]
+for (method, seed), h in runs.items():
+    best = max(h["val_SoL/s_max"][1:], default=h["val_SoL/s_max"][0])
+    print(f"{method} s{seed}: best selection SoL/s_max {best:.3f}, "
+          f"{best - il_select:+.3f} against the IL start ({il_select:.3f})")
 assert all(np.isfinite(h["mean_return"]).all() for h in runs.values())
 
 # %% [markdown]

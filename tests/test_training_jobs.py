@@ -129,3 +129,15 @@ def test_a_process_loads_a_runs_train_worlds_once(tiny, monkeypatch):
     other = TrainingJob("IL (RGB)", 0, tiny.replace(seeds=(1,)), "")  # another run's configuration
     pipeline.process_train_worlds(other)
     assert len(calls) == 2 and len(pipeline._PROCESS_WORLDS) == 1  # never two runs' worlds at once
+
+
+def test_a_finished_job_says_it_was_reused(tiny, tmp_path):
+    """A job run again once finished trains nothing: its result says "reused", not "(0 s)"."""
+    from esd_lib.pipeline import job_time
+
+    job = TrainingJob("IL (RGB)", 0, tiny, str(tmp_path))
+    first = run_training_jobs([job], workers=1)[0]
+    again = run_training_jobs([job], workers=1)[0]
+    assert first["reused"] is False and job_time(first) == f"{first['seconds']:.0f} s", first
+    assert again["reused"] is True and job_time(again) == "reused", again
+    assert again["history"]["train_loss"] == first["history"]["train_loss"]
