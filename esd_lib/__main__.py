@@ -112,6 +112,19 @@ def _terminate(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _silence_stderr() -> None:
+    """Send whatever this process writes to stderr from now on to /dev/null, at the descriptor.
+
+    After an interrupt the one line is all there is to say, but the run's teardown still talks:
+    papermill's cell task, interrupted with the kernel, is reported as "Task exception was never
+    retrieved" with the notebook's KeyboardInterrupt and dask's warnings when it is collected, as
+    late as the interpreter's exit. The kernel and the dask workers still end (no orphans)."""
+    sys.stderr.flush()
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stderr.fileno())
+    os.close(devnull)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     args.debug = getattr(args, "debug", False)
@@ -120,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args)
     except KeyboardInterrupt:
         print(f"[{args.command}] interrupted; finished work is kept and the next run resumes", file=sys.stderr)
+        if argv is None:  # this process is the command (python -m esd_lib, esd): its teardown stays quiet
+            _silence_stderr()
         return 130
     except (ConfigError, ValueError, TypeError, OSError, RuntimeError, ImportError) as err:
         if args.debug:

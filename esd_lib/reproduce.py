@@ -123,6 +123,8 @@ def run_notebook(path: Path, out_dir: Path, parameters: dict, kernel: str) -> Pa
                                 kernel_name=kernel, cwd=str(REPO), progress_bar=False,
                                 kernel_manager_class=kernel_manager_logging_to(out.with_suffix(".kernel.log")))
         except pm.PapermillExecutionError as err:
+            if err.ename == "KeyboardInterrupt":  # Ctrl-C reached the kernel first: the run was interrupted
+                raise KeyboardInterrupt(f"{out.name} interrupted") from None
             raise NotebookFailed(
                 f"{out.name} failed in cell {err.exec_count} ({err.ename}: {err.evalue}); "
                 f"the executed notebook with the traceback is {out}"

@@ -175,7 +175,7 @@ def test_ctrl_c_of_a_notebook_prints_one_line_not_the_kernels_traceback(tmp_path
     nbformat.write(nb, notebook)
     script = (  # the CLI, with a series of one notebook that sleeps
         "import sys; from pathlib import Path; import esd_lib.__main__ as cli; from esd_lib import reproduce as r\n"
-        f"cli.reproduce = lambda *a, **k: r.run_notebook(Path({str(notebook)!r}), Path({str(tmp_path)!r}), {{}}, "
+        f"r.reproduce = lambda *a, **k: r.run_notebook(Path({str(notebook)!r}), Path({str(tmp_path)!r}), {{}}, "
         "r.ensure_kernel())\n"
         f"sys.exit(cli.main(['reproduce', '--no-meteor', '--only', '00', '--out', {str(tmp_path / 'run')!r}]))\n")
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -3,6 +3,10 @@ import dataclasses
 import http.server
 import importlib.util
 import json
+import os
+import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -271,3 +275,50 @@ def test_9_a_full_disk_names_the_file_and_its_folder(tmp_path):
     with pytest.raises(OSError, match=rf"No space left on device writing {target} \(folder {target.parent}\)") as err:
         atomic_write(target, full)
     assert err.value.errno == errno.ENOSPC and list(target.parent.iterdir()) == []  # no temporary left
+
+
+# ----------------------------------------------------------------------------- 6: one line on Ctrl-C, no orphans
+STAND_IN = """import time, pathlib
+from esd_lib.core.cluster import dask_client
+with dask_client(None, 2) as client:  # as notebook 04's training jobs with --workers 2
+    futures = client.map(time.sleep, [600, 600], pure=False)
+    time.sleep(1)
+    pathlib.Path({started!r}).write_text("running")
+    client.gather(futures)
+"""
+
+
+@pytest.mark.parametrize("how", ["Ctrl-C", "SIGTERM"])
+def test_6_an_interrupted_run_with_dask_workers_prints_one_line_and_leaves_no_process(tmp_path, how):
+    import nbformat
+    import psutil
+
+    started = tmp_path / "started"
+    notebook = tmp_path / "00_stand_in.ipynb"
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(STAND_IN.format(started=str(started)))]
+    nbformat.write(nb, notebook)
+    script = (  # the command line, with a series of one notebook whose cell waits on two dask workers
+        "import sys; from pathlib import Path; import esd_lib.__main__ as cli; from esd_lib import reproduce as r\n"
+        f"r.reproduce = lambda *a, **k: r.run_notebook(Path({str(notebook)!r}), Path({str(tmp_path)!r}), {{}}, "
+        "r.ensure_kernel())\n"
+        f"sys.argv = ['esd', 'reproduce', '--no-meteor', '--only', '00', '--out', {str(tmp_path / 'run')!r}]\n"
+        "sys.exit(cli.main())\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, env={**os.environ, "ESD_CACHE": str(tmp_path / "cache")})
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not started.exists() and proc.poll() is None:
+        time.sleep(0.2)
+    assert started.exists(), proc.communicate()[1].decode()[-2000:]
+    processes = psutil.Process(proc.pid).children(recursive=True)  # the kernel and the dask processes
+    if how == "Ctrl-C":
+        os.killpg(proc.pid, signal.SIGINT)  # the terminal signals the whole foreground group
+    else:
+        proc.send_signal(signal.SIGTERM)  # a plain `kill` reaches the command only
+    out, err = proc.communicate(timeout=90)
+    assert proc.returncode == 130
+    assert err.decode().strip().splitlines() == [
+        "[reproduce] interrupted; finished work is kept and the next run resumes"], err.decode()[-3000:]
+    assert "Traceback" not in out.decode()
+    _, alive = psutil.wait_procs(processes, timeout=30)
+    assert not alive
