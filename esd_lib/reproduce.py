@@ -23,7 +23,7 @@ from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
 from jupyter_client.manager import AsyncKernelManager
 
 from esd_lib.config import RunConfig, load_config
-from esd_lib.core.cache import REPO, atomic_write
+from esd_lib.core.cache import REPO, atomic_write_text
 from esd_lib.core.checkpoints import differences
 from esd_lib.core.timings import TIMINGS, slowest_cells, write_timings
 
@@ -217,7 +217,7 @@ def record_config(out_dir: Path, record: dict, series: list[Path]) -> None:
         if stale:
             print(f"[reproduce] removed {', '.join(stale)}: made with other settings than this run's "
                   f"({', '.join(differences(old, record['config']))}); --only 06 makes them again", flush=True)
-    atomic_write(path, lambda f: f.write((json.dumps(record, indent=1) + "\n").encode()))
+    atomic_write_text(path, json.dumps(record, indent=1) + "\n")
 
 
 def read_json(path: Path) -> dict:

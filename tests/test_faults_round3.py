@@ -322,3 +322,45 @@ def test_6_an_interrupted_run_with_dask_workers_prints_one_line_and_leaves_no_pr
     assert "Traceback" not in out.decode()
     _, alive = psutil.wait_procs(processes, timeout=30)
     assert not alive
+
+
+# ----------------------------------------------------------------------------- faults found beyond the nine
+def test_extra_a_local_cluster_does_not_warn_when_port_8787_is_taken(recwarn):
+    import socket
+
+    from esd_lib.core.cluster import dask_client
+
+    taken = socket.socket()
+    try:
+        taken.bind(("127.0.0.1", 8787))  # another run's scheduler, or anything else, on dask's default port
+        taken.listen()
+    except OSError:
+        pass  # already taken by something else: the same situation
+    try:
+        with dask_client(None, 1) as client:
+            assert client.submit(sum, [1, 2]).result() == 3
+    finally:
+        taken.close()
+    assert not [w for w in recwarn if "already in use" in str(w.message)]
+
+
+@pytest.mark.parametrize("writer", ["results", "history"])
+def test_extra_results_and_histories_are_written_atomically(tmp_path, monkeypatch, writer):
+    """A run killed while writing (here: just before the rename) keeps the old file whole."""
+    from esd_lib.core import cache, fitting
+    from esd_lib.evaluation.table import METHODS, write_results
+
+    target = tmp_path / ("results.json" if writer == "results" else "history.json")
+    target.write_text('{"old": 1}')
+
+    def killed(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fitting, "save_training", lambda *a, **k: None)  # only the history is written here
+    monkeypatch.setattr(cache.os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        if writer == "results":
+            write_results({m: {"SoL": 0.5} for m in METHODS}, tmp_path)
+        else:
+            fitting.TrainingRun(tmp_path, {}, None, None).save(1, {"epoch": [1]}, 0.0, False)
+    assert target.read_text() == '{"old": 1}' and sorted(p.name for p in tmp_path.iterdir()) == [target.name]

@@ -208,6 +208,11 @@ def atomic_write(path: Path, write) -> Path:
     return path
 
 
+def atomic_write_text(path: Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write`): results, histories, records."""
+    return atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+
+
 def atomic_savez(path: Path, key: str, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:
     """Write arrays and their key to ``path`` atomically (see :func:`atomic_write`)."""
     save = np.savez_compressed if compress else np.savez

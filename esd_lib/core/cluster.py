@@ -89,8 +89,12 @@ def dask_client(scheduler: str | None = None, n_workers: int = 2, threads_per_wo
     if scheduler is None:
         if n_workers < 1 or threads_per_worker < 1:
             raise ValueError(f"n_workers and threads_per_worker must be >= 1, got {n_workers}, {threads_per_worker}")
+        # dashboard_address=None drops the dashboard, but the scheduler still serves its HTTP routes
+        # on port 8787, and a second run at once warned "Port 8787 is already in use" into the output:
+        # any free local port instead
         cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
-                                           processes=True, dashboard_address=None, host="127.0.0.1")
+                                           processes=True, dashboard_address=None, host="127.0.0.1",
+                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
         client = distributed.Client(cluster)
         share = max(1, (os.cpu_count() or 1) // (n_workers * threads_per_worker))
         client.run(set_torch_threads, torch_threads or share)

@@ -29,6 +29,7 @@ from typing import Callable, NamedTuple
 import torch
 from tqdm.auto import tqdm
 
+from esd_lib.core.cache import atomic_write_text
 from esd_lib.core.checkpoints import resume_training, save_training
 from esd_lib.core.runtime import deterministic_algorithms
 
@@ -94,7 +95,7 @@ class TrainingRun:
         if improved:
             save_training(self.folder / "best.pt", self.model, meta)
         save_training(self.folder / "last.pt", self.model, meta, self.optimizer)
-        (self.folder / "history.json").write_text(json.dumps(history, indent=1))
+        atomic_write_text(self.folder / "history.json", json.dumps(history, indent=1))
 
 
 def fit(run: TrainingRun, rounds: int, resumed: Resumed, train_round: Callable, validate: Callable,

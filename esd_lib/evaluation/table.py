@@ -26,6 +26,7 @@ differences on the same starts with a room-clustered 95 % interval (:func:`compa
 from __future__ import annotations
 
 import csv
+import io
 import json
 import zlib
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ import numpy as np
 from esd_lib.agent.episodes import Episodes, run_episodes
 from esd_lib.agent.navigation import start_split, start_viewpoints
 from esd_lib.agent.world import RoomWorld
+from esd_lib.core.cache import atomic_write_text
 from esd_lib.evaluation.caption_metrics import ALL_METRICS, caption_metrics_many
 from esd_lib.evaluation.methods import PAPER_METHODS, REGISTRY, TABLE_METHODS, UNTRAINED_METHODS
 from esd_lib.evaluation.statistics import PairedDifference, clustered_se, paired_difference
@@ -279,21 +281,23 @@ def write_results(results: dict[str, dict], out_dir: Path | str, meta: dict | No
         raise ValueError(f"results lack the rows {missing}")
     paths = {"json": out_dir / "results.json", "csv": out_dir / "results.csv", "md": out_dir / "results.md"}
     ordered = {m: public(results[m]) for m in METHODS}
-    paths["json"].write_text(json.dumps(ordered, indent=1) + "\n")
+    # atomically, as every cache file: a run killed while writing never leaves half a table
+    atomic_write_text(paths["json"], json.dumps(ordered, indent=1) + "\n")
     keys = list(COLUMNS) + list(ERROR_COLUMNS) + sorted({k for r in ordered.values() for k in r
                                                           if k not in COLUMNS and k not in ERROR_COLUMNS})
-    with open(paths["csv"], "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["method"] + keys)
-        for m, r in ordered.items():
-            writer.writerow([m] + [r.get(k, "") for k in keys])
+    rows = io.StringIO(newline="")
+    writer = csv.writer(rows)
+    writer.writerow(["method"] + keys)
+    for m, r in ordered.items():
+        writer.writerow([m] + [r.get(k, "") for k in keys])
+    atomic_write_text(paths["csv"], rows.getvalue())
     note = ""
     if meta:
         paths["meta"] = out_dir / "results_meta.json"
-        paths["meta"].write_text(json.dumps(meta, indent=1) + "\n")
+        atomic_write_text(paths["meta"], json.dumps(meta, indent=1) + "\n")
         note = "\n" + "\n".join(f"- {k}: {v}" for k, v in meta.items() if not isinstance(v, (dict, list))
                                  or k in ("seeds", "metrics")) + "\n"
-    paths["md"].write_text(results_markdown(ordered) + note)
+    atomic_write_text(paths["md"], results_markdown(ordered) + note)
     return paths
 
 

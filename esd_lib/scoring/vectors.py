@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from gensim.models import KeyedVectors
 
-from esd_lib.core.cache import REPO, atomic_write, file_sha256, key_hash
+from esd_lib.core.cache import REPO, atomic_write_text, file_sha256, key_hash
 
 #: Folder of the shipped subset (repository root / data / vectors).
 DEFAULT_DIR = REPO / "data" / "vectors"
@@ -113,7 +113,7 @@ def write_checksums(directory: Path | str | None = None) -> Path:
     """Write :data:`CHECKSUMS` (each shipped file's sha256) beside the files (``tools/make_vectors.py``)."""
     sums = {p.name: file_sha256(p) for p in default_paths(directory)}
     path = Path(DEFAULT_DIR if directory is None else directory) / CHECKSUMS
-    return atomic_write(path, lambda f: f.write((json.dumps(sums, indent=1) + "\n").encode()))
+    return atomic_write_text(path, json.dumps(sums, indent=1) + "\n")
 
 
 def verify_checksums(directory: Path | str | None = None) -> None:
