@@ -173,6 +173,29 @@ paths = write_results(main, run_dir, meta={
 (run_dir / "results_extra.json").write_text(json.dumps(extra, indent=1) + "\n")
 display(Markdown(compact_markdown(results)))  # the columns compared first; every column below
 
+
+def protocol_banner(config, results) -> str:
+    """Which of the paper's protocol settings (band target, trajectories per IL step K) this run
+    changes, and the learned rows' NoS beside the paper's: the NoS column depends on them."""
+    paper = load_config("paper")
+    settings = (("demos.target", lambda c: c.demos.target), ("K = il.batch_trajectories",
+                                                             lambda c: c.il.batch_trajectories))
+    changed = [f"{name} = {get(config)} (paper: {get(paper)})" for name, get in settings
+               if get(config) != get(paper)]
+    learned = [m for m in PAPER_ROWS if REGISTRY[m].kind == "learned" and m in results]
+    ours = [results[m]["NoS"] for m in learned]
+    theirs = [PAPER_ROWS[m]["NoS"] for m in learned]
+    nos = (f"the learned rows' NoS is {min(ours):.1f}–{max(ours):.1f} here, {min(theirs):.1f}–"
+           f"{max(theirs):.1f} in the paper")
+    if not changed:
+        return f"**Protocol: the paper's** (preset `{config.name}`): {nos}."
+    return (f"**Protocol: not the paper's.** Preset `{config.name}` uses {'; '.join(changed)}; {nos}. "
+            f"Compare NoS with the paper's on the paper preset (`--preset paper`), which keeps the "
+            f"paper's protocol.")
+
+
+display(Markdown(protocol_banner(config, results)))
+
 # %%
 display(Markdown(results_markdown(results)))
 
