@@ -145,8 +145,19 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _check_no_double_settings(args) -> None:
+    """ValueError when an option and a ``--set`` give the same setting (``--seeds 0 --set seeds=1,2``):
+    one of them would win silently."""
+    keys = {o.split("=", 1)[0].strip() for o in args.overrides}
+    for option, key, given in (("--seeds", "seeds", getattr(args, "seeds", None) is not None),
+                               ("--no-meteor", "meteor", getattr(args, "no_meteor", False))):
+        if given and key in keys:
+            raise ValueError(f"{option} and --set {key}=... both set {key}: give one of them")
+
+
 def _run(args) -> int:
     overrides = list(args.overrides)
+    _check_no_double_settings(args)
     if getattr(args, "seeds", None) is not None:
         overrides.append("seeds=" + ",".join(str(s) for s in args.seeds))
     if getattr(args, "no_meteor", False):

@@ -4,6 +4,7 @@ import http.server
 import importlib.util
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -46,6 +47,10 @@ def test_1_a_checkpoint_of_other_settings_is_refused_naming_the_keys(il_run):
     with pytest.raises(TrainedMismatch, match=r"il\.lr \(checkpoint 0\.001, run 0\.5\); il\.epochs \(checkpoint 2, "
                                               r"run 1\).*rerun notebook 04"):
         load_method_policy(il_run, "IL (RGB)", 0, other)
+    shorter = load_config("quick", [*TINY, "il.epochs=1"])  # notebook 04 keeps a longer run: deleting retrains
+    with pytest.raises(TrainedMismatch, match=r"il\.epochs \(checkpoint 2, run 1\); delete .*seed0 and rerun notebook "
+                                              r"04 to train 1 epochs"):
+        load_method_policy(il_run, "IL (RGB)", 0, shorter)
     with pytest.raises(TrainedMismatch, match=r"policy\.hidden \(checkpoint 64, run 32\)"):
         load_method_policy(il_run, "IL (RGB)", 0, load_config("quick", [*TINY, "policy.hidden=32"]))
 
@@ -364,3 +369,25 @@ def test_extra_results_and_histories_are_written_atomically(tmp_path, monkeypatc
         else:
             fitting.TrainingRun(tmp_path, {}, None, None).save(1, {"epoch": [1]}, 0.0, False)
     assert target.read_text() == '{"old": 1}' and sorted(p.name for p in tmp_path.iterdir()) == [target.name]
+
+
+@pytest.mark.parametrize("argv", [["--seeds", "0", "--set", "seeds=1,2"], ["--no-meteor", "--set", "meteor=true"]])
+def test_extra_an_option_and_a_set_of_the_same_setting_are_refused(argv, tmp_path, capsys, monkeypatch):
+    from esd_lib.__main__ import main
+
+    monkeypatch.setattr("esd_lib.reproduce.reproduce", lambda *a, **k: pytest.fail("must not run"))
+    assert main(["reproduce", *argv, "--out", str(tmp_path)]) == 1  # before: the option won, silently
+    assert re.fullmatch(r"\[reproduce\] error: --[a-z-]+ and --set [a-z]+=\.\.\. both set [a-z]+: give one of them\n",
+                        capsys.readouterr().err)
+
+
+def test_extra_a_mapped_array_whose_sidecar_is_not_a_dict_is_rebuilt(tmp_path):
+    from esd_lib.core.mapped import get_or_build_mapped
+
+    path, shape = tmp_path / "bank.npy", (3, 2)
+    parts = lambda: [np.arange(6, dtype=np.uint8).reshape(3, 2)]  # noqa: E731
+    get_or_build_mapped(path, "k", shape, parts)
+    path.with_suffix(".json").write_text("[]")  # valid JSON, damaged sidecar: an AttributeError before
+    with pytest.warns(UserWarning, match=r"bank.json is damaged"):
+        again = get_or_build_mapped(path, "k", shape, parts)
+    assert again.tolist() == [[0, 1], [2, 3], [4, 5]]

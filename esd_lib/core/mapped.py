@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from esd_lib.core.cache import CacheError, atomic_write
+from esd_lib.core.cache import CacheError, atomic_write, atomic_write_text
 
 CHUNK = 1 << 26  # 64 MiB per CRC step
 
@@ -50,7 +50,7 @@ def write_mapped(path: Path, key: str, shape: tuple[int, ...], parts: Iterable[n
 
     atomic_write(path, write)
     meta = {"key": key, "shape": list(shape), "crc32": crc}
-    atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta).encode()))
+    atomic_write_text(path.with_suffix(".json"), json.dumps(meta))
     return path
 
 
@@ -63,6 +63,8 @@ def open_mapped(path: Path, key: str, shape: tuple[int, ...]) -> np.ndarray:
         array = np.load(path, mmap_mode="c", allow_pickle=False)
     except (OSError, ValueError) as err:
         raise CacheError(f"{path} cannot be read ({err})") from None
+    if not isinstance(meta, dict):  # valid JSON of another shape ("[]"): damaged, so rebuilt, not a raw error
+        raise CacheError(f"{path.with_suffix('.json')} is damaged: not the array's key, shape and CRC")
     if meta.get("key") != key or list(array.shape) != list(shape) or array.dtype != np.uint8:
         raise CacheError(f"{path} is stale: made for other inputs (shape {array.shape}, expected {tuple(shape)})")
     if _crc32(np.asarray(array)) != meta.get("crc32"):
