@@ -201,7 +201,9 @@ for row, (name, top, s) in enumerate(fig_rows):
     for ax, v in zip(axes[row], top):
         ax.imshow(views.rgb[v])
         ax.axis("off")
-        ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max\n" + wrap(str(world.scores.captions[v]), 22), fontsize=8)
+        detected = round(float(world.scores.richness[v]) * N)  # |O(I)|, the detections the richness term counts
+        ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max, |O| = {detected}\n"
+                     + wrap(str(world.scores.captions[v]), 22), fontsize=8)
 fig.tight_layout(h_pad=1.5)  # room for the four-line titles between the rows
 
 # %% [markdown]
