@@ -30,13 +30,14 @@ TINY = ["policy.image_size=16", "policy.hidden=64", "il.epochs=2", "il.batch_tra
 
 @pytest.fixture(scope="module")
 def il_run(stand_in_pair, tmp_path_factory):
-    """A run folder whose IL (RGB) seed 0 was trained for 2 epochs with the TINY settings."""
+    """A run folder whose IL (RGB) and IL (RGB+Segm.) seed 0 were trained for 2 epochs with the TINY settings."""
     run_dir = tmp_path_factory.mktemp("run")
     config = load_config("quick", TINY)
     demos = make_demonstrations(stand_in_pair, DemoConfig(per_room=40, seed=0))
-    train_il(stand_in_pair, demos, stand_in_pair, all_starts(stand_in_pair, "train")[::16],
-             dataclasses.replace(config.il, seed=0, progress=False), checkpoint_dir(run_dir, "IL (RGB)", 0),
-             dataclasses.replace(config.policy, variant="rgb"))
+    for method, variant in (("IL (RGB)", "rgb"), ("IL (RGB+Segm.)", "rgb+segm")):
+        train_il(stand_in_pair, demos, stand_in_pair, all_starts(stand_in_pair, "train")[::16],
+                 dataclasses.replace(config.il, seed=0, progress=False), checkpoint_dir(run_dir, method, 0),
+                 dataclasses.replace(config.policy, variant=variant))
     return run_dir
 
 
@@ -68,6 +69,15 @@ def test_2_an_unfinished_run_is_refused_never_tabled(il_run):
             load_method_policy(il_run, "IL (RGB)", 0, load_config("quick", TINY))
     finally:
         last.write_bytes(saved)
+
+
+def test_extra_notebook_05_never_fine_tunes_an_unfinished_il_run(il_run):
+    from esd_lib.pipeline import rl_jobs
+
+    jobs = rl_jobs(load_config("quick", [*TINY, "seeds=0"]), il_run)
+    assert {j.init for j in jobs if j.init} == {str(checkpoint_dir(il_run, "IL (RGB+Segm.)", 0) / "best.pt")}
+    with pytest.raises(TrainedMismatch, match=r"holds 2 of the 3 epochs of 'IL \(RGB\+Segm\.\)'"):
+        rl_jobs(load_config("quick", [*TINY, "seeds=0", "il.epochs=3"]), il_run)  # before: started from epoch 2
 
 
 def test_1_a_refused_run_leaves_the_record_of_the_run_whose_numbers_the_folder_holds(tmp_path, capsys):
