@@ -100,6 +100,21 @@ def time_training(worlds, demos, variant: str, size: int, steps: int, layout: st
             "unique_fraction": unique / images, "rollout_steps_per_s": rollout_steps / (time.perf_counter() - t0)}
 
 
+def time_train_il(worlds, demos, variant: str, size: int) -> float:
+    """Trajectory images/s of one epoch of :func:`esd_lib.train.il.train_il` itself on the same
+    demonstrations (its own history's ``images_per_s``: the epoch's optimiser steps, validation
+    excluded), to hold the training loop to the rate of the bare steps above."""
+    import tempfile
+
+    from esd_lib.train.il import train_il
+
+    cfg = ILConfig(epochs=1, progress=False, val_fraction=0.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        _, history = train_il(worlds, demos, [], [], cfg, run_dir=tmp, policy=PolicyConfig(variant=variant,
+                                                                                            image_size=size))
+    return float(history["images_per_s"][0])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[PolicyConfig().image_size], help="policy image sizes")
@@ -109,6 +124,9 @@ def main() -> None:
     parser.add_argument("--val-nos", type=float, default=20.0, help="assumed mean NoS of validation rollouts")
     parser.add_argument("--layouts", nargs="+", default=["contiguous"], choices=["contiguous", "channels_last"],
                         help="memory layouts of the CNN to time, in turn, in this run")
+    parser.add_argument("--train-epoch", action="store_true",
+                        help="also time one epoch of train_il on the same demonstrations (steps_over_train_il: "
+                             "the bare steps' images/s over the training loop's; issue 32 asks for at most 1.3)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -125,6 +143,9 @@ def main() -> None:
     for size in args.sizes:
         for variant, layout in itertools.product(args.variants, dict.fromkeys(args.layouts)):
             r = time_training(worlds, demos, variant, size, args.steps, layout)
+            if args.train_epoch and layout == "contiguous":
+                r["train_il_images_per_s"] = time_train_il(worlds, demos, variant, size)
+                r["steps_over_train_il"] = r["images_per_s"] / r["train_il_images_per_s"]
             epoch_s = epoch_images / r["images_per_s"]
             val_s = val_starts * args.val_nos / r["rollout_steps_per_s"]
             name = f"{variant}@{size}" + ("" if layout == "contiguous" else f" {layout}")

@@ -401,3 +401,21 @@ def test_extra_a_mapped_array_whose_sidecar_is_not_a_dict_is_rebuilt(tmp_path):
     with pytest.warns(UserWarning, match=r"bank.json is damaged"):
         again = get_or_build_mapped(path, "k", shape, parts)
     assert again.tolist() == [[0, 1], [2, 3], [4, 5]]
+
+
+def test_readme_timings_section_comes_from_timings_json_and_refuses_a_partial_series(tmp_path):
+    """The README's measured times are formatted from a run's timings.json, never typed in; a run
+    of some notebooks only is refused by name rather than quoted as the series."""
+    from esd_lib.core.timings import write_timings
+    from esd_lib.reproduce import notebook_series
+
+    tool = _readme_results()
+    names = [p.stem for p in notebook_series()]
+    write_timings(tmp_path, {names[0]: 12.0}, "quick")
+    with pytest.raises(SystemExit, match="holds 1 notebooks"):
+        tool.timings_section(tmp_path)
+    write_timings(tmp_path, {n: 60.0 + i for i, n in enumerate(names)}, "quick")
+    text = tool.timings_section(tmp_path)
+    total = sum(60.0 + i for i in range(len(names))) / 60
+    assert text.startswith("### Measured times, quick preset") and f"the series took {total:.1f} min" in text
+    assert f"{names[-1][:2]} {60 + len(names) - 1:.0f} s" in text

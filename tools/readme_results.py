@@ -3,9 +3,10 @@
     .venv/bin/python tools/readme_results.py [--run runs/quick]
 
 Reads ``<run>/results.json`` and ``results_meta.json`` (notebook 06) and
-``benchmarks/results/agent_study_{quick,paper}.json`` (benchmarks/bench_agent_study.py), and
-replaces the sections "### Results table, quick preset" and "### Learned look-ahead ..." of
-README.md, so every number there is one the kit printed. Prints the sections it rewrote.
+``benchmarks/results/agent_study_{quick,paper}.json`` (benchmarks/bench_agent_study.py) and
+``<run>/timings.json`` (every reproduce), and replaces the sections "### Results table, quick
+preset", "### Learned look-ahead ..." and "### Measured times, quick preset" of README.md, so
+every number there is one the kit printed. Prints the sections it rewrote.
 """
 from __future__ import annotations
 
@@ -17,8 +18,10 @@ from pathlib import Path
 
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
+from esd_lib.core.timings import TIMINGS, slowest_cells
 from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
 from esd_lib.evaluation.table import COMPACT_COLUMNS, METHODS, compact_markdown
+from esd_lib.reproduce import notebook_series
 
 YARDSTICKS = ("Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
               "Nearest band (privileged)")
@@ -222,6 +225,33 @@ def lookahead_section() -> str:
     return "\n".join(text) + "\n"
 
 
+def timings_section(run: Path) -> str:
+    """The section "### Measured times, quick preset" from ``<run>/timings.json`` (every reproduce
+    writes it, :mod:`esd_lib.core.timings`): the date and machine, each notebook's seconds, the five
+    slowest cells and the training jobs."""
+    timings = read_json(run / TIMINGS)
+    notebooks = timings.get("notebooks", {})
+    if len(notebooks) < len(notebook_series()):
+        raise SystemExit(f"{run / TIMINGS} holds {len(notebooks)} notebooks, not the series' "
+                         f"{len(notebook_series())}: run the whole series first")
+    for name, entry in notebooks.items():
+        if not _finite(entry.get("seconds")):
+            raise SystemExit(f"{run / TIMINGS}: notebook {name} has no finite seconds")
+    m = timings["machine"]
+    per_notebook = ", ".join(f"{name[:2]} {e['seconds']:.0f} s" for name, e in notebooks.items())
+    lines = ["### Measured times, quick preset", "",
+             f"From `{run.name}/timings.json`, written by the run of {timings['written'][:10]} on "
+             f"{m['cores']} cores ({m['cpu']}): the series took {timings['series_seconds'] / 60:.1f} min "
+             f"({per_notebook}). The five slowest cells:", ""]
+    lines += [f"    {c['seconds']:7.1f} s  {c['notebook']} cell {c['cell']}: {c['source']}"
+              for c in slowest_cells(timings)]
+    jobs = timings.get("training_jobs", {})
+    if jobs:
+        lines += ["", "Training jobs (seconds, where they ran): " + "; ".join(
+            f"{k.removesuffix(' / seed 0')} {j['seconds']:.0f} s ({j['where']})" for k, j in jobs.items()) + "."]
+    return "\n".join(lines) + "\n"
+
+
 def replace_section(readme: str, heading: str, text: str) -> str:
     """``readme`` with the section starting at the line ``heading...`` (up to the next ### or ##) replaced."""
     m = re.search(rf"^{re.escape(heading)}.*?(?=^##)", readme, flags=re.M | re.S)
@@ -236,11 +266,12 @@ def main() -> None:
     args = parser.parse_args()
     path = REPO / "README.md"
     readme = path.read_text()
-    quick, lookahead = quick_section(Path(args.run)), lookahead_section()
+    quick, lookahead, times = quick_section(Path(args.run)), lookahead_section(), timings_section(Path(args.run))
     readme = replace_section(readme, "### Results table, quick preset", quick)
     readme = replace_section(readme, "### Learned look-ahead", lookahead)
+    readme = replace_section(readme, "### Measured times, quick preset", times)
     path.write_text(readme)
-    print(quick + "\n" + lookahead)
+    print(quick + "\n" + lookahead + "\n" + times)
 
 
 if __name__ == "__main__":

@@ -102,10 +102,16 @@ PRESETS: dict[str, RunConfig] = {
     # Its look-ahead recipe (RGB input, margin -1: always make the step) wins on the same starts in
     # benchmarks/bench_agent_study.py (benchmarks/results/agent_study_quick.json); the paper preset's
     # study ran the default input at margin 0 only.
+    # Its budgets, read off the selection starts of a quick run at 8 look-ahead epochs and IL validated
+    # every epoch (issue 32): the look-ahead's best selection SoL/s_max was 0.937 after 1-2 epochs and
+    # 0.940 after 8 (within 0.005, at a quarter of the time), so 2 epochs; validating IL every 2nd
+    # epoch keeps every IL row's best selection score (each best epoch was even, or tied one that is);
+    # REINFORCE from scratch still rose at update 60 (0.652 -> 0.755), so its 60 updates stay.
     "quick": RunConfig(name="quick", train_per_category=2, valtest_per_category=1, seeds=(0,),
-                       demos=DemoConfig(per_room=60, target="nearest"), il=ILConfig(epochs=12, batch_trajectories=16),
+                       demos=DemoConfig(per_room=60, target="nearest"),
+                       il=ILConfig(epochs=12, batch_trajectories=16, val_every=2),
                        rl=RLConfig(updates=60, episodes_per_update=32),
-                       lookahead=LookaheadConfig(variant="rgb", margin=-1.0)),
+                       lookahead=LookaheadConfig(variant="rgb", margin=-1.0, epochs=2)),
     # The paper's rooms and protocol: targets drawn uniformly from the band, K = 100 (the defaults).
     "paper": RunConfig(name="paper"),
 }
