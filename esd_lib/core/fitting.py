@@ -74,17 +74,25 @@ class TrainingRun:
 
     def resume(self, rounds: int, history: dict) -> Resumed:
         """The run so far: last.pt loaded into the model and optimiser when it belongs to this run
-        (else a fresh start with ``history``). Warns when the folder holds more rounds than ``rounds``:
-        that run is returned as it is."""
+        (else a fresh start with ``history``). A folder holding a longer run than ``rounds`` is not
+        this run (its best.pt was chosen among rounds this one never trains): it is replaced, with a
+        warning, by a fresh start."""
+        fresh_model = {k: v.clone() for k, v in self.model.state_dict().items()}
+        fresh_optimizer = self.optimizer.state_dict() if self.optimizer is not None else None
         meta = None if self.folder is None else resume_training(self.folder, self.key, self.model,
                                                                  self.optimizer, self.device)
+        if meta is not None and meta[self.unit] > rounds:
+            warnings.warn(f"{self.folder} holds a run of {meta[self.unit]} {self.unit}s, more than the {rounds} "
+                          f"asked: training a {rounds}-{self.unit} run in its place", stacklevel=3)
+            for name in ("best.pt", "last.pt", "history.json"):
+                (self.folder / name).unlink(missing_ok=True)
+            self.model.load_state_dict(fresh_model)
+            if fresh_optimizer is not None:
+                self.optimizer.load_state_dict(fresh_optimizer)
+            meta = None
         if meta is None:
             return Resumed(history, 0, -float("inf"), None)
-        done = meta[self.unit]
-        if done > rounds:
-            warnings.warn(f"{self.folder} holds a run of {done} {self.unit}s, more than the {rounds} asked: "
-                          f"returning its {done}-{self.unit} model (delete the folder to retrain)", stacklevel=3)
-        return Resumed(meta["history"], done, meta["best"], meta)
+        return Resumed(meta["history"], meta[self.unit], meta["best"], meta)
 
     def save(self, done: int, history: dict, best: float, improved: bool, extra: dict | None = None) -> None:
         """After round ``done``: best.pt when the selection score ``improved``, then last.pt (with the

@@ -102,7 +102,7 @@ def test_resume_continues_and_matches_an_uninterrupted_run(worlds, tmp_path, mon
                             policy=net_cfg)
     assert fresh["epoch"] == list(range(1, cfg.epochs + 1))
     (tmp_path / "b" / "last.pt").write_bytes(b"truncated")
-    with pytest.warns(UserWarning, match="cannot be read"):
+    with pytest.warns(UserWarning, match="not a torch checkpoint"):
         _, again = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "b", policy=net_cfg)
     assert again["step_loss"] == straight["step_loss"], "a rebuilt run is the same run"
     best = tmp_path / "b" / "best.pt"
@@ -138,3 +138,19 @@ def test_a_deleted_best_pt_is_named_and_retrained_never_replaced_by_last_pt(worl
     train_il(worlds, demos, [], np.zeros((0, 2), np.int64), dataclasses.replace(cfg, val_fraction=0.0), never,
              policy=net_cfg)
     assert not (never / "best.pt").exists() and best_checkpoint(tmp_path, method, 1) == never / "last.pt"
+
+
+def test_a_longer_run_in_the_folder_is_replaced_by_the_shorter_one_asked_for(worlds, tmp_path):
+    """Asking for fewer epochs than the folder holds trains that run afresh: the table never reports a
+    model chosen among epochs its configuration does not have (quick's look-ahead went 8 -> 2)."""
+    demos = make_demonstrations(worlds, DemoConfig(per_room=10, seed=3))
+    starts = all_starts(worlds, "train")[::60]
+    cfg = ILConfig(epochs=1, batch_trajectories=10, progress=False, device="cpu")
+    net_cfg = PolicyConfig(image_size=16, hidden=16)
+    _, short = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "short", policy=net_cfg)
+    train_il(worlds, demos, worlds, starts, dataclasses.replace(cfg, epochs=3), tmp_path / "long", policy=net_cfg)
+    with pytest.warns(UserWarning, match="holds a run of 3 epochs, more than the 1 asked"):
+        _, replaced = train_il(worlds, demos, worlds, starts, cfg, tmp_path / "long", policy=net_cfg)
+    assert replaced["epoch"] == [1] and replaced["step_loss"] == short["step_loss"]
+    a, b = (load_checkpoint(tmp_path / d / "best.pt")[0]["model"] for d in ("short", "long"))
+    assert all(torch.equal(a[k], b[k]) for k in a), "the replacing run is the fresh 1-epoch run"
