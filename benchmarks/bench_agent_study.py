@@ -30,7 +30,15 @@ import numpy as np
 import torch
 
 from esd_lib.agent.episodes import run_episodes
-from esd_lib.agent.lookahead import LookaheadPolicy, look_ahead, lookahead_targets, predict_lookahead
+from esd_lib.agent.lookahead import (
+    LookaheadPolicy,
+    copy_seen_heading,
+    look_ahead,
+    lookahead_targets,
+    neighbour_correlations,
+    predict_lookahead,
+    r_squared,
+)
 from esd_lib.agent.yardsticks import LookAroundClimbPolicy, LookAroundPolicy, PlannedPolicy
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
@@ -62,25 +70,27 @@ def figures(episodes, reference) -> dict:
 
 
 def score_field(worlds, net=None) -> dict:
-    """How predictable the scores one step ahead are in ``worlds``: the correlation of a view's score
-    with the score of the same heading one step forward, and (with ``net``) the correlation and R^2
-    of the network's predictions with the true scores ahead, all in units of each room's s_max."""
-    here, ahead, pred, true = [], [], [], []
+    """How predictable the scores one step ahead are in ``worlds``, in units of each room's s_max:
+    the correlation of a view's score with each neighbour's (every move, every turn, forward then
+    each turn; :func:`esd_lib.agent.lookahead.neighbour_correlations`), the R^2 on the look-ahead's
+    targets of copying the score already seen at the same absolute heading, and (with ``net``) the
+    correlation and R^2 of the network's predictions."""
+    pred, copy, true = [], [], []
     for w in worlds:
         target, valid = lookahead_targets(w)
-        v = np.arange(w.num_viewpoints)
-        same = valid[v, v % 8]  # the forward step is free: compare with the same heading there
-        here.append(w.score[same] / w.s_max)
-        ahead.append(target[v, v % 8][same] / w.s_max)
+        guess, _ = copy_seen_heading(w)
+        s_max = float(w.score.max()) or 1.0
+        true.append(target[valid] / s_max)
+        copy.append(guess[valid] / s_max)
         if net is not None:
-            pred.append(predict_lookahead(net, w)[valid] / w.s_max)
-            true.append(target[valid] / w.s_max)
-    out = {"corr_score_here_vs_one_step_forward": round(float(np.corrcoef(np.concatenate(here),
-                                                                          np.concatenate(ahead))[0, 1]), 3)}
+            pred.append(predict_lookahead(net, w)[valid] / s_max)
+    t = np.concatenate(true)
+    out = {"neighbour_corr": {k: round(c, 3) for k, c in neighbour_correlations(worlds).items()},
+           "copy_seen_heading_R2": round(r_squared(np.concatenate(copy), t), 3)}
     if net is not None:
-        p, t = np.concatenate(pred), np.concatenate(true)
+        p = np.concatenate(pred)
         out.update({"prediction_corr": round(float(np.corrcoef(p, t)[0, 1]), 3),
-                    "prediction_R2": round(float(1 - ((p - t) ** 2).mean() / t.var()), 3)})
+                    "prediction_R2": round(r_squared(p, t), 3)})
     return out
 
 

@@ -124,3 +124,49 @@ class LookaheadPolicy(PlannedPolicy):
 
     def _plan(self, world: RoomWorld, start: int) -> list[int]:
         return look_ahead(world, start, self._predicted[id(world)], self.margin)
+
+
+# --------------------------------------------------------------------------- the score field
+# How smooth the score is around a view decides what walking can gain: these measure it with the
+# transition table, so "a step forward" is the action the agent would take, never a column guessed
+# from a heading (the target's columns are turns *relative* to the current heading).
+
+
+def neighbour_pairs(world: RoomWorld, action: int) -> tuple[np.ndarray, np.ndarray]:
+    """(score here, score after ``action``) over the viewpoints where ``action`` is available,
+    both float64 (n,) in units of the room's s_max."""
+    nxt = world.transitions[:, action]
+    here = np.flatnonzero(nxt >= 0)
+    s_max = float(world.score.max()) or 1.0
+    return world.score[here] / s_max, world.score[nxt[here]] / s_max
+
+
+def neighbour_correlations(worlds) -> dict[str, float]:
+    """Pearson correlation of a view's score with its neighbour's, pooled over ``worlds``, for each
+    single move without a turn (``"move forward"``, ...), each turn in place (``"turn 45"`` ...
+    ``"turn 315"``) and each forward move then turn (``"forward, turn 45"`` ...)."""
+    actions = {f"move {m.label}": action_index(m, 0) for m in list(Move)[1:]}
+    actions |= {f"turn {45 * r}": action_index(Move.NONE, r) for r in range(1, NUM_HEADINGS)}
+    actions |= {f"forward, turn {45 * r}": action_index(Move.FORWARD, r) for r in range(1, NUM_HEADINGS)}
+    out = {}
+    for name, a in actions.items():
+        here, there = (np.concatenate(x) for x in zip(*(neighbour_pairs(w, a) for w in worlds)))
+        out[name] = float(np.corrcoef(here, there)[0, 1])
+    return out
+
+
+def copy_seen_heading(world: RoomWorld) -> tuple[np.ndarray, np.ndarray]:
+    """The look-ahead's targets predicted by copying what the agent has seen: for the view of
+    heading d, the score ahead facing h' is guessed as the score it saw at the same absolute
+    heading, (d + h') % 8, of its own position. Returns (guess, valid), both (V, 8) as
+    :func:`lookahead_targets` (guess float32)."""
+    v = np.arange(world.num_viewpoints)
+    position, heading = v // NUM_HEADINGS, v % NUM_HEADINGS
+    absolute = (heading[:, None] + np.arange(NUM_HEADINGS)[None, :]) % NUM_HEADINGS
+    guess = world.score[position[:, None] * NUM_HEADINGS + absolute].astype(np.float32)
+    return guess, world.transitions[:, FORWARD_THEN_TURN] >= 0
+
+
+def r_squared(predicted: np.ndarray, true: np.ndarray) -> float:
+    """1 - mean squared error / variance of ``true`` (flat arrays of equal length)."""
+    return float(1 - ((predicted - true) ** 2).mean() / true.var())
