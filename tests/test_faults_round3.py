@@ -48,10 +48,6 @@ def test_1_a_checkpoint_of_other_settings_is_refused_naming_the_keys(il_run):
     with pytest.raises(TrainedMismatch, match=r"il\.lr \(checkpoint 0\.001, run 0\.5\); il\.epochs \(checkpoint 2, "
                                               r"run 1\).*rerun notebook 04"):
         load_method_policy(il_run, "IL (RGB)", 0, other)
-    shorter = load_config("quick", [*TINY, "il.epochs=1"])  # notebook 04 keeps a longer run: deleting retrains
-    with pytest.raises(TrainedMismatch, match=r"il\.epochs \(checkpoint 2, run 1\); delete .*seed0 and rerun notebook "
-                                              r"04 to train 1 epochs"):
-        load_method_policy(il_run, "IL (RGB)", 0, shorter)
     with pytest.raises(TrainedMismatch, match=r"policy\.hidden \(checkpoint 64, run 32\)"):
         load_method_policy(il_run, "IL (RGB)", 0, load_config("quick", [*TINY, "policy.hidden=32"]))
 
@@ -395,7 +391,10 @@ def test_extra_a_mapped_array_whose_sidecar_is_not_a_dict_is_rebuilt(tmp_path):
     from esd_lib.core.mapped import get_or_build_mapped
 
     path, shape = tmp_path / "bank.npy", (3, 2)
-    parts = lambda: [np.arange(6, dtype=np.uint8).reshape(3, 2)]  # noqa: E731
+
+    def parts():
+        return [np.arange(6, dtype=np.uint8).reshape(3, 2)]
+
     get_or_build_mapped(path, "k", shape, parts)
     path.with_suffix(".json").write_text("[]")  # valid JSON, damaged sidecar: an AttributeError before
     with pytest.warns(UserWarning, match=r"bank.json is damaged"):

@@ -79,16 +79,12 @@ def check_trained(folder: Path | str, method: str, seed: int, config: RunConfig,
     for path in (folder / "best.pt", last):  # best.pt is what is evaluated, last.pt how far the run got
         if path.is_file():
             differing += _differences(load_checkpoint(path)[1], settings, expected_policy(config, method), init)
-    longer = isinstance(done, int) and done > asked  # a longer run is another run, not a finished one
-    if longer:
+    if isinstance(done, int) and done > asked:  # a longer run is another run, not a finished one
         differing.append(f"{settings.PREFIX}.{field} (checkpoint {done}, run {asked})")
-    if differing:
-        # the trainers resume a run of other settings from scratch, but keep a longer one as it is
-        remedy = (f"delete {folder} and rerun notebook {notebook} to train {asked} {field}" if longer and
-                  len(set(differing)) == 1 else f"rerun notebook {notebook} with these settings to retrain")
+    if differing:  # the trainers start a run of other settings, or a longer one, over
         raise TrainedMismatch(f"{folder} was trained with other settings than this run's: "
-                              f"{'; '.join(dict.fromkeys(differing))}; {remedy}, or evaluate with the settings it "
-                              "was trained with")
+                              f"{'; '.join(dict.fromkeys(differing))}; rerun notebook {notebook} with these "
+                              "settings to retrain, or evaluate with the settings it was trained with")
     if done != asked:
         raise TrainedMismatch(f"{last} holds {done} of the {asked} {field} of {method!r} seed {seed}: its training "
                               f"did not finish; rerun notebook {notebook} to resume it")
