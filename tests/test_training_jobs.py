@@ -1,4 +1,6 @@
 """Training jobs: the serial order and a dask cluster of worker processes give the same weights."""
+import dataclasses
+
 import pytest
 import torch
 
@@ -102,7 +104,11 @@ def test_jobs_start_longest_first_and_record_where_they_ran(tiny, tmp_path):
 
     quick = load_config("quick")
     il = {j.method: expected_seconds(j) for j in il_jobs(quick, tmp_path)}
-    assert max(il, key=il.get) == "Learned (kit recipe)" and len({il[m] for m in il if m.startswith("IL")}) == 1
+    assert len({il[m] for m in il if m.startswith("IL")}) == 1 and min(il, key=il.get) == "Learned (kit recipe)"
+    longer = {j.method: expected_seconds(j) for j in il_jobs(quick.replace(
+        lookahead=dataclasses.replace(quick.lookahead, epochs=4 * quick.lookahead.epochs)), tmp_path)}
+    assert longer["Learned (kit recipe)"] == pytest.approx(4 * il["Learned (kit recipe)"])
+    assert max(longer, key=longer.get) == "Learned (kit recipe)"  # 8 epochs: it starts first
     rl = {j.method: expected_seconds(TrainingJob(j.method, 0, quick, str(tmp_path), quick.rl, j.init))
           for j in [TrainingJob("IL+RL (RGB+Segm.)", 0, quick, "", quick.rl, "il.pt"),
                     TrainingJob("RL (RGB+Segm.)", 0, quick, "", quick.rl)]}
