@@ -7,8 +7,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FILES = sorted([*ROOT.glob("esd_lib/**/*.py"), *ROOT.glob("tests/**/*.py"), *ROOT.glob("notebooks/*.py"),
-                *ROOT.glob("benchmarks/*.py"), *ROOT.glob("tools/*.py"), *ROOT.glob("*.md"), *ROOT.glob("data/**/*.md"),
-                *ROOT.glob("benchmarks/*.md")])
+                *ROOT.glob("benchmarks/*.py"), *ROOT.glob("tools/*.py"), *ROOT.glob("*.md"), *ROOT.glob("docs/**/*.md"),
+                *ROOT.glob("data/**/*.md"), *ROOT.glob("benchmarks/*.md")])
 NAME = re.compile(r"\besd_lib(?:\.[A-Za-z_][A-Za-z0-9_]*)+")
 
 

@@ -402,6 +402,21 @@ def test_extra_a_mapped_array_whose_sidecar_is_not_a_dict_is_rebuilt(tmp_path):
     assert again.tolist() == [[0, 1], [2, 3], [4, 5]]
 
 
+def test_readme_results_sections_live_where_the_tool_writes_them():
+    """Each generated section is in the file ``SECTIONS`` names (the README or a docs page), and
+    replacing one keeps the rest of the file, also when it is the file's last section."""
+    tool = _readme_results()
+    for heading, name in tool.SECTIONS.items():
+        text = (REPO / name).read_text()
+        assert re.search(rf"^{re.escape(heading)}", text, flags=re.M), f"{name} has no section {heading!r}"
+    page = "# Page\n\n### A\n\nold a\n\n## B\n\nkept\n\n### C\n\nold c\n"
+    page = tool.replace_section(page, "### A", "### A\n\nnew a\n", "page.md")
+    page = tool.replace_section(page, "### C", "### C\n\nnew c\n", "page.md")
+    assert page == "# Page\n\n### A\n\nnew a\n\n## B\n\nkept\n\n### C\n\nnew c\n"
+    with pytest.raises(SystemExit, match=r"page.md has no section starting with '### D'"):
+        tool.replace_section(page, "### D", "", "page.md")
+
+
 def test_readme_timings_section_comes_from_timings_json_and_refuses_a_partial_series(tmp_path):
     """The README's measured times are formatted from a run's timings.json, never typed in; a run
     of some notebooks only is refused by name rather than quoted as the series."""

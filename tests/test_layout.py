@@ -162,13 +162,13 @@ def test_no_assert_statements_and_seeding_in_one_place(path):
 
 
 def test_the_readme_layout_diagram_names_every_module():
-    """The README's layout diagram matches the code: every module of the kit is named in it, and
-    every ``*.py`` it names exists."""
-    readme = (PACKAGE.parent / "README.md").read_text()
+    """The layout diagram (docs/layout.md, linked from the README) matches the code: every module of
+    the kit is named in it, and every ``*.py`` it names exists."""
+    readme = (PACKAGE.parent / "docs" / "layout.md").read_text()
     start = readme.index("    paper, core", readme.index("`esd_lib` has one package per stage of the data flow"))
     diagram = readme[start:readme.index("**One run configuration.**", start)]
     named = set(re.findall(r"([a-z0-9_]+)\.py", diagram))
     present = {p.stem for p in PACKAGE.rglob("*.py") if p.stem != "__init__"}
-    assert present - named == set(), f"modules missing from the README's diagram: {sorted(present - named)}"
+    assert present - named == set(), f"modules missing from docs/layout.md's diagram: {sorted(present - named)}"
     missing = named - present - {"__init__"}
-    assert missing == set(), f"the README's diagram names modules that do not exist: {sorted(missing)}"
+    assert missing == set(), f"docs/layout.md's diagram names modules that do not exist: {sorted(missing)}"

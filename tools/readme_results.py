@@ -1,12 +1,14 @@
-"""Rewrite the README's quick-preset results and look-ahead sections from the files a run wrote.
+"""Rewrite the README's quick-preset results and the look-ahead and timings sections of docs/results.md
+from the files a run wrote.
 
     .venv/bin/python tools/readme_results.py [--run runs/quick]
 
 Reads ``<run>/results.json`` and ``results_meta.json`` (notebook 06) and
 ``benchmarks/results/agent_study_{quick,paper}.json`` (benchmarks/bench_agent_study.py) and
-``<run>/timings.json`` (every reproduce), and replaces the sections "### Results table, quick
-preset", "### Learned look-ahead ..." and "### Measured times, quick preset" of README.md, so
-every number there is one the kit printed. Prints the sections it rewrote.
+``<run>/timings.json`` (every reproduce), and replaces the section "### Results table, quick
+preset" of README.md and the sections "### Learned look-ahead ..." and "### Measured times, quick
+preset" of docs/results.md (``SECTIONS`` says which file holds which), so every number there is one
+the kit printed. Prints the sections it rewrote.
 """
 from __future__ import annotations
 
@@ -23,6 +25,10 @@ from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
 from esd_lib.evaluation.table import COMPACT_COLUMNS, METHODS, compact_markdown
 from esd_lib.reproduce import notebook_series
 
+#: Each generated section's heading (the start of its line) and the file that holds it, from the repository root.
+SECTIONS = {"### Results table, quick preset": "README.md",
+            "### Learned look-ahead": "docs/results.md",
+            "### Measured times, quick preset": "docs/results.md"}
 YARDSTICKS = ("Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
               "Nearest band (privileged)")
 KIT = "Learned (kit recipe)"
@@ -102,7 +108,8 @@ def quick_section(run: Path) -> str:
         f"`python -m esd_lib reproduce --preset quick --out runs/quick` (what `make reproduce` runs), seed "
         f"{', '.join(map(str, meta['seeds']))}, {len(config.rooms('train'))} train and {meta['rooms']} val/test rooms "
         f"({meta['test starts']} test starts), protocol `{meta['protocol']}` (chosen on the train rooms' selection "
-        "starts, see below); checkpoints chosen on the train rooms' held-out starts. The numbers are the same on every "
+        "starts, see \"What limits imitation learning\" in docs/results.md); checkpoints chosen on the train "
+        "rooms' held-out starts. The numbers are the same on every "
         "run (deterministic on CPU, and the same with `--workers 1` or `--workers 2`: the checkpoints are bitwise "
         "equal). The compact table notebook 06 prints; `runs/quick/results.md` has every column. (se ...) is the "
         "standard error clustered by room, † marks the privileged rows. This section is written by "
@@ -114,7 +121,8 @@ def quick_section(run: Path) -> str:
         f"room-clustered 95 % intervals ({meta['rooms']} rooms; notebook 06 prints every pair):",
         *standing(results, meta),
         "",
-        f"**{KIT}** (the kit's own agent, beyond the paper; next section) over Look around: {interval(around)} "
+        f"**{KIT}** (the kit's own agent, beyond the paper; \"Learned look-ahead\" in docs/results.md) over "
+        f"Look around: {interval(around)} "
         f"({around['verdict']}) at NoS {kit['NoS']:.2f}; the target of +0.02 with the interval above 0 at NoS <= 10 "
         f"is {'reached' if reached else 'missed'} on this preset. The best of the paper's recipe rows, {best_other}, "
         f"reaches {results[best_other]['SoL/s_max']:.4f} against Look around's "
@@ -252,25 +260,26 @@ def timings_section(run: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def replace_section(readme: str, heading: str, text: str) -> str:
-    """``readme`` with the section starting at the line ``heading...`` (up to the next ### or ##) replaced."""
-    m = re.search(rf"^{re.escape(heading)}.*?(?=^##)", readme, flags=re.M | re.S)
+def replace_section(readme: str, heading: str, text: str, name: str = "README.md") -> str:
+    """``readme`` (the text of the file ``name``) with the section starting at the line ``heading...``
+    (up to the next ### or ##, or the end of the file) replaced."""
+    m = re.search(rf"^{re.escape(heading)}.*?(?=^##|\Z)", readme, flags=re.M | re.S)
     if m is None:
-        raise SystemExit(f"README.md has no section starting with {heading!r}")
-    return readme[:m.start()] + text + "\n" + readme[m.end():]
+        raise SystemExit(f"{name} has no section starting with {heading!r}")
+    return readme[:m.start()] + text + ("\n" if m.end() < len(readme) else "") + readme[m.end():]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--run", default=str(REPO / "runs" / "quick"))
     args = parser.parse_args()
-    path = REPO / "README.md"
-    readme = path.read_text()
     quick, lookahead, times = quick_section(Path(args.run)), lookahead_section(), timings_section(Path(args.run))
-    readme = replace_section(readme, "### Results table, quick preset", quick)
-    readme = replace_section(readme, "### Learned look-ahead", lookahead)
-    readme = replace_section(readme, "### Measured times, quick preset", times)
-    path.write_text(readme)
+    texts = dict(zip(SECTIONS, (quick, lookahead, times)))
+    files = {name: (REPO / name).read_text() for name in dict.fromkeys(SECTIONS.values())}
+    for heading, name in SECTIONS.items():  # every file checked before any is written
+        files[name] = replace_section(files[name], heading, texts[heading], name)
+    for name, text in files.items():
+        (REPO / name).write_text(text)
     print(quick + "\n" + lookahead + "\n" + times)
 
 
