@@ -9,7 +9,7 @@ demonstrations, then ``train_il`` of IL (RGB+Segm.) (the 6-channel input, the la
 bank) for ``--epochs`` epochs in a temporary run folder, validating on the train rooms' held-out
 starts as the series does.
 ``peak_rss_mb`` is the kernel's high-water mark (``ru_maxrss``) at the end. The whole series'
-peak is measured by ``/usr/bin/time -v python -m esd_lib reproduce ...`` (README, Measured results);
+peak is measured by ``/usr/bin/time -v python -m esd_lib reproduce ...`` (docs/benchmarks.md);
 this script says which stage holds the memory.
 """
 from __future__ import annotations

@@ -405,7 +405,7 @@ print(f"exact instead of learned segmentation: {seg}")
 # IL+RL at least 0.88 with a gain over IL of +0.02 whose paired interval lies above 0, RL from
 # scratch 0.05 above Random, IL+RL's NoS at most 1.5 times the oracle's, and the paper's orderings
 # holding by their intervals. They are printed, not asserted: a missed target is reported with the
-# study that explains it (README, "Results table, paper preset"), never hidden by a softer check.
+# study that explains it (docs/results.md, "Results table, paper preset"), never hidden by a softer check.
 
 # %%
 if config.name == "paper":

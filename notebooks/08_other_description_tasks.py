@@ -324,7 +324,7 @@ for name, rows in live.items():
 # the sentence metrics of its final descriptions against its band references (for the dense task,
 # the phrases of its regions joined). This run's own table is read from `run_dir`; the other tasks'
 # from the committed files `data/results/quick-<describer>/results.json` made by the commands in the
-# README section "Other description tasks" (they are not recomputed here: the series takes minutes
+# docs/tasks.md, "Other description tasks" (they are not recomputed here: the series takes minutes
 # per describer).
 
 # %%
@@ -339,7 +339,7 @@ for name in TASKS:
 for name, (_, src) in tables.items():
     print(f"{name:10s} from {src}")
 print("missing:", [n for n in TASKS if n not in tables] or "none")
-assert tables, "no results table of any describer: run notebook 06 or the commands of the README first"
+assert tables, "no results table of any describer: run notebook 06 or the commands of docs/tasks.md first"
 methods = ("Stay", "Random", "IL (RGB+Segm.)", "RL (RGB+Segm.)", "IL+RL (RGB+Segm.)", "Oracle")
 cols = ("SoL/s_max", "NoS", "stop_rate", "BLEU-4", "METEOR", "ROUGE_L", "CIDEr")
 lines = ["| method | describer | " + " | ".join(cols) + " |", "|---" * (len(cols) + 2) + "|"]

@@ -67,7 +67,7 @@ def release_free_memory(collect: bool = True) -> None:
     Building an observation bank room by room leaves hundreds of MB of freed, fragmented heap that
     glibc keeps resident (it only trims the top of its heaps); ``malloc_trim(0)`` releases every
     free page. Called after the big builds and between training runs: it changes no result, only
-    the resident set size (the paper preset's memory target, README "Memory"). ``collect=False``
+    the resident set size (the paper preset's memory target, docs/benchmarks.md "Memory"). ``collect=False``
     skips the garbage collection (for calls in a loop). A no-op without glibc.
     """
     if collect:
