@@ -1,0 +1,134 @@
+"""How smooth is the score field, and what predicts the views one step ahead? Writes a JSON file.
+
+    .venv/bin/python benchmarks/bench_score_field.py [--preset quick] [--out benchmarks/results/score_field_quick.json]
+
+On the preset's train rooms and test rooms (all in units of each room's s_max):
+
+* ``neighbour_corr``: the correlation of a view's score with its neighbour's after each move, each
+  turn and each forward move then turn (:func:`esd_lib.agent.lookahead.neighbour_correlations`),
+  pooled and per room category;
+* ``within_k``: for every position, the best view within k = 1, 2, 3 moves (straight along one
+  direction, and anywhere within k moves) against the best of the 8 the agent has seen there by
+  looking around: the mean gain and how often it is positive;
+* ``predictors``: R^2 on the look-ahead's targets (the 8 views one step forward from each view) of
+  copying the seen heading, the neighbours' mean, a linear model on the seen eight, a linear model
+  on the view's own score only (all one view holds of the scores), and the kit's trained network
+  when a run's checkpoint is there (``--network``). The linear models are fitted on the train rooms
+  without their selection positions.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from esd_lib.agent.actions import Move, action_index
+from esd_lib.agent.lookahead import copy_seen_heading, lookahead_targets, neighbour_correlations, r_squared
+from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.probe import SeenLinear, neighbours_mean
+from esd_lib.config import load_config
+from esd_lib.core.cache import REPO
+from esd_lib.paper import NUM_HEADINGS
+from esd_lib.pipeline import load_worlds
+from esd_lib.sim import room_category
+
+FORWARD = action_index(Move.FORWARD, 0)
+
+
+def within_k(world, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per position: (best view along one straight direction within k moves, best view anywhere
+    within k moves) minus the best of its own 8 headings, float64 (P,) each, in units of s_max."""
+    s_max = float(world.score.max()) or 1.0
+    score = world.score.reshape(-1, NUM_HEADINGS) / s_max  # (P, 8)
+    seen = score.max(1)
+    straight = np.full(len(score), -np.inf)
+    for d in range(NUM_HEADINGS):
+        view = np.arange(len(score)) * NUM_HEADINGS + d  # facing direction d, moving forward along it
+        for _ in range(k):
+            view = np.where(view >= 0, world.transitions[np.maximum(view, 0), FORWARD], -1)
+            straight = np.maximum(straight, np.where(view >= 0, score.max(1)[np.maximum(view, 0) // 8], -np.inf))
+    near = nav_graph(world.room).distances <= k  # (P, P) positions within k moves (itself included)
+    anywhere = np.where(near, score.max(1)[None, :], -np.inf).max(1)
+    return np.where(np.isfinite(straight), straight, seen) - seen, anywhere - seen
+
+
+def single_view_linear(train):
+    """A linear model of the 8 scores ahead on the view's own score alone (all that one view holds
+    of the scores), fitted by least squares per column on ``train``: a (V, 8) predictor."""
+    rows = [(np.c_[w.score, np.ones(w.num_viewpoints)], *lookahead_targets(w)) for w in train]
+    a, y, ok = (np.concatenate(x) for x in zip(*rows))
+    weights = np.stack([np.linalg.lstsq(a[ok[:, j]], y[ok[:, j], j], rcond=None)[0] for j in range(NUM_HEADINGS)], 1)
+    return lambda w: (np.c_[w.score, np.ones(w.num_viewpoints)] @ weights).astype(np.float32)
+
+
+def predictor_r2(worlds, predictors: dict) -> dict[str, float]:
+    """R^2 of each predictor (world -> (V, 8)) on the look-ahead's valid targets, pooled, in s_max units."""
+    out = {}
+    for name, predict in predictors.items():
+        pred, true = [], []
+        for w in worlds:
+            target, valid = lookahead_targets(w)
+            s_max = float(w.score.max()) or 1.0
+            pred.append(predict(w)[valid] / s_max)
+            true.append(target[valid] / s_max)
+        out[name] = round(r_squared(np.concatenate(pred), np.concatenate(true)), 3)
+    return out
+
+
+def field(worlds, predictors) -> dict:
+    """The study's figures on one set of rooms."""
+    categories = sorted({room_category(w.room_id) for w in worlds})
+    out = {"rooms": len(worlds),
+           "neighbour_corr": {k: round(v, 3) for k, v in neighbour_correlations(worlds).items()},
+           "neighbour_corr_by_category": {
+               c: {k: round(v, 3) for k, v in neighbour_correlations(
+                   [w for w in worlds if room_category(w.room_id) == c]).items()
+                   if k in ("move forward", "move right", "move back", "turn 45", "turn 90", "forward, turn 45")}
+               for c in categories},
+           "within_k": {}}
+    for k in (1, 2, 3):
+        straight, anywhere = (np.concatenate(x) for x in zip(*(within_k(w, k) for w in worlds)))
+        out["within_k"][str(k)] = {"straight_gain": round(float(straight.mean()), 4),
+                                   "straight_beats_seen": round(float((straight > 1e-7).mean()), 3),
+                                   "anywhere_gain": round(float(anywhere.mean()), 4),
+                                   "anywhere_beats_seen": round(float((anywhere > 1e-7).mean()), 3)}
+    out["predictors_R2"] = predictor_r2(worlds, predictors)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--preset", default="quick")
+    parser.add_argument("--network", default=None,
+                        help="a look-ahead checkpoint to compare "
+                             "(default: runs/<preset>/checkpoints/kit_lookahead/seed0/best.pt)")
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    import torch
+
+    torch.set_num_threads(1)
+    out = Path(args.out or REPO / "benchmarks" / "results" / f"score_field_{args.preset}.json")
+    config = load_config(args.preset)
+    train, test = load_worlds(config, "train"), load_worlds(config, "valtest")
+    predictors = {"copy the seen heading": lambda w: copy_seen_heading(w)[0],
+                  "neighbours' mean": neighbours_mean,
+                  "linear on the seen eight": SeenLinear.fit(train),
+                  "linear on the view's own score": single_view_linear(train)}
+    network = Path(args.network or REPO / "runs" / args.preset / "checkpoints" / "kit_lookahead" / "seed0" / "best.pt")
+    if network.exists():
+        from esd_lib.agent.lookahead import predict_lookahead
+        from esd_lib.train.lookahead import load_lookahead
+
+        net = load_lookahead(network, "cpu")
+        predictors[f"network ({network.relative_to(REPO) if network.is_relative_to(REPO) else network})"] = \
+            lambda w: predict_lookahead(net, w)
+    result = {"preset": args.preset, "train rooms": field(train, predictors), "test rooms": field(test, predictors)}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps({k: v["predictors_R2"] for k, v in result.items() if isinstance(v, dict)}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
