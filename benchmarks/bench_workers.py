@@ -7,9 +7,11 @@ What is measured: for each worker count in turn, ``reproduce --only 04 05`` into
 ``make reproduce``), with the same settings. Per count it prints the two notebooks' wall seconds and
 their training-job cells (from the run's ``timings.json``) and each job's seconds and where it ran
 (``training_jobs.json``). ``ratio`` is the wall time of notebooks 04 + 05 with the last count over the
-first (issue 32 asks for at most 0.7 with 2 workers against 1); ``job_cost_ratio`` is each job's
-seconds on a worker over its seconds in the notebook's own loop (at most 1.1: a job costs the same
-wherever it runs). The checkpoints of the two runs are compared too: they must be bitwise equal.
+first (issue 32 asks for at most 0.7 with 2 workers against 1); ``job_cpu_ratio`` is each job's
+CPU seconds on a worker over its CPU seconds in the notebook's own loop (at most 1.1: a job costs
+the same wherever it runs), ``job_wall_ratio`` the same in wall seconds, which other load on the
+machine inflates (``load_avg``: compare wall times only on an idle machine). The checkpoints of
+the two runs are compared too: they must be bitwise equal.
 """
 from __future__ import annotations
 
@@ -46,6 +48,7 @@ def one_count(preset: str, workers: int, overrides: list[str], root: Path) -> di
             "notebooks_s": {n: e["seconds"] for n, e in timings["notebooks"].items()},
             "slowest_cell_s": {n: max(c["seconds"] for c in e["cells"]) for n, e in timings["notebooks"].items()},
             "jobs_s": {k: j["seconds"] for k, j in jobs.items()},
+            "jobs_cpu_s": {k: j["cpu_seconds"] for k, j in jobs.items()},
             "where": sorted({j["where"] for j in jobs.values()}),
             "checkpoints": checkpoint_digests(run_dir)}
 
@@ -61,13 +64,14 @@ def main() -> None:
         root = Path(args.keep or tmp)
         runs = {w: one_count(args.preset, w, args.overrides, root) for w in args.workers}
     first, last = runs[args.workers[0]], runs[args.workers[-1]]
-    serial = first["jobs_s"]
+    serial, serial_cpu = first["jobs_s"], first["jobs_cpu_s"]
     print(json.dumps({
         "bench": "workers", "preset": args.preset, "overrides": args.overrides, "cpus": os.cpu_count(),
         "load_avg": round(os.getloadavg()[0], 2),
         "runs": {str(w): {k: v for k, v in r.items() if k != "checkpoints"} for w, r in runs.items()},
         "ratio": round(sum(last["notebooks_s"].values()) / sum(first["notebooks_s"].values()), 3),
-        "job_cost_ratio": {k: round(s / serial[k], 2) for k, s in last["jobs_s"].items() if serial.get(k)},
+        "job_wall_ratio": {k: round(s / serial[k], 2) for k, s in last["jobs_s"].items() if serial.get(k)},
+        "job_cpu_ratio": {k: round(s / serial_cpu[k], 2) for k, s in last["jobs_cpu_s"].items() if serial_cpu.get(k)},
         "checkpoints_equal": first["checkpoints"] == last["checkpoints"],
     }))
 

@@ -328,10 +328,11 @@ def job_time(out: dict) -> str:
 
 def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, progress: bool = True) -> dict:
     """Train one job (or resume it, or load it when finished): ``{"method", "seed", "history",
-    "seconds", "reused"}``, ``reused`` True when it was finished already (nothing trained or
+    "seconds", "cpu_seconds", "reused"}`` (wall and this process's CPU seconds: on a busy machine the
+    CPU time is what the job itself cost), ``reused`` True when it was finished already (nothing trained or
     written). ``worlds``: the job's train worlds when the caller has them (else this process's,
     :func:`process_train_worlds`, with the Segm. input the method reads)."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     before = checkpoint_stamp(job.folder)
     m = REGISTRY[job.method]
     if worlds is None:
@@ -350,6 +351,7 @@ def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, pr
         _, history = train_rl(worlds, all_starts(worlds, "train"), worlds, select, rl, run_dir=job.folder,
                               init=job.init, policy=policy)
     return {"method": job.method, "seed": job.seed, "history": history, "seconds": time.perf_counter() - t0,
+            "cpu_seconds": time.process_time() - cpu0,
             "reused": before is not None and checkpoint_stamp(job.folder) == before}
 
 

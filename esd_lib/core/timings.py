@@ -89,6 +89,8 @@ def record_training_jobs(run_dir: Path | str, results: list[dict], where: str) -
         jobs[key] = {
             "method": r["method"], "seed": r["seed"], "seconds": round(float(r["seconds"]), 2), "where": where,
             "finished": dt.datetime.now().isoformat(timespec="seconds")}
+        if "cpu_seconds" in r:  # the job's own CPU time: what it cost, whatever else ran on the machine
+            jobs[key]["cpu_seconds"] = round(float(r["cpu_seconds"]), 2)
     _write_json(path, jobs)
 
 
