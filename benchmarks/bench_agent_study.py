@@ -16,7 +16,11 @@ score one step forward (the correlation of neighbouring views' scores), and how 
 variant's network predicts the scores ahead on the test rooms (correlation and R^2).
 Every variant stands beside *Look around* on the same starts: the paired room-clustered difference
 with its 95 % interval (``esd_lib.evaluation.statistics``). The row called "Learned (kit recipe)" is
-the variant with the best selection SoL/s_max.
+the variant with the best selection SoL/s_max. Beside the network's variants stand two rows of
+*Look around, then probe* (:mod:`esd_lib.agent.probe`): look around, then visit the views one step
+away best predicted first within a budget of actions (chosen on the selection starts among
+``--budgets``), the predictions copied from the seen heading or made by a linear model on the seen
+eight (fitted on the train rooms, their selection positions left out).
 """
 from __future__ import annotations
 
@@ -39,6 +43,7 @@ from esd_lib.agent.lookahead import (
     predict_lookahead,
     r_squared,
 )
+from esd_lib.agent.probe import ProbePolicy, SeenLinear
 from esd_lib.agent.yardsticks import LookAroundClimbPolicy, LookAroundPolicy, PlannedPolicy
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
@@ -94,12 +99,30 @@ def score_field(worlds, net=None) -> dict:
     return out
 
 
+def probe_rows(train_worlds, select, look, test_worlds, test, reference, budgets) -> dict:
+    """The rows of *Look around, then probe* with two predictors, each budget chosen on ``select``
+    (fewest actions on ties) and reported on ``test``."""
+    predictors = {"look around, then probe (copy the seen heading)": lambda w: copy_seen_heading(w)[0],
+                  "look around, then probe (linear on the seen eight)": SeenLinear.fit(train_worlds)}
+    rows = {}
+    for name, predictor in predictors.items():
+        by_budget = {b: figures(run_episodes(ProbePolicy(predictor, b), train_worlds, select), look) for b in budgets}
+        budget = max(budgets, key=lambda b: (by_budget[b]["SoL/s_max"], -b))
+        rows[name] = {"budget": budget, "selection": by_budget[budget],
+                      "selection_by_budget": {str(b): f for b, f in by_budget.items()},
+                      "test": figures(run_episodes(ProbePolicy(predictor, budget), test_worlds, test), reference)}
+        print(json.dumps({"variant": name, **{k: rows[name][k] for k in ("budget", "selection", "test")}}), flush=True)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--only", nargs="+", default=None, help="variant names to run")
     parser.add_argument("--margins", type=float, nargs="+", default=[-1.0, 0.0, 0.05],
                         help="acting margins to choose from on the selection starts (-1: always step)")
+    parser.add_argument("--budgets", type=int, nargs="+", default=[9, 10],
+                        help="action budgets of the probing agent to choose from on the selection starts")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -145,11 +168,13 @@ def main() -> None:
         rows[name], nets[name] = row, net
         print(json.dumps({"variant": name, **{k: row[k] for k in ("margin", "selection", "test", "train_seconds")}}),
               flush=True)
-    learned = [n for n in rows if "selection" in rows[n]]
+    rows |= probe_rows(base_train, select, look, test_worlds, test, reference["test"], args.budgets)
+    learned = [n for n in rows if "selection" in rows[n] and "budget" not in rows[n]]
     chosen = max(learned, key=lambda n: rows[n]["selection"]["SoL/s_max"]) if learned else None
     diagnostics = {"train rooms": score_field(base_train),
                    "test rooms": score_field(test_worlds, nets.get(chosen))}  # the chosen network's predictions
-    result = {"preset": args.preset, "test_starts": int(len(test)), "chosen": chosen,
+    best = max((n for n in rows if "selection" in rows[n]), key=lambda n: rows[n]["selection"]["SoL/s_max"])
+    result = {"preset": args.preset, "test_starts": int(len(test)), "chosen": chosen, "best_on_selection": best,
               "Learned (kit recipe)": rows[chosen] if chosen else None, "rows": rows, "diagnostics": diagnostics}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1) + "\n")
