@@ -17,7 +17,7 @@ variant's network predicts the scores ahead on the test rooms (correlation and R
 Every variant stands beside *Look around* on the same starts: the paired room-clustered difference
 with its 95 % interval (``esd_lib.evaluation.statistics``). The row called "Learned (kit recipe)" is
 the variant with the best selection SoL/s_max. Beside the network's variants stand two rows of
-*Look around, then probe* (:mod:`esd_lib.agent.probe`): look around, then visit the views one step
+*Look around, then probe* (:mod:`esd_lib.agent.lookahead`): look around, then visit the views one step
 away best predicted first within a budget of actions (chosen on the selection starts among
 ``--budgets``), the predictions copied from the seen heading or made by a linear model on the seen
 eight (fitted on the train rooms, their selection positions left out).
@@ -36,6 +36,8 @@ import torch
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.lookahead import (
     LookaheadPolicy,
+    ProbePolicy,
+    SeenLinear,
     copy_seen_heading,
     look_ahead,
     lookahead_targets,
@@ -43,7 +45,6 @@ from esd_lib.agent.lookahead import (
     predict_lookahead,
     r_squared,
 )
-from esd_lib.agent.probe import ProbePolicy, SeenLinear
 from esd_lib.agent.yardsticks import LookAroundClimbPolicy, LookAroundPolicy, PlannedPolicy
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO

@@ -25,9 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from esd_lib.agent.actions import Move, action_index
-from esd_lib.agent.lookahead import copy_seen_heading, lookahead_targets, neighbour_correlations, r_squared
+from esd_lib.agent.lookahead import (
+    SeenLinear,
+    copy_seen_heading,
+    lookahead_targets,
+    neighbour_correlations,
+    neighbours_mean,
+    r_squared,
+)
 from esd_lib.agent.navigation import nav_graph
-from esd_lib.agent.probe import SeenLinear, neighbours_mean
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.paper import NUM_HEADINGS

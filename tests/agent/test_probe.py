@@ -7,9 +7,17 @@ import pytest
 
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.episodes import run_episodes
-from esd_lib.agent.lookahead import FORWARD_THEN_TURN, copy_seen_heading, lookahead_targets
+from esd_lib.agent.lookahead import (
+    FORWARD_THEN_TURN,
+    ProbePolicy,
+    SeenLinear,
+    copy_seen_heading,
+    look_around_probe,
+    lookahead_targets,
+    neighbours_mean,
+    seen_eight,
+)
 from esd_lib.agent.navigation import rollout
-from esd_lib.agent.probe import ProbePolicy, SeenLinear, look_around_probe, neighbours_mean, seen_eight
 from esd_lib.agent.yardsticks import TURN_RIGHT, LookAroundPolicy, look_around
 from esd_lib.evaluation.table import evaluation_starts
 

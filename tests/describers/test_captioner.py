@@ -167,7 +167,7 @@ def test_load_errors(trained, tmp_path):
         load_captioner(tmp_path / "missing.pt")
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"this is not a torch file")
-    with pytest.raises(CaptionerFileError, match="garbage.pt cannot be read"):
+    with pytest.raises(CaptionerFileError, match="garbage.pt is not a torch checkpoint"):
         load_captioner(garbage)
     good = save_captioner(tmp_path / "good.pt", model)
     truncated = tmp_path / "truncated.pt"
