@@ -25,9 +25,10 @@ regression head instead of the LSTM.
 The end of the module measures the score field (how a view's score relates to its neighbours') and
 holds a second agent built on it, *Look around, then probe* (issue 34), which predicts the views
 one step ahead from what looking around has seen. After looking around the agent knows the score
-of all 8 headings of its position, computed by its own describer and detector (not privileged). The score field is smooth along positions (a view and the view one step
-forward on the same heading correlate by about 0.73), so these 8 scores predict the 64 views one
-step ahead (8 directions x 8 headings) better than any single view does:
+of all 8 headings of its position, computed by its own describer and detector (not privileged).
+The score field is smooth along positions (a view and the view one step forward on the same
+heading correlate by about 0.73), so these 8 scores predict the 64 views one step ahead
+(8 directions x 8 headings) better than any single view does:
 
 * :func:`copy_seen_heading` guesses a view ahead by the score seen at the same absolute heading;
 * :func:`neighbours_mean` by the mean of that heading's score and its two neighbouring headings';
