@@ -25,14 +25,22 @@ import tempfile
 import time
 from pathlib import Path
 
+from esd_lib.core.checkpoints import load_checkpoint
 from esd_lib.core.timings import TIMINGS, TRAINING_JOBS
 from esd_lib.reproduce import reproduce
 
 
 def checkpoint_digests(run_dir: Path) -> dict[str, str]:
-    """sha256 of every best.pt under the run's checkpoints, by relative path."""
-    return {str(p.relative_to(run_dir)): hashlib.sha256(p.read_bytes()).hexdigest()[:16]
-            for p in sorted((run_dir / "checkpoints").rglob("best.pt"))}
+    """sha256 of the model weights in every best.pt under the run's checkpoints, by relative path
+    (the weights only: the metadata holds each run's own timings)."""
+    out = {}
+    for p in sorted((run_dir / "checkpoints").rglob("best.pt")):
+        state, _ = load_checkpoint(p)
+        digest = hashlib.sha256()
+        for name, tensor in sorted(state["model"].items()):
+            digest.update(name.encode() + tensor.numpy().tobytes())
+        out[str(p.relative_to(run_dir))] = digest.hexdigest()[:16]
+    return out
 
 
 def one_count(preset: str, workers: int, overrides: list[str], root: Path) -> dict:
