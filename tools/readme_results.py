@@ -149,8 +149,8 @@ def quick_section(run: Path) -> str:
 
 
 def study_rows(study: dict) -> list[str]:
-    out = ["| row | SoL/s_max (test) | NoS | in_band | over Look around [95 %] | selection SoL/s_max | margin "
-           "| train s |",
+    out = ["| row | SoL/s_max (test) | NoS | in_band | over Look around [95 %] | selection SoL/s_max "
+           "| margin or budget | train s |",
            "|---|---|---|---|---|---|---|---|"]
     for name, row in study["rows"].items():
         t = row["test"]
@@ -158,8 +158,11 @@ def study_rows(study: dict) -> list[str]:
                                                   f"{t['interval'][1]:+.4f}] {t['verdict']}")
         sel = row.get("selection")
         out.append(f"| {name}{' (chosen)' if name == study['chosen'] else ''} | {t['SoL/s_max']:.4f} | {t['NoS']:.2f} "
-                   f"| {t['in_band']:.3f} | {over} | {sel['SoL/s_max']:.4f} | {row['margin']} | "
-                   f"{row['train_seconds']:.0f} |" if sel else
+                   f"| {t['in_band']:.3f} | {over} | {sel['SoL/s_max']:.4f} | "
+                   f"{row['margin'] if 'margin' in row else 'budget ' + str(row['budget'])} | "
+                   f"{row['train_seconds']:.0f} |" if sel and "train_seconds" in row else
+                   f"| {name} | {t['SoL/s_max']:.4f} | {t['NoS']:.2f} | {t['in_band']:.3f} | {over} "
+                   f"| {sel['SoL/s_max']:.4f} | budget {row.get('budget', '—')} | — |" if sel else
                    f"| {name} | {t['SoL/s_max']:.4f} | {t['NoS']:.2f} | {t['in_band']:.3f} | {over} | — | — | — |")
     return out
 
@@ -203,15 +206,17 @@ def lookahead_section() -> str:
     ]
     if diag:
         train, test = diag["train rooms"], diag["test rooms"]
+        forward = {k: d["neighbour_corr"]["move forward"] for k, d in diag.items()}
+        turn = {k: d["neighbour_corr"]["turn 45"] for k, d in diag.items()}
         text += ["",
-                 "What limits it is the score field itself: the score of a view and that of the same heading one step "
-                 f"forward correlate by {train['corr_score_here_vs_one_step_forward']:.3f} on the train rooms and "
-                 f"{test['corr_score_here_vs_one_step_forward']:.3f} on the test rooms (a step changes what the "
-                 "captioner says and what the detector finds), and the chosen network's predictions of the scores "
-                 f"ahead reach a correlation of {test['prediction_corr']:.3f} (R² {test['prediction_R2']:.3f}) "
-                 "with the "
-                 "truth on the test rooms, where a gain needs the few neighbours that beat the best view seen: "
-                 "that is where the privileged plan's gain comes from."]
+                 "What limits the network is its input, not the score field: the score of a view and that of the "
+                 f"same heading one step forward correlate by {forward['train rooms']:.3f} on the train rooms and "
+                 f"{forward['test rooms']:.3f} on the test rooms (a 45° turn: {turn['train rooms']:.3f} and "
+                 f"{turn['test rooms']:.3f}), so copying the score already seen at the same absolute heading "
+                 f"predicts the scores ahead with R² {train['copy_seen_heading_R2']:.3f} (train) and "
+                 f"{test['copy_seen_heading_R2']:.3f} (test), where the chosen network, which sees one view, "
+                 f"reaches R² {test['prediction_R2']:.3f} (correlation {test['prediction_corr']:.3f}) on the test "
+                 "rooms (`benchmarks/bench_score_field.py` compares more predictors)."]
     paper_path = results / "agent_study_paper.json"
     if paper_path.exists():
         paper = json.loads(paper_path.read_text())

@@ -99,9 +99,11 @@ PRESETS: dict[str, RunConfig] = {
     # A few rooms, minutes. Its two imitation choices (band targets nearest to the start, K = 16
     # trajectories per optimiser step) win on the train rooms' selection starts of
     # benchmarks/bench_il_study.py (benchmarks/results/il_study.json); the paper preset keeps the paper's.
-    # Its look-ahead recipe (RGB input, margin -1: always make the step) wins on the same starts in
-    # benchmarks/bench_agent_study.py (benchmarks/results/agent_study_quick.json); the paper preset's
-    # study ran the default input at margin 0 only.
+    # Its look-ahead recipe (RGB input, margin -1: always make the step) won on the same starts in an
+    # earlier run of benchmarks/bench_agent_study.py; its re-run (benchmarks/results/agent_study_quick.json)
+    # puts "+2 generated train rooms" (0.9387) and Segm. (0.9384) ahead of RGB (0.9373), within 0.0014,
+    # and "look around, then probe" ahead of all (0.9434): the recipe is left as it is until that
+    # agent is registered (issue 34). The paper preset's study ran the default input at margin 0 only.
     # Its budgets, read off the selection starts of a quick run at 8 look-ahead epochs and IL validated
     # every epoch (issue 32): the look-ahead's best selection SoL/s_max was 0.937 after 1-2 epochs and
     # 0.940 after 8 (within 0.005, at a quarter of the time), so 2 epochs; validating IL every 2nd
