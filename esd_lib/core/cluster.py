@@ -72,6 +72,23 @@ def probe_scheduler(scheduler: str, timeout: float) -> None:
             raise RuntimeError(f"{scheduler!r} is not a dask scheduler address ({err}); give tcp://HOST:PORT") from None
 
 
+def worker_environ() -> dict:
+    """The environment dask's nanny sets before it starts a local worker process, so that a job
+    costs on a worker what it costs in the notebook's kernel (issue 32). From dask's own: one
+    OpenMP/MKL/OpenBLAS thread, kept; ``MALLOC_TRIM_THRESHOLD_`` dropped: dask sets it to 64 KiB to
+    hand memory back sooner, but glibc then also stops raising its mmap threshold, so every large
+    tensor of a training step is a fresh mmap. Added: ``MALLOC_ARENA_MAX=1``, as the job runs in a
+    worker thread, whose own malloc arena is slower than the main thread's. Measured on one quick
+    IL job (2-core machine, idle): 25.9 s in a plain process, 47.1 s with dask's threshold, 30.6 s in
+    a thread, 25.2 s in a thread with one arena."""
+    import dask  # an optional extra, as distributed
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ["MALLOC_TRIM_THRESHOLD_"] = None  # None: not set at all (distributed.nanny._get_env_variables)
+    environ["MALLOC_ARENA_MAX"] = 1
+    return environ
+
+
 @contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int = 2, threads_per_worker: int = 1,
                 connect_timeout: float = 30.0, torch_threads: int | None = None):
@@ -85,6 +102,8 @@ def dask_client(scheduler: str | None = None, n_workers: int = 2, threads_per_wo
         torch_threads: torch CPU threads on each local worker (None: an equal share of the cores).
     """
     distributed = require_distributed()
+    import dask
+
     cluster = None
     if scheduler is None:
         if n_workers < 1 or threads_per_worker < 1:
@@ -92,9 +111,10 @@ def dask_client(scheduler: str | None = None, n_workers: int = 2, threads_per_wo
         # dashboard_address=None drops the dashboard, but the scheduler still serves its HTTP routes
         # on port 8787, and a second run at once warned "Port 8787 is already in use" into the output:
         # any free local port instead
-        cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
-                                           processes=True, dashboard_address=None, host="127.0.0.1",
-                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+            cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
+                                               processes=True, dashboard_address=None, host="127.0.0.1",
+                                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
         client = distributed.Client(cluster)
         share = max(1, (os.cpu_count() or 1) // (n_workers * threads_per_worker))
         client.run(set_torch_threads, torch_threads or share)

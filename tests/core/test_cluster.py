@@ -36,3 +36,17 @@ def test_missing_dask_names_the_extra(monkeypatch):
     with pytest.raises(RuntimeError, match="not installed"):  # the CLI prints RuntimeErrors in one line
         with dask_executor():
             pass
+
+
+def test_local_workers_start_without_dasks_malloc_trim_threshold():
+    """dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536, which made a training job on a worker cost
+    1.8x its time in the kernel; the kit's local workers start without it and with one malloc arena."""
+    import os
+
+    from esd_lib.core.cluster import dask_client, worker_environ
+
+    assert worker_environ()["MALLOC_TRIM_THRESHOLD_"] is None and worker_environ()["OMP_NUM_THREADS"] == 1
+    with dask_client(None, 1) as client:
+        env = client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_ARENA_MAX",
+                                                                "OMP_NUM_THREADS")})
+    assert list(env.values()) == [{"MALLOC_TRIM_THRESHOLD_": None, "MALLOC_ARENA_MAX": "1", "OMP_NUM_THREADS": "1"}]
