@@ -253,7 +253,7 @@ def timings_section(run: Path) -> str:
     m = timings["machine"]
     per_notebook = ", ".join(f"{name[:2]} {e['seconds']:.0f} s" for name, e in notebooks.items())
     lines = ["### Measured times, quick preset", "",
-             f"From `{run.name}/timings.json`, written by the run of {timings['written'][:10]} on "
+             f"From `{run.parent.name}/{run.name}/timings.json`, written by the run of {timings['written'][:10]} on "
              f"{m['cores']} cores ({m['cpu']}): the series took {timings['series_seconds'] / 60:.1f} min "
              f"({per_notebook}). The five slowest cells:", ""]
     lines += [f"    {c['seconds']:7.1f} s  {c['notebook']} cell {c['cell']}: {c['source']}"
