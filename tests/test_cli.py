@@ -13,6 +13,8 @@ from esd_lib.core import cache
 from esd_lib.core.cache import remove_stale_temporaries
 from esd_lib.evaluation import java
 
+from worlds import interruptible
+
 
 def one_line_error(capsys) -> str:
     err = capsys.readouterr().err
@@ -179,7 +181,7 @@ def test_ctrl_c_of_a_notebook_prints_one_line_not_the_kernels_traceback(tmp_path
         "r.ensure_kernel())\n"
         f"sys.exit(cli.main(['reproduce', '--no-meteor', '--only', '00', '--out', {str(tmp_path / 'run')!r}]))\n")
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={**os.environ, "ESD_CACHE": str(tmp_path / "cache")})
+                            env={**os.environ, "ESD_CACHE": str(tmp_path / "cache")}, preexec_fn=interruptible)
     parent, deadline = psutil.Process(proc.pid), time.monotonic() + 120
     while time.monotonic() < deadline and not (tmp_path / "notebooks" / "00_sleep.kernel.log").exists():
         time.sleep(0.2)

@@ -24,6 +24,8 @@ from esd_lib.pipeline import checkpoint_dir, load_method_policy
 from esd_lib.reproduce import NotebookFailed, check_outputs, record_config
 from esd_lib.train.il import train_il
 
+from worlds import interruptible
+
 TINY = ["policy.image_size=16", "policy.hidden=64", "il.epochs=2", "il.batch_trajectories=20", "il.val_every=100",
         "il.device=cpu"]
 
@@ -316,7 +318,8 @@ def test_6_an_interrupted_run_with_dask_workers_prints_one_line_and_leaves_no_pr
         f"sys.argv = ['esd', 'reproduce', '--no-meteor', '--only', '00', '--out', {str(tmp_path / 'run')!r}]\n"
         "sys.exit(cli.main())\n")
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True, env={**os.environ, "ESD_CACHE": str(tmp_path / "cache")})
+                            start_new_session=True, env={**os.environ, "ESD_CACHE": str(tmp_path / "cache")},
+                            preexec_fn=interruptible)  # SIGINT as in a terminal, also in a background CI
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not started.exists() and proc.poll() is None:
         time.sleep(0.2)

@@ -1,4 +1,6 @@
 """Test helpers: a stand-in describer, hand-built rooms and worlds that need no captioner."""
+import signal
+
 import numpy as np
 
 from esd_lib.agent.navigation import transition_table
@@ -80,3 +82,11 @@ def slab_room(width=3.0, depth=2.5, obstacles=(), room_id="FloorPlan201"):
         box_instance=np.arange(k, dtype=np.int64), box_color=np.full((k, 3), 0.5, dtype=np.float32),
         box_texture=np.zeros(k, dtype=np.int64), instance_class=np.asarray(classes, dtype=np.int64),
     )
+
+
+def interruptible() -> None:
+    """``preexec_fn`` of a child that a test interrupts: SIGINT back to its default. A command a shell
+    starts in the background (``cmd &``, as a CI script may run the suite) inherits SIGINT ignored,
+    and Python then never raises KeyboardInterrupt; a terminal's foreground command, the case the
+    tests mean, gets it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
