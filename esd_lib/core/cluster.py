@@ -80,7 +80,7 @@ def worker_environ() -> dict:
     tensor of a training step is a fresh mmap. Added: ``MALLOC_ARENA_MAX=1``, as the job runs in a
     worker thread, whose own malloc arena is slower than the main thread's. Measured on one quick
     IL job (2-core machine, idle): 25.9 s in a plain process, 47.1 s with dask's threshold, 30.6 s in
-    a thread, 25.2 s in a thread with one arena."""
+    a thread, 25.2 s in a thread with one arena (benchmarks/bench_worker_env.py)."""
     import dask  # an optional extra, as distributed
 
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
