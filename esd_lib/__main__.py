@@ -3,6 +3,10 @@
     python -m esd_lib reproduce --preset quick [--out DIR] [--only 00 01] [--seeds 0 1] [--set KEY=VALUE ...]
                                 [--workers N | --scheduler tcp://HOST:8786]
     python -m esd_lib build-views --preset paper [--set render.size=32] [--dask | --scheduler tcp://HOST:8786]
+    python -m esd_lib table runs/paper [--out DIR]
+
+A run with one seed (``--seeds N``) also keeps what that seed made in ``DIR/seeds/N/``; ``table``
+pools the seed folders of a run folder into its results table (mean and std over the seeds).
 
 ``--set`` changes any setting of the run configuration (:mod:`esd_lib.config`) for the whole
 series, e.g. ``--set score.lam=1 --set il.epochs=4``. Before any work the command checks the
@@ -33,6 +37,10 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser("reproduce", help="run the notebook series headless through papermill")
     build = sub.add_parser("build-views", help="render the viewpoint cache of a preset")
+    table = sub.add_parser("table", help="pool a run folder's seed folders (DIR/seeds/N/) into its results table")
+    table.add_argument("run_dir", help="the run folder whose seeds/ to pool, e.g. runs/paper")
+    table.add_argument("--out", default=None, help="where to write results.{json,csv,md} (default: run_dir)")
+    table.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     for p in (rep, build):
         p.add_argument("--preset", default="quick", choices=sorted(PRESETS),
                        help="the settings the run starts from, before any --set: quick (the kit's small "
@@ -155,7 +163,20 @@ def _check_no_double_settings(args) -> None:
             raise ValueError(f"{option} and --set {key}=... both set {key}: give one of them")
 
 
+def _table(args) -> int:
+    """``table``: the results table of a run folder's seed folders."""
+    from esd_lib.evaluation.seeds import table_from_seeds
+
+    out = args.out or args.run_dir
+    _, meta = table_from_seeds(args.run_dir, out)
+    print(open(os.path.join(out, "results.md"), encoding="utf-8").read())
+    print(f"[table] seeds {meta['seeds']} pooled into {out}/results.{{json,csv,md}}")
+    return 0
+
+
 def _run(args) -> int:
+    if args.command == "table":
+        return _table(args)
     overrides = list(args.overrides)
     _check_no_double_settings(args)
     if getattr(args, "seeds", None) is not None:

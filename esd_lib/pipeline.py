@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import resource
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -326,11 +327,17 @@ def job_time(out: dict) -> str:
     return "reused" if out.get("reused") else f"{out['seconds']:.0f} s"
 
 
+def peak_rss_mib() -> float:
+    """The peak resident memory of this process so far, MiB (Linux reports ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, progress: bool = True) -> dict:
     """Train one job (or resume it, or load it when finished): ``{"method", "seed", "history",
-    "seconds", "cpu_seconds", "reused"}`` (wall and this process's CPU seconds: on a busy machine the
-    CPU time is what the job itself cost), ``reused`` True when it was finished already (nothing trained or
-    written). ``worlds``: the job's train worlds when the caller has them (else this process's,
+    "seconds", "cpu_seconds", "peak_rss_mib", "reused"}`` (wall and this process's CPU seconds: on a
+    busy machine the CPU time is what the job itself cost; the peak memory of the process that ran
+    it), ``reused`` True when it was finished already (nothing trained or written). ``worlds``: the
+    job's train worlds when the caller has them (else this process's,
     :func:`process_train_worlds`, with the Segm. input the method reads)."""
     t0, cpu0 = time.perf_counter(), time.process_time()
     before = checkpoint_stamp(job.folder)
@@ -351,7 +358,7 @@ def run_training_job(job: TrainingJob, worlds: list[RoomWorld] | None = None, pr
         _, history = train_rl(worlds, all_starts(worlds, "train"), worlds, select, rl, run_dir=job.folder,
                               init=job.init, policy=policy)
     return {"method": job.method, "seed": job.seed, "history": history, "seconds": time.perf_counter() - t0,
-            "cpu_seconds": time.process_time() - cpu0,
+            "cpu_seconds": time.process_time() - cpu0, "peak_rss_mib": peak_rss_mib(),
             "reused": before is not None and checkpoint_stamp(job.folder) == before}
 
 

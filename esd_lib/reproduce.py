@@ -152,7 +152,8 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     ``DIR/results.json``, ``results.csv`` and ``results.md`` (notebook 06), the segmentation and
     score figures in ``DIR/perception.json`` (notebooks 00 and 02), ``DIR/config.json`` holds
     the resolved configuration and ``DIR/timings.json`` the seconds per notebook, cell and training
-    job (:mod:`esd_lib.core.timings`); the five slowest cells are printed at the end.
+    job (:mod:`esd_lib.core.timings`); the five slowest cells are printed at the end. A run of one
+    seed that made the table also writes ``DIR/seeds/<seed>/`` (:mod:`esd_lib.evaluation.seeds`).
     """
     config = load_config(preset, overrides)  # ConfigError before any work
     series = select_notebooks(only)
@@ -179,6 +180,10 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     record_config(out_dir, {"preset": preset, "overrides": list(overrides), "config": config.to_dict()}, series)
     if any(p.name.startswith("06") for p in series):
         print((out_dir / "results.md").read_text(), flush=True)
+        if len(config.seeds) == 1:  # a seed is a unit of work: kept whole in seeds/N/ for `table`
+            from esd_lib.evaluation.seeds import write_seed_folder
+
+            print(f"[reproduce] seed {config.seeds[0]} kept in {write_seed_folder(out_dir, config)}", flush=True)
     return out_dir
 
 

@@ -58,7 +58,8 @@ from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_r
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
-from esd_lib.evaluation.methods import REGISTRY, method_colour
+from esd_lib.evaluation.methods import REGISTRY, YARDSTICKS, method_colour
+from esd_lib.evaluation.seeds import write_starts
 from esd_lib.evaluation.table import (
     METHODS,
     PAPER_ROWS,
@@ -86,9 +87,6 @@ from esd_lib.pipeline import (
 )
 
 use_style()
-#: what each learned row is measured against, weakest first
-YARDSTICKS = ("Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
-              "Nearest band (privileged)")
 config = load_config(preset, overrides)
 seeds = config.seeds
 run_dir = run_folder(run_dir)
@@ -171,6 +169,7 @@ paths = write_results(main, run_dir, meta={
     "rl_selection": selections, "comparisons": [c.to_dict() for c in comparisons],
     "orderings": {o.name: {"verdict": o.verdict, "pairs": [p.to_dict() for p in o.pairs]} for o in orderings}})
 (run_dir / "results_extra.json").write_text(json.dumps(extra, indent=1) + "\n")
+write_starts(results, run_dir, starts["test"])  # per-start values: seeds are pooled from them
 display(Markdown(compact_markdown(results)))  # the columns compared first; every column below
 
 

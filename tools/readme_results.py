@@ -21,7 +21,7 @@ from pathlib import Path
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.core.timings import TIMINGS, slowest_cells
-from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY
+from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY, YARDSTICKS
 from esd_lib.evaluation.table import COMPACT_COLUMNS, METHODS, compact_markdown
 from esd_lib.reproduce import notebook_series
 
@@ -29,8 +29,6 @@ from esd_lib.reproduce import notebook_series
 SECTIONS = {"### Results table, quick preset": "README.md",
             "### Learned look-ahead": "docs/results.md",
             "### Measured times, quick preset": "docs/results.md"}
-YARDSTICKS = ("Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
-              "Nearest band (privileged)")
 KIT = "Learned (kit recipe)"
 
 

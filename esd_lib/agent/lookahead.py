@@ -291,3 +291,19 @@ class ProbePolicy(PlannedPolicy):
 
     def _plan(self, world: RoomWorld, start: int) -> list[int]:
         return look_around_probe(world, start, self._predicted[id(world)], self.budget)
+
+
+def copy_seen_guess(world: RoomWorld) -> np.ndarray:
+    """float32 (V, 8): :func:`copy_seen_heading`'s guess of the scores ahead, as a predictor."""
+    return copy_seen_heading(world)[0]
+
+
+#: The table's probe row: its predictor and budget were chosen on the train rooms' selection starts
+#: by ``benchmarks/bench_agent_study.py`` (quick: copying 0.9434 at budget 10, against the linear
+#: model's 0.9421 and budget 9's 0.9402), so the row learns nothing and reads only seen views.
+PROBE_BUDGET = 10
+
+
+def look_around_then_probe() -> ProbePolicy:
+    """The table's row *Look around, then probe*: copy the seen heading, ``PROBE_BUDGET`` actions."""
+    return ProbePolicy(copy_seen_guess, PROBE_BUDGET, name="Look around, then probe")

@@ -91,6 +91,8 @@ def record_training_jobs(run_dir: Path | str, results: list[dict], where: str) -
             "finished": dt.datetime.now().isoformat(timespec="seconds")}
         if "cpu_seconds" in r:  # the job's own CPU time: what it cost, whatever else ran on the machine
             jobs[key]["cpu_seconds"] = round(float(r["cpu_seconds"]), 2)
+        if "peak_rss_mib" in r:  # the high-water mark of the process that ran it (kernel or worker)
+            jobs[key]["peak_rss_mib"] = round(float(r["peak_rss_mib"]), 1)
     _write_json(path, jobs)
 
 

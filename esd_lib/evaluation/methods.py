@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from esd_lib.agent.episodes import OraclePolicy, RandomPolicy, StayPolicy
+from esd_lib.agent.lookahead import look_around_then_probe
 from esd_lib.agent.yardsticks import (
     BestWithinOneMovePolicy,
     LookAroundClimbPolicy,
@@ -61,6 +62,9 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
     Method("Random", "baseline", "#4d4d4d", in_paper=True, policy=RandomPolicy, sampled=True),
     Method("Look around", "yardstick", "#17becf", policy=LookAroundPolicy),
     Method("Look around + climb", "yardstick", "#8c564b", policy=LookAroundClimbPolicy),
+    # beyond the paper, issue 34: look around, then visit the views one step away that the seen
+    # eight predict best (no learning; chosen on the selection starts by bench_agent_study.py)
+    Method("Look around, then probe", "yardstick", "#ff7f0e", policy=look_around_then_probe),
     Method("IL (RGB)", "learned", "#6baed6", "il", "il_rgb", "rgb", in_paper=True),
     Method("IL (Segm.)", "learned", "#74c476", "il", "il_segm", "segm", in_paper=True),
     Method("IL (RGB+Segm.)", "learned", "#2171b5", "il", "il_rgb+segm", "rgb+segm", in_paper=True),
@@ -83,6 +87,8 @@ TABLE_METHODS = tuple(m.name for m in REGISTRY.values() if m.in_table)
 PAPER_METHODS = tuple(m.name for m in REGISTRY.values() if m.in_paper)
 #: Rows that need no training (made by ``Method.policy``).
 UNTRAINED_METHODS = tuple(m.name for m in REGISTRY.values() if m.policy is not None)
+#: What every learned row is measured against, weakest first: the baselines and the yardsticks.
+YARDSTICKS = tuple(m.name for m in REGISTRY.values() if m.kind in ("baseline", "yardstick"))
 #: Learned rows, each trained by notebook 04 or 05.
 LEARNED_METHODS = tuple(m.name for m in REGISTRY.values() if m.kind == "learned")
 #: The imitation-learning rows (notebook 04).

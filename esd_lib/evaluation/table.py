@@ -219,6 +219,8 @@ def compare(results: dict[str, dict], better: str, worse: str, key: str = "SoL/s
 def _fmt(row: dict, k: str) -> str:
     if k not in row or row[k] is None or (isinstance(row[k], float) and np.isnan(row[k])):
         return "–"
+    if isinstance(row[k], str):  # the seeds a pooled row rests on, "0,1,2"
+        return row[k]
     digits = 2 if k.startswith("NoS") else 4
     s = f"{row[k]:.{digits}f}"
     if f"{k}_std" in row:
@@ -237,10 +239,12 @@ def row_label(method: str) -> str:
 
 def results_markdown(results: dict[str, dict], with_paper: bool = True) -> str:
     """The kit's table (and the paper's beside it) as Markdown; ± is the seeds' std (ddof = 1),
-    (se ...) the room-clustered standard error of a single run; † marks privileged rows."""
-    head = "| method | " + " | ".join(COLUMNS) + " |\n|" + "---|" * (len(COLUMNS) + 1) + "\n"
+    (se ...) the room-clustered standard error of a single run; † marks privileged rows. A table
+    pooled from seed folders (:mod:`esd_lib.evaluation.seeds`) adds the seeds each row rests on."""
     names = [m for m in METHODS if m in results] + [m for m in results if m not in METHODS]
-    body = "".join(f"| {row_label(m)} | " + " | ".join(_fmt(results[m], k) for k in COLUMNS) + " |\n"
+    columns = COLUMNS + (("seeds",) if any(isinstance(results[m].get("seeds"), str) for m in names) else ())
+    head = "| method | " + " | ".join(columns) + " |\n|" + "---|" * (len(columns) + 1) + "\n"
+    body = "".join(f"| {row_label(m)} | " + " | ".join(_fmt(results[m], k) for k in columns) + " |\n"
                    for m in names)
     text = ("**This kit**\n\n" + head + body + "\n† privileged: reads the scores of views the agent has not "
             "seen (a yardstick, not an agent).\n")
