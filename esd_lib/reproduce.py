@@ -26,6 +26,7 @@ from esd_lib.config import RunConfig, load_config
 from esd_lib.core.cache import REPO, atomic_write_text
 from esd_lib.core.checkpoints import differences
 from esd_lib.core.timings import TIMINGS, slowest_cells, write_timings
+from esd_lib.evaluation.seeds import write_seed_folder
 
 NOTEBOOKS = REPO / "notebooks"
 KERNEL = "esd-kit"
@@ -181,8 +182,6 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     if any(p.name.startswith("06") for p in series):
         print((out_dir / "results.md").read_text(), flush=True)
         if len(config.seeds) == 1:  # a seed is a unit of work: kept whole in seeds/N/ for `table`
-            from esd_lib.evaluation.seeds import write_seed_folder
-
             print(f"[reproduce] seed {config.seeds[0]} kept in {write_seed_folder(out_dir, config)}", flush=True)
     return out_dir
 

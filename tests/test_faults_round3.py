@@ -169,13 +169,16 @@ def _readme_results():
 
 @pytest.fixture
 def table_run(tmp_path):
-    """A run folder with a complete table: the committed quick one, plus a kit-recipe row (it predates it)."""
+    """A run folder with a complete table: the committed quick one, plus the rows it may predate."""
     tool, source = _readme_results(), REPO / "data" / "results" / "quick-captioner"
     results = json.loads((source / "results.json").read_text())
     meta = json.loads((source / "results_meta.json").read_text())
     results[tool.KIT] = dict(results["IL (RGB+Segm.)"])
+    results.setdefault("Look around, then probe", dict(results["Look around"]))  # a row of issue 34
     template = next(c for c in meta["comparisons"])
-    meta["comparisons"] += [{**template, "better": tool.KIT, "worse": y} for y in tool.YARDSTICKS]
+    have = {(c["better"], c["worse"]) for c in meta["comparisons"]}
+    meta["comparisons"] += [{**template, "better": m, "worse": y} for m in (*results, tool.KIT)
+                            if m in tool.LEARNED_METHODS for y in tool.YARDSTICKS if (m, y) not in have]
     (tmp_path / "results.json").write_text(json.dumps(results))
     (tmp_path / "results_meta.json").write_text(json.dumps(meta))
     return tool, tmp_path, results

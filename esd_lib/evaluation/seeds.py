@@ -36,7 +36,7 @@ from esd_lib.core.checkpoints import differences, load_checkpoint
 from esd_lib.evaluation.methods import LEARNED_METHODS, REGISTRY, TABLE_METHODS, YARDSTICKS
 from esd_lib.evaluation.statistics import clustered_se
 from esd_lib.evaluation.table import PAIRED_KEYS, compare, judge_orderings, public, write_results
-from esd_lib.evaluation.trained import expected_policy, trainer_settings
+from esd_lib.evaluation.trained import check_trained, expected_policy, trainer_settings
 from esd_lib.train import il, lookahead, rl
 
 #: What a complete seed folder holds.
@@ -72,17 +72,16 @@ def expected_run_keys(config: RunConfig) -> dict[str, dict]:
 
 
 def recorded_run_keys(run_dir: Path, seed: int, config: RunConfig) -> dict[str, dict]:
-    """``{learned row: run key}`` as the best checkpoints of ``seed`` in ``run_dir`` record it (the
-    seed left out); the checkpoints must be finished runs of ``config`` (TrainedMismatch else)."""
-    from esd_lib.pipeline import best_checkpoint  # the pipeline imports the trainers: only when asked
-
+    """``{learned row: run key}`` as the checkpoints of ``seed`` in ``run_dir`` record it (the seed
+    left out); each must be a finished run of ``config`` (TrainedMismatch naming what differs)."""
     out = {}
     for m in LEARNED_METHODS:
-        meta = load_checkpoint(best_checkpoint(run_dir, m, seed, config))[1]
-        key = meta["run_key"]
-        settings = dict(key["config"])
+        folder = Path(run_dir) / "checkpoints" / REGISTRY[m].folder / f"seed{seed}"  # pipeline.checkpoint_dir
+        check_trained(folder, m, seed, config)
+        meta = load_checkpoint(folder / ("best.pt" if (folder / "best.pt").is_file() else "last.pt"))[1]
+        settings = dict(meta["run_key"]["config"])
         settings.pop("seed", None)
-        out[m] = _plain({"settings": settings, "policy": key["policy"], "format": meta.get("format")})
+        out[m] = _plain({"settings": settings, "policy": meta["run_key"]["policy"], "format": meta.get("format")})
     return out
 
 

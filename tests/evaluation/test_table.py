@@ -66,8 +66,10 @@ def test_baselines_stay_random_oracle(worlds):
     assert rows["Oracle"]["SoL/s_max"] == pytest.approx(1.0) and rows["Oracle"]["stop_rate"] == 1.0
     assert rows["Oracle"]["SoL"] > rows["Random"]["SoL"] and rows["Oracle"]["CIDEr"] > rows["Random"]["CIDEr"]
     assert rows["Random"]["seeds"] == 2 and "SoL_std" in rows["Random"] and rows["Random"]["SoL_se"] > 0
-    assert set(rows) == {"Stay", "Random", "Look around", "Look around + climb", "Best within one move (privileged)",
-                         "Nearest band (privileged)", "Oracle"}
+    assert set(rows) == {"Stay", "Random", "Look around", "Look around + climb", "Look around, then probe",
+                         "Best within one move (privileged)", "Nearest band (privileged)", "Oracle"}
+    # probing ends at the best view seen, the start position's 8 among them
+    assert rows["Look around, then probe"]["SoL"] >= rows["Look around"]["SoL"] - 1e-9
     stay = rows["Stay"]
     starts = evaluation_starts(worlds, "test")
     expected = np.mean([worlds[w].score[v] for w, v in starts])
