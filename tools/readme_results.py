@@ -27,9 +27,11 @@ from esd_lib.reproduce import notebook_series
 
 #: Each generated section's heading (the start of its line) and the file that holds it, from the repository root.
 SECTIONS = {"### Results table, quick preset": "README.md",
+            "### Results table, paper preset": "README.md",
             "### Learned look-ahead": "docs/results.md",
             "### Measured times, quick preset": "docs/results.md"}
 KIT = "Learned (kit recipe)"
+PROBE = "Look around, then probe"
 
 
 def interval(c: dict) -> str:
@@ -124,7 +126,9 @@ def quick_section(run: Path) -> str:
         f"({around['verdict']}) at NoS {kit['NoS']:.2f}; the target of +0.02 with the interval above 0 at NoS <= 10 "
         f"is {'reached' if reached else 'missed'} on this preset. The best of the paper's recipe rows, {best_other}, "
         f"reaches {results[best_other]['SoL/s_max']:.4f} against Look around's "
-        f"{results['Look around']['SoL/s_max']:.4f}.",
+        f"{results['Look around']['SoL/s_max']:.4f}. Look around, then probe, which learns nothing (it visits the "
+        "views one step away in the order the seen headings predict; docs/results.md), reaches "
+        f"{results[PROBE]['SoL/s_max']:.4f} at NoS {results[PROBE]['NoS']:.2f}.",
         "",
         f"What IL (RGB+Segm.) does: it stops at once in {il['stopped_at_start']:.0%} of the episodes, takes a median "
         f"of {il['NoS_median']:.0f} step(s) (90th percentile {il['NoS_p90']:.0f}) and ends in the band in "
@@ -263,6 +267,50 @@ def timings_section(run: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def paper_section(folder: Path) -> str:
+    """The section "### Results table, paper preset" from the table ``python -m esd_lib table``
+    pooled from the committed seed folders (``folder``: data/results/paper)."""
+    results, meta = read_json(folder / "results.json"), read_json(folder / "results_meta.json")
+    check_results(folder / "results.json", results, {**meta, "rl_selection": [{"method": "IL+RL (RGB+Segm.)"}]})
+    if "pairs" not in meta:
+        raise SystemExit(f"{folder / 'results_meta.json'} is not a table pooled from seed folders: run "
+                         f"`python -m esd_lib table {folder}`")
+    pairs = {(c["better"], c["worse"]): c for c in meta["comparisons"]}
+    seeds = ", ".join(map(str, meta["seeds"]))
+    commits = sorted({str(c)[:10] for c in meta["commits"].values()})
+    kit, probe = results[KIT], results[PROBE]
+    around = pairs[(KIT, "Look around")]
+    orderings = [f"    {o['verdict'].upper():6s} {name}" for name, o in meta["orderings"].items()]
+    protocol = next(iter(meta["table_of_each_seed"].values()))["protocol"]
+    text = [
+        "### Results table, paper preset",
+        "",
+        f"All 120 rooms (100 train, {meta['rooms']} val/test), {meta['test starts']:,} test starts, protocol "
+        f"`{protocol}` (the paper's), seeds {seeds} (made by commit {', '.join(commits)}), each run on its own "
+        "with `python -m esd_lib reproduce --preset paper --seeds N --out runs/paper` into `runs/paper/seeds/N/` "
+        "and pooled by `python -m esd_lib table runs/paper`; committed as `data/results/paper/` (the seed "
+        "folders and the pooled table). ± is the std over seeds (ddof = 1) where a row has several, else "
+        "(se ...) the standard error clustered by room; the seeds column says which seeds a row rests on. Paired "
+        f"intervals below use the {meta['pairs']:,} (start, seed) pairs clustered by room. Written by "
+        "`python tools/readme_results.py`:",
+        "",
+        compact_markdown(results, (*COMPACT_COLUMNS, "seeds")).strip(),
+        "",
+        f"Where the learned rows stand ({meta['rooms']} rooms; `results_meta.json` holds every pair):",
+        *standing(results, meta),
+        "",
+        f"{KIT} over Look around: {interval(around)} ({around['verdict']}) at NoS {kit['NoS']:.2f}. Look around, "
+        f"then probe (no learning): {probe['SoL/s_max']:.4f} at NoS {probe['NoS']:.2f}, against Look around's "
+        f"{results['Look around']['SoL/s_max']:.4f}.",
+        "",
+        "The paper's orderings, judged by their intervals:",
+        "",
+        *orderings,
+        "",
+    ]
+    return "\n".join(text)
+
+
 def replace_section(readme: str, heading: str, text: str, name: str = "README.md") -> str:
     """``readme`` (the text of the file ``name``) with the section starting at the line ``heading...``
     (up to the next ### or ##, or the end of the file) replaced."""
@@ -275,15 +323,18 @@ def replace_section(readme: str, heading: str, text: str, name: str = "README.md
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--run", default=str(REPO / "runs" / "quick"))
+    parser.add_argument("--paper", default=str(REPO / "data" / "results" / "paper"),
+                        help="the pooled paper table (python -m esd_lib table)")
     args = parser.parse_args()
     quick, lookahead, times = quick_section(Path(args.run)), lookahead_section(), timings_section(Path(args.run))
-    texts = dict(zip(SECTIONS, (quick, lookahead, times)))
+    paper = paper_section(Path(args.paper))
+    texts = dict(zip(SECTIONS, (quick, paper, lookahead, times)))
     files = {name: (REPO / name).read_text() for name in dict.fromkeys(SECTIONS.values())}
     for heading, name in SECTIONS.items():  # every file checked before any is written
         files[name] = replace_section(files[name], heading, texts[heading], name)
     for name, text in files.items():
         (REPO / name).write_text(text)
-    print(quick + "\n" + lookahead + "\n" + times)
+    print(quick + "\n" + paper + "\n" + lookahead + "\n" + times)
 
 
 if __name__ == "__main__":
