@@ -268,6 +268,75 @@ for cat, a in by_cat.items():
     assert a[:, 2].mean() < 0.9, f"{cat}: the median viewpoint is nearly as good as the best"
 
 # %% [markdown]
+# ## The score's spatial structure: what walking can gain
+#
+# Where the good views lie decides which agent can find them. Within a room, in units of its
+# $s_{max}$, a view's score splits into its position's mean over the 8 headings and the deviation of
+# its heading from that mean, and the variance splits the same way:
+#
+# $$\operatorname{Var}[s] = \underbrace{\mathbb E_p\big[\operatorname{Var}_h\, s(p, h)\big]}_{\text{between the headings of a position}}
+#   + \underbrace{\operatorname{Var}_p\big[\mathbb E_h\, s(p, h)\big]}_{\text{between positions}}$$
+#
+# The first part is what turning on the spot explores, the second what walking does. Beside it,
+# the correlation of a view's score with its neighbour's after one action (the transition table's
+# own moves and turns, `esd_lib.agent.lookahead.neighbour_correlations`) says how much the views the
+# agent has seen tell it about the views one step away.
+
+# %%
+from esd_lib.agent.lookahead import neighbour_correlations
+from esd_lib.agent.navigation import nav_graph
+
+
+def variance_split(world) -> tuple[float, float, float]:
+    """(total, between headings, between positions) variance of the score / s_max of ``world``."""
+    rel = world.score.reshape(-1, 8) / world.s_max  # (positions, headings)
+    return float(rel.var()), float(rel.var(axis=1).mean()), float(rel.mean(axis=1).var())
+
+
+splits = np.array([variance_split(w) for w in train_worlds + worlds])
+assert np.allclose(splits[:, 0], splits[:, 1] + splits[:, 2])  # exact, room by room
+heading_share = float(splits[:, 1].sum() / splits[:, 0].sum())
+correlations = {"train rooms": neighbour_correlations(train_worlds),
+                "val/test rooms": neighbour_correlations(worlds)}
+
+
+def one_move_gain(world) -> np.ndarray:
+    """Per position: the best view one move away minus the best of its own 8 headings (s_max)."""
+    best = world.score.reshape(-1, 8).max(1) / world.s_max
+    near = nav_graph(world.room).distances == 1
+    return np.where(near, best[None, :], -np.inf).max(1) - best
+
+
+gain = np.concatenate([one_move_gain(w) for w in worlds])
+gain = gain[np.isfinite(gain)]
+shown = ("move forward", "move right", "move back", "turn 45", "turn 90", "turn 180",
+         "forward, turn 45")
+fig, ax = plt.subplots(figsize=(8.5, 3.2))
+for k, (name, corr) in enumerate(correlations.items()):
+    ax.bar(np.arange(len(shown)) + 0.4 * k - 0.2, [corr[a] for a in shown], width=0.4, label=name)
+ax.set_xticks(range(len(shown)), shown, fontsize=8)
+ax.axhline(0, color="k", lw=0.6)
+ax.set_ylabel("corr(score here, score after)")
+ax.set_title("How much a seen view tells about the views one action away")
+ax.legend(fontsize=8)
+fig.tight_layout()
+forward = correlations["val/test rooms"]["move forward"]
+turn90 = correlations["val/test rooms"]["turn 90"]
+display(Markdown(
+    f"**{heading_share:.0%} of the score's variance lies between the headings of one position**, "
+    f"{1 - heading_share:.0%} between positions. A view and the view one step forward on the same "
+    f"heading correlate by {forward:.2f} on the val/test rooms, a 90° turn by {turn90:.2f}: the "
+    "field is smooth along positions and rough along headings. So turning (Look around) finds most "
+    "of what there is, and what the agent saw while turning predicts the views one step away. "
+    f"Walking adds the rest: a best view one move away beats the best of the position's own 8 "
+    f"headings at {(gain > 0).mean():.0%} of the positions, by {gain[gain > 0].mean():.3f} s_max "
+    "on average there. An agent that looks around and then probes the neighbours its seen headings "
+    "predict best (the table's *Look around, then probe*, notebook 06) uses exactly this; an agent "
+    "that must learn it from one view at a time (notebook 04) has to discover it."))
+# turning explores most of the variance; a move keeps the view, a turn changes it
+assert heading_share > 0.5 and forward > turn90
+
+# %% [markdown]
 # ## What $\lambda$ weighs
 #
 # The two terms do not span the same range: sim runs from 0 to 1, while the richness term

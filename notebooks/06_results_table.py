@@ -55,6 +55,7 @@ from matplotlib.patches import Patch
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, use_style, wrap
+from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
@@ -254,6 +255,55 @@ display(Markdown("\n".join(stands) + f"\n\nThe best learned row, {best_learned},
                  f"{results[best_learned]['SoL/s_max']:.3f} against Look around's {results['Look around']['SoL/s_max']:.3f} "
                  f"({around[best_learned].diff:+.3f}, interval [{around[best_learned].low:+.3f}, "
                  f"{around[best_learned].high:+.3f}]: {around[best_learned].verdict})."))
+
+# %% [markdown]
+# ## Why imitation loses
+#
+# Imitation learning copies an expert that knows where the band is: the demonstrations are shortest
+# paths to a band viewpoint (`Nearest band (privileged)` is that expert run as an agent; the
+# paper preset's demonstrations draw a random band viewpoint instead of the nearest). Imitation
+# can only do as well as it can tell, from what it sees, which action the expert takes. At a start
+# $v$ the expert may take any action of $\mathcal A^*(v)$, the first steps of a shortest path to the
+# nearest band viewpoint (`esd_lib.agent.demonstrations.expert_actions`). The imitator's
+# first-action agreement is the share of test starts where its first action lies in $\mathcal A^*$.
+# A policy that sees only a label $g(v)$ of the start (here its caption) can agree at most on
+#
+# $$\frac{1}{N}\sum_{g}\max_a \big|\{v : g(v) = g,\ a \in \mathcal A^*(v)\}\big|$$
+#
+# of the starts (`best_agreement`): starts that look alike but want different actions cannot all
+# be right. That is partial observability, measured.
+
+# %%
+from esd_lib.agent.demonstrations import best_agreement, expert_actions
+
+il_row = "IL (RGB+Segm.)"
+il_ep = run_episodes(load_method_policy(run_dir, il_row, seeds[0], config),
+                     worlds[segmentation_of(il_row, config)], starts["test"])
+allowed = np.stack([expert_actions(test_worlds[w], v) for w, v in starts["test"]])
+first = il_ep.actions[:, 0]
+agreement = float(allowed[np.arange(len(first)), first].mean())
+captions = np.array([f"{test_worlds[w].room_id}|{test_worlds[w].scores.captions[v]}"
+                     for w, v in starts["test"]])
+ceiling = best_agreement(captions, allowed)
+expert_stops = float(allowed[:, 0].mean())
+display(Table(["", "SoL/s_max", "first-action agreement with the expert"], [
+    ["Nearest band (privileged), the expert", results["Nearest band (privileged)"]["SoL/s_max"], "1.000"],
+    [f"{il_row}, seed {seeds[0]}", results[il_row]["SoL/s_max"], f"{agreement:.3f}"],
+    ["best a policy reading only the start's caption can do", "", f"{ceiling:.3f}"],
+], align="lrr"))
+display(Markdown(
+    f"On the {len(first)} test starts the expert STOPs at once at {expert_stops:.0%} (the start is in "
+    f"the band) and walks at the others. {il_row}'s first action is one the expert may take at "
+    f"{agreement:.0%} of the starts. A policy that knew only the start's caption and room could be right "
+    f"at no more than {ceiling:.0%}: "
+    + ("starts whose views read alike want different first moves, because where the band lies is not "
+       "in the view. The imitator also sees the image, so it is not bound by this figure, but it "
+       "faces the same ambiguity: it learns the move that demonstrations from such views usually "
+       "take, not the way to the best view near it. Look around needs no such knowledge; it "
+       "compares the 8 views it sees." if ceiling < 1 else
+       "the caption alone would tell the expert's move here, so the loss is in the learning.")))
+assert 0 <= agreement <= 1 and 0 <= ceiling <= 1
+assert allowed.any(axis=1).all()  # the expert has a move (or STOP) at every start
 
 # %% [markdown]
 # ## Where the agent goes, and what it would say

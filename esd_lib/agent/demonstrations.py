@@ -173,3 +173,33 @@ def check_demonstrations(demos: Demonstrations, worlds: list[RoomWorld], gamma: 
             raise AssertionError(f"trajectory {i} does not end at its target")
         if world.score[views[-1]] < gamma * world.s_max:
             raise AssertionError(f"trajectory {i} ends below the band")
+
+
+# ----------------------------------------------------------------------------- imitating the expert
+def expert_actions(world: RoomWorld, viewpoint: int, gamma: float = DemoConfig().gamma) -> np.ndarray:
+    """bool (72,): the first actions of a shortest path from ``viewpoint`` to its nearest band
+    viewpoint (score >= gamma * s_max), i.e. what the nearest-band expert may do there: STOP alone
+    in the band, else every available action that brings the agent one step closer to the band."""
+    targets = world.targets(gamma)
+    graph = nav_graph(world.room)
+    allowed = np.zeros(world.transitions.shape[1], bool)
+    if viewpoint in set(targets.tolist()):
+        allowed[0] = True
+        return allowed
+    here = graph.viewpoint_distance(np.full(len(targets), viewpoint), targets).min()
+    moves = np.flatnonzero(world.transitions[viewpoint] >= 0)
+    moves = moves[moves != 0]
+    after = graph.viewpoint_distance(world.transitions[viewpoint, moves][:, None], targets[None, :]).min(1)
+    allowed[moves[after == here - 1]] = True
+    return allowed
+
+
+def best_agreement(labels, allowed: np.ndarray) -> float:
+    """The highest share of starts on which a policy that sees only ``labels`` (N,) (e.g. the start
+    view's caption) can take an allowed action (``allowed`` bool (N, A)): per label, the one action
+    allowed at the most of its starts. What partial observability leaves to imitate."""
+    labels, allowed = np.asarray(labels), np.asarray(allowed, bool)
+    if len(labels) != len(allowed):
+        raise ValueError(f"{len(labels)} labels for {len(allowed)} starts")
+    best = sum(allowed[labels == g].sum(0).max() for g in np.unique(labels))
+    return float(best / max(len(labels), 1))

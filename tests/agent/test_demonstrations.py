@@ -7,9 +7,11 @@ import pytest
 from esd_lib.agent.actions import STOP
 from esd_lib.agent.demonstrations import (
     Demonstrations,
+    best_agreement,
     check_demonstrations,
     demos_key,
     demos_path,
+    expert_actions,
     load_demonstrations,
     make_demonstrations,
 )
@@ -80,3 +82,28 @@ def test_split_holds_out_whole_trajectories(worlds):
     assert kept.num_steps + held.num_steps == demos.num_steps
     check_demonstrations(kept, worlds)
     check_demonstrations(held, worlds)
+
+
+def test_expert_actions_are_the_first_steps_of_shortest_paths_to_the_nearest_band(worlds):
+    world = worlds[0]
+    graph, band = nav_graph(world.room), world.targets()
+    inside = int(band[0])
+    assert np.flatnonzero(expert_actions(world, inside)).tolist() == [STOP]  # in the band: STOP alone
+    outside = [v for v in range(0, world.num_viewpoints, 37) if v not in set(band.tolist())][:6]
+    for v in outside:
+        allowed = expert_actions(world, v)
+        d = graph.viewpoint_distance(np.full(len(band), v), band)
+        nearest = band[d == d.min()]
+        assert not allowed[STOP] and allowed.any()
+        for a in np.flatnonzero(allowed):  # each allowed action is one step nearer the band
+            assert graph.viewpoint_distance(np.full(len(band), world.transitions[v, a]), band).min() == d.min() - 1
+        assert allowed[graph.shortest_actions(v, int(nearest[0]))[0]]  # the demonstrations' own first step
+
+
+def test_best_agreement_of_a_policy_that_sees_only_labels():
+    # two starts look alike ("a") but want different actions: one of them must be missed
+    allowed = np.array([[True, False], [False, True], [True, True]])
+    assert best_agreement(["a", "a", "b"], allowed) == pytest.approx(2 / 3)
+    assert best_agreement(["a", "c", "b"], allowed) == 1.0  # told apart, every start can be right
+    with pytest.raises(ValueError, match="labels"):
+        best_agreement(["a"], allowed)
