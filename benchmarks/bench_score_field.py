@@ -1,6 +1,10 @@
 """How smooth is the score field, and what predicts the views one step ahead? Writes a JSON file.
 
     .venv/bin/python benchmarks/bench_score_field.py [--preset quick] [--out benchmarks/results/score_field_quick.json]
+    .venv/bin/python benchmarks/bench_score_field.py --variant "beam" --set describe.method=beam
+
+A ``--variant`` (another describer, decoding or score setting, given by ``--set``) is written into
+the preset's file under ``variants`` beside the default's figures: the field of each describer.
 
 On the preset's train rooms and test rooms (all in units of each room's s_max):
 
@@ -10,6 +14,8 @@ On the preset's train rooms and test rooms (all in units of each room's s_max):
 * ``within_k``: for every position, the best view within k = 1, 2, 3 moves (straight along one
   direction, and anywhere within k moves) against the best of the 8 the agent has seen there by
   looking around: the mean gain and how often it is positive;
+* ``terms``: the same correlations of the score's two terms alone, the caption's match (sim)
+  and the detector's richness |O|/N (what the field is made of);
 * ``predictors``: R^2 on the look-ahead's targets (the 8 views one step forward from each view) of
   copying the seen heading, the neighbours' mean, a linear model on the seen eight, a linear model
   on the view's own score only (all one view holds of the scores), and the kit's trained network
@@ -21,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -83,15 +90,31 @@ def predictor_r2(worlds, predictors: dict) -> dict[str, float]:
     return out
 
 
+SHOWN = ("move forward", "move right", "move back", "turn 45", "turn 90", "forward, turn 45")
+
+
+def term_correlations(worlds) -> dict:
+    """:func:`neighbour_correlations` (the :data:`SHOWN` ones) of the caption term (sim) and the
+    detector term (richness) alone, each in place of the score."""
+    out = {}
+    for name, term in (("caption match (sim)", "sim"), ("detector richness |O|/N", "richness")):
+        proxies = [SimpleNamespace(transitions=w.transitions, score=np.asarray(getattr(w.scores, term), np.float64))
+                   for w in worlds]
+        corr = neighbour_correlations(proxies)
+        out[name] = {k: round(corr[k], 3) for k in SHOWN}
+    return out
+
+
 def field(worlds, predictors) -> dict:
     """The study's figures on one set of rooms."""
     categories = sorted({room_category(w.room_id) for w in worlds})
     out = {"rooms": len(worlds),
            "neighbour_corr": {k: round(v, 3) for k, v in neighbour_correlations(worlds).items()},
+           "terms": term_correlations(worlds),
            "neighbour_corr_by_category": {
                c: {k: round(v, 3) for k, v in neighbour_correlations(
                    [w for w in worlds if room_category(w.room_id) == c]).items()
-                   if k in ("move forward", "move right", "move back", "turn 45", "turn 90", "forward, turn 45")}
+                   if k in SHOWN}
                for c in categories},
            "within_k": {}}
     for k in (1, 2, 3):
@@ -111,19 +134,21 @@ def main() -> None:
                         help="a look-ahead checkpoint to compare "
                              "(default: runs/<preset>/checkpoints/kit_lookahead/seed0/best.pt)")
     parser.add_argument("--out", default=None)
+    parser.add_argument("--variant", default=None, help="name of a variant (with --set), kept under 'variants'")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     import torch
 
     torch.set_num_threads(1)
     out = Path(args.out or REPO / "benchmarks" / "results" / f"score_field_{args.preset}.json")
-    config = load_config(args.preset)
+    config = load_config(args.preset, args.overrides)
     train, test = load_worlds(config, "train"), load_worlds(config, "valtest")
     predictors = {"copy the seen heading": lambda w: copy_seen_heading(w)[0],
                   "neighbours' mean": neighbours_mean,
                   "linear on the seen eight": SeenLinear.fit(train),
                   "linear on the view's own score": single_view_linear(train)}
     network = Path(args.network or REPO / "runs" / args.preset / "checkpoints" / "kit_lookahead" / "seed0" / "best.pt")
-    if network.exists():
+    if network.exists() and not args.variant:  # the network learned the default describer's scores
         from esd_lib.agent.lookahead import predict_lookahead
         from esd_lib.train.lookahead import load_lookahead
 
@@ -131,9 +156,15 @@ def main() -> None:
         predictors[f"network ({network.relative_to(REPO) if network.is_relative_to(REPO) else network})"] = \
             lambda w: predict_lookahead(net, w)
     result = {"preset": args.preset, "train rooms": field(train, predictors), "test rooms": field(test, predictors)}
+    if args.variant:  # kept beside the default's figures, which stay as they are
+        base = json.loads(out.read_text()) if out.exists() else {"preset": args.preset}
+        base.setdefault("variants", {})[args.variant] = {"overrides": args.overrides, **result}
+        result = base
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1) + "\n")
-    print(json.dumps({k: v["predictors_R2"] for k, v in result.items() if isinstance(v, dict)}, indent=1))
+    shown = result["variants"][args.variant] if args.variant else result
+    print(json.dumps({k: {"forward": v["neighbour_corr"]["move forward"], "R2": v["predictors_R2"]}
+                      for k, v in shown.items() if isinstance(v, dict) and "neighbour_corr" in v}, indent=1))
 
 
 if __name__ == "__main__":

@@ -47,6 +47,7 @@ import json
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from IPython.display import Markdown, display
 
 from esd_lib.agent.episodes import StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import load_policy
@@ -246,6 +247,62 @@ for (method, seed), h in runs.items():
     print(f"{method} s{seed}: best selection SoL/s_max {best:.3f}, "
           f"{best - il_select:+.3f} against the IL start ({il_select:.3f})")
 assert all(np.isfinite(h["mean_return"]).all() for h in runs.values())
+
+# %% [markdown]
+# ## REINFORCE, update by update
+#
+# A flat curve above does not say why. Each update also records (`esd_lib.train.rl.DIAGNOSTICS`):
+# the gradient's norm before clipping, the norm of the step the parameters took, the policy's mean
+# entropy over the steps taken, and $p_{greedy}$, the mean probability of its most likely action
+# (1: sampling has become greedy; $1/72$: uniform). And the share of sampled episodes that STOP at
+# once, with the mean return $G_0$ of those and of the episodes that walked: where stopping at once
+# earns more than walking, the policy gradient $\sum_t (G_t - b_t)\nabla \log\pi(a_t)$ raises
+# the probability of STOP.
+
+# %%
+from esd_lib.train.rl import DIAGNOSTICS
+
+recorded = {k: h for k, h in runs.items() if all(len(h[d]) == len(h["update"]) for d in DIAGNOSTICS)}
+if not recorded:
+    print("these checkpoints were trained before the diagnostics were recorded: rerun notebook 05 "
+          "with a fresh run folder to see them")
+else:
+    panels = (("grad_norm", "gradient norm (before clipping)"), ("param_change", "parameter step norm"),
+              ("entropy", "policy entropy (nats)"), ("p_greedy", "p(greedy action)"),
+              ("stop_at_once", "share of episodes that STOP at once"))
+    fig, axes = plt.subplots(2, 3, figsize=(8.5, 5.2))
+    for ax, (key, title) in zip(axes.flat, panels):
+        for (method, seed), h in recorded.items():
+            st = styles[f"{method} s{seed}"]
+            ax.plot(h["update"], h[key], color=st["color"], ls=st["ls"], lw=1.2)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("update")
+    axes.flat[-1].axis("off")
+    axes.flat[-1].legend([plt.Line2D([], [], **styles[f"{m} s{s_}"]) for m, s_ in recorded],
+                         [f"{m} s{s_}" for m, s_ in recorded], loc="center", frameon=False, fontsize=8)
+    fig.tight_layout()
+    for (method, seed), h in recorded.items():
+        g_stop = np.nanmean(h["return_stopped_at_once"][:10])
+        g_walk = np.nanmean(h["return_walked"][:10])
+        print(f"{method} s{seed}: p(greedy) {h['p_greedy'][0]:.3f} -> {h['p_greedy'][-1]:.3f}, entropy "
+              f"{h['entropy'][0]:.2f} -> {h['entropy'][-1]:.2f}; first 10 updates: G_0 {g_stop:+.3f} if it "
+              f"stopped at once, {g_walk:+.3f} if it walked; stops at once {h['stop_at_once'][0]:.0%} -> "
+              f"{h['stop_at_once'][-1]:.0%}")
+    assert all(np.isfinite(h["grad_norm"]).all() and min(h["param_change"]) > 0 for h in recorded.values())
+    scratch = next((h for (m, _), h in recorded.items() if m == "RL (RGB+Segm.)"), None)
+    if scratch is not None:
+        g_stop = np.nanmean(scratch["return_stopped_at_once"][:10])
+        g_walk = np.nanmean(scratch["return_walked"][:10])
+        display(Markdown(
+            f"**Why RL from scratch learns to stop.** Its first policy walks at random. In its first 10 "
+            f"updates an episode that stopped at once returned G_0 = {g_stop:+.3f} on average and one "
+            f"that walked {g_walk:+.3f}"
+            + (": a random walk mostly ends worse than its start and pays the step cost on the way, so "
+               "every update makes STOP more likely" if g_stop > g_walk else
+               ": walking paid more than stopping here, so the gradient did not favour STOP")
+            + f". The share of its sampled episodes that stop at once went from "
+            f"{scratch['stop_at_once'][0]:.0%} to {scratch['stop_at_once'][-1]:.0%}; an IL start walks "
+            "toward good views from the first update, which is why the paper fine-tunes IL instead."))
 
 # %% [markdown]
 # ## Before and after

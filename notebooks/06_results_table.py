@@ -60,7 +60,7 @@ from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
 from esd_lib.evaluation.methods import REGISTRY, YARDSTICKS, method_colour
-from esd_lib.evaluation.seeds import write_starts
+from esd_lib.evaluation.seeds import git_commit, write_starts
 from esd_lib.evaluation.table import (
     METHODS,
     PAPER_ROWS,
@@ -164,7 +164,7 @@ extra = {m: public(r) for m, r in results.items() if m not in METHODS}
 comparisons = [compare(results, m, y) for m in METHOD_DIRS for y in YARDSTICKS]
 orderings = judge_orderings(results)
 paths = write_results(main, run_dir, meta={
-    "preset": config.name, "seeds": list(seeds), "test starts": len(starts["test"]),
+    "preset": config.name, "commit": git_commit(), "seeds": list(seeds), "test starts": len(starts["test"]),
     "val starts": len(starts["val"]), "rooms": len(test_worlds), "metrics": list(metrics),
     "protocol": f"demos.target={config.demos.target}, K={config.il.batch_trajectories}",
     "rl_selection": selections, "comparisons": [c.to_dict() for c in comparisons],
@@ -210,6 +210,12 @@ display(Markdown(results_markdown(results)))
 # %%
 committed_path = REPO / "data" / "results" / "paper" / "results.json"
 committed = json.loads(committed_path.read_text()) if committed_path.exists() else {}
+committed_meta_path = committed_path.with_name("results_meta.json")
+committed_meta = json.loads(committed_meta_path.read_text()) if committed_meta_path.exists() else {}
+made_by = sorted(set((committed_meta.get("commits") or {}).values()) | {committed_meta.get("commit")} - {None})
+print(f"committed paper-preset table: seeds {committed_meta.get('seeds')}, made by commit "
+      f"{', '.join(c[:10] for c in made_by) or 'unrecorded'}; this run: {git_commit()[:10]}"
+      + ("" if git_commit() in made_by else " (another commit: the code may differ)"))
 names = [m for m in METHODS if m in results]
 fig, axes = plt.subplots(1, 2, figsize=(8.5, 5.2), sharey=True)
 y = np.arange(len(names))[::-1]
@@ -301,7 +307,9 @@ display(Markdown(
        "faces the same ambiguity: it learns the move that demonstrations from such views usually "
        "take, not the way to the best view near it. Look around needs no such knowledge; it "
        "compares the 8 views it sees." if ceiling < 1 else
-       "the caption alone would tell the expert's move here, so the loss is in the learning.")))
+       "the caption alone would tell the expert's move here, so the loss is in the learning.")
+    + (f" And {il_row} is {ceiling - agreement:.2f} below even that figure on rooms it never saw: "
+       "part of what it loses is generalisation, not the view's ambiguity." if agreement < ceiling else "")))
 assert 0 <= agreement <= 1 and 0 <= ceiling <= 1
 assert allowed.any(axis=1).all()  # the expert has a move (or STOP) at every start
 
@@ -519,3 +527,13 @@ check("06.3", answer, results=results)
 # %%
 answer = None  # a function look_around(w, start)
 check("06.4", answer, worlds=test_worlds, starts=starts["test"], results=results)
+
+# %% [markdown]
+# **5.** The central question: why do the learned agents lose to Look around? Measure it. At what
+# share of the test starts is IL (RGB+Segm.)'s first action one the expert may take
+# (`expert_actions`, section "Why imitation loses")? Compute it yourself from `il_ep` and say, with
+# the caption-only ceiling above, what the imitator would need to see to do better.
+
+# %%
+answer = None  # a float in [0, 1]
+check("06.5", answer, episodes=il_ep, worlds=test_worlds, starts=starts["test"])

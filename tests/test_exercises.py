@@ -225,6 +225,7 @@ def test_06(capsys, stand_ins):
     results = {"IL (RGB+oracle Segm.)": {"SoL/s_max": 0.81}, "IL (RGB+Segm.)": {"SoL/s_max": 0.79}}
     assert_right(capsys, "06.3", {"results": results}, stem)
     assert_right(capsys, "06.4", {"worlds": stand_ins, "starts": starts}, stem)
+    assert_right(capsys, "06.5", {"episodes": ep, "worlds": stand_ins, "starts": starts}, stem)
 
 
 def test_07(capsys, stand_ins):

@@ -135,6 +135,8 @@ class Episodes:
         sol: float32 (N,) score of the last viewpoint; s_max: float32 (N,) of the episode's room.
         log_probs, entropies: float (N, T) tensors of log pi(a_t | history) and the policy's
             entropy at each step (0 where no step was taken); with grad when run with train=True.
+        greedy_probs: float32 (N, T) the probability the policy gave its most likely action at each
+            step (nan where no step was taken): how close a sampling policy is to its greedy one.
     """
 
     world_index: np.ndarray
@@ -149,6 +151,7 @@ class Episodes:
     s_max: np.ndarray
     log_probs: torch.Tensor
     entropies: torch.Tensor
+    greedy_probs: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.start)
@@ -222,6 +225,7 @@ def run_episodes(policy, worlds: list[RoomWorld], starts, T: int = HORIZON, gree
         sol=score_all[offsets[wi] + last].astype(np.float32), s_max=s_max[wi],
         log_probs=torch.cat([c["log_probs"] for c in chunks]) if chunks else empty,
         entropies=torch.cat([c["entropies"] for c in chunks]) if chunks else empty,
+        greedy_probs=cat("greedy_probs").astype(np.float32).reshape(-1, T),
     )
 
 
@@ -237,6 +241,7 @@ def _run_chunk(agent, worlds, starts, table, score_all, offsets, T, greedy, gen,
     alive = np.ones(B, dtype=bool)
     prev = torch.full((B,), START_ACTION, dtype=torch.long)
     log_probs, entropies = [], []
+    greedy_probs = np.full((B, T), np.nan, dtype=np.float32)
     for t in range(T):
         rows = np.flatnonzero(alive)
         if len(rows) == 0:
@@ -253,6 +258,7 @@ def _run_chunk(agent, worlds, starts, table, score_all, offsets, T, greedy, gen,
         idx = torch.as_tensor(rows, device=device)
         lp = logp_all.gather(1, a_dev[:, None])[:, 0]
         ent = -(logp_all.exp() * logp_all).sum(-1)
+        greedy_probs[rows, t] = logp_all.detach().max(-1).values.exp().cpu().numpy()
         log_probs.append(torch.zeros(B, device=device, dtype=lp.dtype).index_put((idx,), lp))
         entropies.append(torch.zeros(B, device=device, dtype=ent.dtype).index_put((idx,), ent))
         a_np = a.numpy()
@@ -268,7 +274,8 @@ def _run_chunk(agent, worlds, starts, table, score_all, offsets, T, greedy, gen,
         log_probs.append(torch.zeros(B, device=device))
         entropies.append(torch.zeros(B, device=device))
     return {"nos": nos, "stopped": ~alive, "viewpoints": viewpoints, "actions": actions,
-            "log_probs": torch.stack(log_probs, 1), "entropies": torch.stack(entropies, 1)}
+            "log_probs": torch.stack(log_probs, 1), "entropies": torch.stack(entropies, 1),
+            "greedy_probs": greedy_probs}
 
 
 def random_baseline(worlds, starts, T: int = HORIZON, seed: int = 0, batch: int = 1024) -> Episodes:

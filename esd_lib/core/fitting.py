@@ -34,14 +34,26 @@ from esd_lib.core.checkpoints import resume_training, save_training
 from esd_lib.core.runtime import deterministic_algorithms
 
 
-def optimizer_step(model: torch.nn.Module, optimizer, loss: torch.Tensor, grad_clip: float = 0.0) -> float:
+def optimizer_step(model: torch.nn.Module, optimizer, loss: torch.Tensor, grad_clip: float = 0.0,
+                   diagnostics: dict | None = None) -> float:
     """One gradient step on ``loss`` (a scalar tensor): zero the gradients, backpropagate, clip their
-    norm to ``grad_clip`` (0 = no clipping), step. Returns the loss as a float."""
+    norm to ``grad_clip`` (0 = no clipping), step. Returns the loss as a float. With a
+    ``diagnostics`` dict, also fills in ``grad_norm`` (the gradients' norm before clipping) and
+    ``param_change`` (the norm of the step the parameters took)."""
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
+    params = [p for p in model.parameters() if p.requires_grad]
+    if diagnostics is not None:
+        grads = [p.grad for p in params if p.grad is not None]
+        diagnostics["grad_norm"] = float(torch.linalg.vector_norm(torch.stack(
+            [torch.linalg.vector_norm(g) for g in grads]))) if grads else 0.0
+        before = [p.detach().clone() for p in params]
     if grad_clip:
         torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
     optimizer.step()
+    if diagnostics is not None:
+        diagnostics["param_change"] = float(torch.linalg.vector_norm(torch.stack(
+            [torch.linalg.vector_norm(p.detach() - b) for p, b in zip(params, before)])))
     return loss.item()
 
 
@@ -92,7 +104,8 @@ class TrainingRun:
             meta = None
         if meta is None:
             return Resumed(history, 0, -float("inf"), None)
-        return Resumed(meta["history"], meta[self.unit], meta["best"], meta)
+        # a run saved before a history key existed gets it empty (it records from now on)
+        return Resumed({**{k: [] for k in history}, **meta["history"]}, meta[self.unit], meta["best"], meta)
 
     def save(self, done: int, history: dict, best: float, improved: bool, extra: dict | None = None) -> None:
         """After round ``done``: best.pt when the selection score ``improved``, then last.pt (with the

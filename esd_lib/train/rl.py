@@ -39,6 +39,26 @@ from esd_lib.core.runtime import default_device, release_free_memory, seed_every
 from esd_lib.paper import T as HORIZON
 
 RL_FORMAT = 2  # 2: best.pt is chosen among updates >= 1 only
+#: What each update records of itself beyond its returns (``history`` keys): the gradient's norm
+#: before clipping, the norm of the parameters' step, the policy's mean entropy over the steps taken
+#: and the mean probability of its most likely action (1: sampling is greedy).
+DIAGNOSTICS = ("grad_norm", "param_change", "entropy", "p_greedy", "stop_at_once", "return_stopped_at_once",
+               "return_walked")
+
+
+def update_diagnostics(ep: Episodes, returns: torch.Tensor, step: dict) -> dict[str, float]:
+    """What one update's episodes ``ep`` (N of them; ``returns`` (N, T)) and optimiser ``step``
+    (:func:`~esd_lib.core.fitting.optimizer_step`'s diagnostics) say: :data:`DIAGNOSTICS`, plus the
+    share of episodes that STOP at once and the mean G_0 of those and of the others (nan if none):
+    when stopping at once earns more than walking, the gradient teaches the policy to stop."""
+    taken = ep.step_mask
+    g0, at_once = returns[:, 0].detach().cpu().numpy(), ep.nos == 0
+    return {"grad_norm": step["grad_norm"], "param_change": step["param_change"],
+            "entropy": float(ep.entropies.detach().cpu().numpy()[taken].mean()) if taken.any() else 0.0,
+            "p_greedy": float(np.nanmean(ep.greedy_probs)) if taken.any() else 1.0,
+            "stop_at_once": float(at_once.mean()),
+            "return_stopped_at_once": float(g0[at_once].mean()) if at_once.any() else float("nan"),
+            "return_walked": float(g0[~at_once].mean()) if (~at_once).any() else float("nan")}
 
 
 def literature_recipe(config: RLConfig) -> RLConfig:
@@ -150,7 +170,7 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
     run = TrainingRun(run_dir, run_key, net, opt, device, unit="update", meta={
         "format": RL_FORMAT, "rl_config": dataclasses.asdict(config), "policy_config": net.config.to_dict()})
     history = {k: [] for k in ("update", "mean_return", "mean_SoL", "mean_NoS", "baseline", "val_update",
-                               "val_SoL", "val_SoL/s_max", "val_NoS", "seconds")}
+                               "val_SoL", "val_SoL/s_max", "val_NoS", "seconds", *DIAGNOSTICS)}
     resumed = run.resume(config.updates, history)
     if resumed.done >= config.updates:
         return net.eval(), resumed.history
@@ -170,7 +190,8 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
         ep = run_episodes(net, train_worlds, starts, greedy=False, seed=int(rng.integers(2**31)),
                           device=device, batch=len(starts), train=True, observations=bank)
         _, returns = episode_returns(ep, config.rho, config.beta)
-        optimizer_step(net, opt, reinforce_loss(ep, returns, baseline, config.entropy_coef), config.grad_clip)
+        step = {}
+        optimizer_step(net, opt, reinforce_loss(ep, returns, baseline, config.entropy_coef), config.grad_clip, step)
         # moving-average baseline per time step, over the episodes still running at t
         mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
         alive = mask.sum(0)
@@ -182,6 +203,8 @@ def _train_rl(train_worlds, train_starts, val_worlds, val_starts, config, run_di
         history["mean_NoS"].append(float(ep.nos.mean()))
         history["baseline"].append(float(baseline[0]))
         history["seconds"].append(time.perf_counter() - t0)
+        for k, x in update_diagnostics(ep, returns, step).items():
+            history[k].append(x)
         tick(ret=f"{history['mean_return'][-1]:.3f}", SoL=f"{history['mean_SoL'][-1]:.3f}")
 
     def select_score(update: int, history: dict) -> float | None:

@@ -2,6 +2,7 @@
 import numpy as np
 
 from esd_lib.agent.actions import STOP, Move, action_index
+from esd_lib.agent.demonstrations import expert_actions
 
 
 def ex_06_1():
@@ -33,3 +34,8 @@ def look_around(w, start):
 
 def ex_06_4(worlds, starts, results=None):
     return look_around
+
+
+def ex_06_5(episodes, worlds, starts):
+    allowed = np.stack([expert_actions(worlds[w], v) for w, v in starts])
+    return float(allowed[np.arange(len(starts)), episodes.actions[:, 0]].mean())

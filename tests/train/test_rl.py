@@ -9,7 +9,7 @@ from esd_lib.agent.episodes import all_starts, run_episodes
 from esd_lib.agent.policy import NavPolicy
 from esd_lib.config import PolicyConfig, RLConfig
 from esd_lib.core.checkpoints import load_checkpoint
-from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
+from esd_lib.train.rl import DIAGNOSTICS, episode_returns, reinforce_loss, train_rl, update_diagnostics
 
 from worlds import stand_in_world
 
@@ -63,6 +63,10 @@ def test_rl_raises_the_return_of_a_random_start_policy(worlds, tmp_path):
     # measured: early -0.176, late -0.030; a margin of a third of that gap still fails a run that learns nothing
     assert late > early + 0.05, (early, late)
     assert (tmp_path / "rl" / "last.pt").exists() and (tmp_path / "rl" / "best.pt").exists()
+    for k in DIAGNOSTICS:  # every update records its diagnostics
+        assert len(hist[k]) == cfg.updates, k
+    assert all(g > 0 for g in hist["grad_norm"]) and all(c > 0 for c in hist["param_change"])
+    assert all(0 < p <= 1 for p in hist["p_greedy"]) and all(0 <= e <= np.log(72) for e in hist["entropy"])
 
 
 def test_resumed_run_equals_uninterrupted(worlds, tmp_path):
@@ -108,3 +112,17 @@ def test_policy_shift_is_zero_for_the_same_policy_and_positive_after_training(wo
     moved = policy_shift(initial, trained, worlds, starts[::50])
     assert moved["kl_first_action"] > 1e-4 and moved["starts"] == len(starts[::50])
     assert 0.0 <= moved["greedy_first_action_changed"] <= 1.0
+
+
+def test_update_diagnostics_on_hand_made_episodes(worlds):
+    _, ep = _episodes(worlds, n=3)
+    ep.nos[:] = [0, 2, 0]  # two episodes stop at once, one walks
+    returns = torch.tensor([[1.0, 0.0], [0.5, 0.2], [3.0, 0.0]])
+    d = update_diagnostics(ep, returns, {"grad_norm": 2.0, "param_change": 0.1})
+    assert d["stop_at_once"] == pytest.approx(2 / 3)
+    assert d["return_stopped_at_once"] == pytest.approx(2.0) and d["return_walked"] == pytest.approx(0.5)
+    assert d["grad_norm"] == 2.0 and d["param_change"] == 0.1
+    taken = ep.step_mask
+    assert d["entropy"] == pytest.approx(float(ep.entropies.detach().numpy()[taken].mean()))
+    assert d["p_greedy"] == pytest.approx(float(np.nanmean(ep.greedy_probs)))
+    assert np.isnan(ep.greedy_probs[~taken]).all() and (ep.greedy_probs[taken] > 1 / 73).all()

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from esd_lib.agent.demonstrations import expert_actions
 from esd_lib.agent.yardsticks import look_around
 from esd_lib.app.exercises_registry import as_float, as_names, exercise
 from esd_lib.config import load_config
@@ -69,3 +70,19 @@ def _06_4(answer, worlds, starts, results=None):
     if results is not None and "Look around" in results:
         msg += f" (the table's row: {results['Look around']['SoL/s_max']:.4f})"
     return True, msg
+
+
+@exercise("06.5", "the share of the test starts at which the imitator's first action is one the expert may take",
+          "the expert's allowed first actions at a start are esd_lib.agent.demonstrations.expert_actions(world, "
+          "start), a bool array over the 72 actions; the imitator's first action is episodes.actions[:, 0]",
+          "allowed = np.stack([expert_actions(worlds[w], v) for w, v in starts]); "
+          "allowed[np.arange(len(starts)), episodes.actions[:, 0]].mean()")
+def _06_5(answer, episodes, worlds, starts):
+    starts = np.asarray(starts).reshape(-1, 2)
+    allowed = np.stack([expert_actions(worlds[int(w)], int(v)) for w, v in starts])
+    agreement = float(allowed[np.arange(len(starts)), episodes.actions[:, 0]].mean())
+    if abs(as_float(answer) - agreement) < 1e-6:
+        return True, (f"{agreement:.3f}: the imitator copies the expert's first move at {agreement:.0%} of the "
+                      "starts. The expert knows where the band is; the imitator sees one view, and views that "
+                      "look alike want different moves, so it loses to Look around, which needs no such knowledge")
+    return False, f"{as_float(answer):.4f} is not the share of starts where the first action is one the expert allows"
