@@ -293,16 +293,25 @@ else:
     if scratch is not None:
         g_stop = np.nanmean(scratch["return_stopped_at_once"][:10])
         g_walk = np.nanmean(scratch["return_walked"][:10])
+        nos = dict(zip(scratch["val_update"], scratch["val_NoS"]))
+        first, last = min(nos), max(nos)
         display(Markdown(
-            f"**Why RL from scratch learns to stop.** Its first policy walks at random. In its first 10 "
-            f"updates an episode that stopped at once returned G_0 = {g_stop:+.3f} on average and one "
-            f"that walked {g_walk:+.3f}"
-            + (": a random walk mostly ends worse than its start and pays the step cost on the way, so "
-               "every update makes STOP more likely" if g_stop > g_walk else
-               ": walking paid more than stopping here, so the gradient did not favour STOP")
-            + f". The share of its sampled episodes that stop at once went from "
-            f"{scratch['stop_at_once'][0]:.0%} to {scratch['stop_at_once'][-1]:.0%}; an IL start walks "
-            "toward good views from the first update, which is why the paper fine-tunes IL instead."))
+            "**Why RL from scratch ends up stopping at once.** Its policy starts near uniform over the "
+            f"available actions and {'stays so' if scratch['p_greedy'][-1] < 0.1 else 'sharpens'}: p(greedy) {scratch['p_greedy'][0]:.3f} -> "
+            f"{scratch['p_greedy'][-1]:.3f}, entropy {scratch['entropy'][0]:.2f} -> {scratch['entropy'][-1]:.2f} "
+            f"nats (log 72 = {np.log(72):.2f}), and its sampled episodes stop at once at "
+            f"{scratch['stop_at_once'][0]:.0%} -> {scratch['stop_at_once'][-1]:.0%}. In its first 10 updates "
+            f"an episode that stopped at once returned G_0 = {g_stop:+.3f} on average and one that walked "
+            f"{g_walk:+.3f}"
+            + (" (a random walk mostly ends worse than its start and pays the step cost), so each update "
+               "nudges STOP up. " if g_stop > g_walk else ", so the updates did not favour STOP. ")
+            + f"In a near-uniform policy a nudge is enough to make STOP the most likely action: the greedy "
+            f"policy's NoS on the selection starts went from {nos[first]:.1f} at update {first} to "
+            f"{nos[last]:.1f} at update {last}"
+            + (". The table evaluates greedily, so RL from scratch stops early while its samples still "
+               "wander. " if nos[last] < nos[first] else ". ")
+            + "An IL start walks toward good views from the first update, "
+            "which is why the paper fine-tunes IL instead."))
 
 # %% [markdown]
 # ## Before and after
