@@ -29,6 +29,7 @@ from esd_lib.reproduce import notebook_series
 SECTIONS = {"### Results table, quick preset": "README.md",
             "### Results table, paper preset": "README.md",
             "### Learned look-ahead": "docs/results.md",
+            "### The score field": "docs/results.md",
             "### Measured times, quick preset": "docs/results.md"}
 KIT = "Learned (kit recipe)"
 PROBE = "Look around, then probe"
@@ -240,6 +241,61 @@ def lookahead_section() -> str:
     return "\n".join(text) + "\n"
 
 
+def score_field_section() -> str:
+    """The section "### The score field ..." from ``benchmarks/results/score_field_quick.json``
+    (``benchmarks/bench_score_field.py``, with ``--variant`` runs for the other describers)."""
+    study = json.loads((REPO / "benchmarks" / "results" / "score_field_quick.json").read_text())
+    variants = {"captioner, greedy (the kit's default)": study, **{
+        {"beam": "captioner, beam", "dense": "dense captions", "paragraph": "paragraphs"}.get(k, k): v
+        for k, v in study.get("variants", {}).items()}}
+    rows = ["| describer | rooms | move forward | move right | turn 45 | turn 90 | copy the seen heading R² "
+            "| linear on the seen eight R² |", "|---|---|---|---|---|---|---|---|"]
+    for name, v in variants.items():
+        for rooms in ("train rooms", "test rooms"):
+            c, r = v[rooms]["neighbour_corr"], v[rooms]["predictors_R2"]
+            rows.append(f"| {name} | {rooms.split()[0]} | {c['move forward']:.3f} | {c['move right']:.3f} | "
+                        f"{c['turn 45']:.3f} | {c['turn 90']:.3f} | {r['copy the seen heading']:.3f} | "
+                        f"{r['linear on the seen eight']:.3f} |")
+    test = study["test rooms"]
+    terms = test["terms"]
+    moves = [v[r]["neighbour_corr"][k] for v in variants.values() for r in ("train rooms", "test rooms")
+             for k in ("move forward", "move right")]
+    turns = [v[r]["neighbour_corr"]["turn 90"] for v in variants.values() for r in ("train rooms", "test rooms")]
+    r2 = test["predictors_R2"]
+    net = next((k for k in test["predictors_R2"] if k.startswith("network")), None)
+    within = test["within_k"]
+    text = ["### The score field (quick preset)", "",
+            "How a view's score relates to its neighbours' decides what walking can gain (issue 34). "
+            "`python benchmarks/bench_score_field.py` (and `--variant NAME --set describer=...` for the other "
+            "describers; `benchmarks/results/score_field_quick.json`) correlates each view's score with the "
+            "score after one action, taken from the transition table (so \"one step forward\" is the agent's own "
+            "move; `tests/agent/test_score_field.py` pins the geometry on hand-computed pairs), in units of each "
+            "room's s_max, and measures how well simple predictors of the 8 views one step forward do (R²):", "",
+            *rows, "",
+            f"The same structure for every describer: smooth along positions (a view and the view one move away "
+            f"correlate by {min(moves):.2f} to {max(moves):.2f}), rough along headings (a 90° turn: {min(turns):.2f} "
+            f"to {max(turns):.2f}). Of the score's two terms on "
+            f"the test rooms, the caption match correlates {terms['caption match (sim)']['move forward']:.3f} one "
+            f"step forward and the detector's richness alone {terms['detector richness |O|/N']['move forward']:.3f}. "
+            f"Over coarser scales, the best view within k moves beats the best of the 8 the agent sees by looking "
+            f"around at {within['1']['anywhere_beats_seen']:.0%} / {within['2']['anywhere_beats_seen']:.0%} / "
+            f"{within['3']['anywhere_beats_seen']:.0%} of the positions for k = 1 / 2 / 3, by "
+            f"{within['1']['anywhere_gain']:+.4f} / {within['2']['anywhere_gain']:+.4f} / "
+            f"{within['3']['anywhere_gain']:+.4f} s_max on average.",
+            "",
+            "The predictors, on the test rooms: copying the score seen at the same absolute heading reaches R² "
+            f"{r2['copy the seen heading']:.3f}; a linear model on the seen eight, fitted on the train rooms, "
+            f"{r2['linear on the seen eight']:.3f}, so a learned predictor "
+            + ("does" if r2["linear on the seen eight"] > r2["copy the seen heading"] else "does not")
+            + " beat copying"
+            + (f"; the kit recipe's network, which sees one view at a time, {r2[net]:.3f} (`{net}`): it reads the "
+               "image, not the scores the agent has already computed." if net else "."),
+            "The table's row *Look around, then probe* acts on this: after looking around it visits the views one "
+            "step away in the order the seen headings predict (copying, chosen over the linear model on the "
+            "selection starts, \"Learned look-ahead\" above), within 10 actions.", ""]
+    return "\n".join(text)
+
+
 def timings_section(run: Path) -> str:
     """The section "### Measured times, quick preset" from ``<run>/timings.json`` (every reproduce
     writes it, :mod:`esd_lib.core.timings`): the date and machine, each notebook's seconds, the five
@@ -327,14 +383,14 @@ def main() -> None:
                         help="the pooled paper table (python -m esd_lib table)")
     args = parser.parse_args()
     quick, lookahead, times = quick_section(Path(args.run)), lookahead_section(), timings_section(Path(args.run))
-    paper = paper_section(Path(args.paper))
-    texts = dict(zip(SECTIONS, (quick, paper, lookahead, times)))
+    paper, field = paper_section(Path(args.paper)), score_field_section()
+    texts = dict(zip(SECTIONS, (quick, paper, lookahead, field, times)))
     files = {name: (REPO / name).read_text() for name in dict.fromkeys(SECTIONS.values())}
     for heading, name in SECTIONS.items():  # every file checked before any is written
         files[name] = replace_section(files[name], heading, texts[heading], name)
     for name, text in files.items():
         (REPO / name).write_text(text)
-    print(quick + "\n" + paper + "\n" + lookahead + "\n" + times)
+    print(quick + "\n" + paper + "\n" + lookahead + "\n" + field + "\n" + times)
 
 
 if __name__ == "__main__":
