@@ -61,6 +61,7 @@ from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
 from esd_lib.evaluation.methods import REGISTRY, YARDSTICKS, method_colour
 from esd_lib.evaluation.seeds import git_commit, write_starts
+from esd_lib.evaluation.statistics import paired_difference
 from esd_lib.evaluation.table import (
     METHODS,
     PAPER_ROWS,
@@ -392,6 +393,28 @@ if walked.any() and (gain[walked] > 1e-9).any():
     print("; ".join(describe_action(int(a)) for a in kit_ep.actions[i][kit_ep.step_mask[i]]))
     print(f"   best of the start's 8 headings: {str(w.scores.captions[around_ep.trajectory(i)[-1]])!r}\n"
           f"   the view it walked to:          {str(w.scores.captions[traj[-1]])!r}")
+
+# %% [markdown]
+# *Look around, then probe* (no learning, issue 34) builds on the score field of notebook 02: after
+# looking around it visits the views one step away in the order the scores it has seen predict
+# (the score at the same absolute heading), within 10 actions, and ends at the best view seen. It
+# too can never end below Look around (asserted).
+
+# %%
+probe = "Look around, then probe"
+probe_ep = run_episodes(REGISTRY[probe].policy(), test_worlds, test_starts)
+assert (probe_ep.sol >= around_ep.sol - 1e-6).all(), "probing must never end below Look around"
+probe_gain = (probe_ep.sol - around_ep.sol) / probe_ep.s_max
+probe_vs_around = paired_difference(probe_ep.sol / probe_ep.s_max, around_ep.sol / around_ep.s_max,
+                                    results["Look around"]["_starts"]["room"], probe, "Look around")
+probe_vs_kit = compare(results, kit, probe)
+print(f"{probe}: better than Look around on {(probe_gain > 1e-9).mean():.0%} of the test starts; "
+      f"{probe_vs_around}\n{kit} against it: {probe_vs_kit}")
+ok = probe_vs_around.diff >= 0.02 and probe_vs_around.low > 0 and results[probe]["NoS"] <= 10
+print(f"{'reached' if ok else 'MISSED'}: Look around + 0.02 at NoS <= 10 (NoS {results[probe]['NoS']:.2f}); "
+      f"the privileged one-step bound, Best within one move, is "
+      f"{results['Best within one move (privileged)']['SoL/s_max'] - results['Look around']['SoL/s_max']:+.4f} "
+      "over Look around")
 
 # %% [markdown]
 # How the recipe was chosen: `benchmarks/bench_agent_study.py` trains each variant on the train
