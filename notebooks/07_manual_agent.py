@@ -73,8 +73,6 @@ from IPython.display import display
 
 from esd_lib.agent.demonstrations import load_demonstrations
 from esd_lib.agent.policy import load_policy
-from esd_lib.agent.yardsticks import look_around
-from esd_lib.app.instructions import describe_action
 from esd_lib.app.plots import use_style
 from esd_lib.app.widgets import AgentStepper
 from esd_lib.config import load_config
@@ -169,40 +167,24 @@ fig = stepper.snapshot_figure()
 plt.show()
 
 # %% [markdown]
-# ## A check that runs headless
+# ## Driving the app from code
 #
-# The app's logic lives in `stepper.model`, and the buttons can be clicked from code, so the
-# notebook can drive the app and assert that the view follows (under papermill no browser is
-# there to click). Afterwards the app goes back to its start, ready for you.
+# The app's logic lives in `stepper.model`, and its buttons can be clicked from code: here one move
+# with a turn, then the policy to the end, then Look around's button from the same start. (The full
+# behaviour of every button is checked by `tests/app/test_widgets.py`, outside the notebook.)
+# Afterwards the app goes back to its start, ready for you.
 
 # %%
 m = stepper.model
-start_v, start_step, start_image = m.viewpoint, stepper.step_label.value, stepper.rgb.value
-n = m.world.num_viewpoints
-for typed in ("abc", "99999"):  # the start box says what to type instead of raising
-    stepper.start.value = typed
-    stepper.reset_button.click()
-    assert f"enter a viewpoint 0..{n - 1}, or leave it empty for a random start" in stepper.start_note.value
-    assert not stepper.out.outputs and m.viewpoint == start_v and m.steps == 0
+start_v = m.viewpoint
 move = next(k for k in (1, 2, 8, 3, 7, 4, 6, 5) if m.available_moves()[k])  # forward if possible
 stepper.turn.value = 4
 clicked = time.perf_counter()
 stepper.move_buttons[move].click()  # the move, then turn around: one action
 click_s = time.perf_counter() - clicked
-assert stepper.turn.value == 0 and stepper.start_note.value == "", "the turn menu did not go back to 'no turn'"
-m.rotate(4)  # turn around again
-assert stepper.step_label.value == "step 2" != start_step, stepper.step_label.value
-assert m.viewpoint != start_v and stepper.rgb.value != start_image, "the first-person view did not change"
-assert m.human_view(human_px).shape == (human_px, human_px, 3)
-action = m.policy_step()
-assert stepper.instruction.value == "policy: " + describe_action(action) and m.steps == 3
 actions = m.policy_episode(delay=0)  # the button waits step_delay between steps; no need here
-assert m.done and stepper.step_label.value.startswith(f"step {m.steps}")
-assert len(m.policy_instructions) == len(actions) + 1
-assert all(f"<li value='{t}'>{text}</li>" in stepper.policy_log.value for t, text in m.policy_instructions)
-assert "episode over" in stepper.summary.value, "no summary after the episode"
 summary = m.summary()
-print(f"after 2 manual steps the policy took {len(actions) + 1} step(s) and ended at "
+print(f"after 1 manual step the policy took {len(actions)} step(s) and ended at "
       f"{summary['you']['percent']:.0f}% of s_max ({summary['you']['score']:.3f} of {m.world.s_max:.3f}): "
       f"{m.caption()!r}; alone from the same start it reaches {summary['policy']['percent']:.0f}% in "
       f"{summary['policy']['steps']} step(s)")
@@ -212,20 +194,11 @@ stepper.reset_button.click()
 stepper.policy_delay, delay = 0, stepper.policy_delay  # the button animates; not needed headless
 stepper.look_around_button.click()  # the no-learning yardstick, played from the same start
 stepper.policy_delay = delay
-assert m.actions == look_around(m.world, start_v) and m.terminated, "the look around button left its plan"
-headings = m.world.score[start_v // 8 * 8:start_v // 8 * 8 + 8]  # the 8 views of the start position
-assert m.world.score[m.viewpoint] == headings.max(), "look around did not end at the best view it saw"
 print(f"look around from viewpoint {start_v}: {len(m.actions)} actions, ends at "
       f"{m.world.score[m.viewpoint] / m.world.s_max:.0%} of s_max")
 assert ("stand-in" in stepper.policy_label.value) == stand_in, "the app must say when its policy is a stand-in"
 stepper.reset_button.click()
-stepper.stop_button.click()
-assert "episode over" in stepper.summary.value and "after <b>1</b> step at" in stepper.summary.value
-stepper.reset_button.click()
 stepper.start.value = ""
-assert stepper.step_label.value == "step 0" and stepper.rgb.value == start_image and not m.done
-assert stepper.summary.value == "" and stepper.policy_log.value == "" and not stepper.out.outputs
-print("manual agent self-check passed")
 
 # %% [markdown]
 # ## How much the heading matters

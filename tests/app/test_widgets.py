@@ -12,6 +12,7 @@ from esd_lib.agent.env import ESDEnv
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.agent.navigation import start_viewpoints
 from esd_lib.agent.policy import NavPolicy
+from esd_lib.agent.yardsticks import look_around
 from esd_lib.app.instructions import describe_action
 from esd_lib.app.pictures import segmentation_legend_html
 from esd_lib.app.stepper import StepperModel, parse_start, room_label
@@ -489,3 +490,45 @@ def test_dense_regions_and_paragraphs_are_shown(worlds):
     para = dataclasses.replace(w, scores=dataclasses.replace(w.scores, captions=captions))
     s = app([para])
     assert s.model.description_kind() == "paragraph" and "<b>paragraph</b>" in s.info.value
+
+
+def test_a_session_driven_from_code_as_notebook_07_once_did(worlds, tiny_policy):
+    """The self-check notebook 07 used to run headless, as one test: bad starts, a move with a
+    turn, the policy's step and episode, Look around's button, STOP and reset."""
+    stepper = app(worlds, policy=tiny_policy, policy_note="<b>stand-in policy</b>: tiny")
+    m = stepper.model
+    start_v, start_image = m.viewpoint, stepper.rgb.value
+    n = m.world.num_viewpoints
+    for typed in ("abc", "99999"):  # the start box says what to type instead of raising
+        stepper.start.value = typed
+        stepper.reset_button.click()
+        assert f"enter a viewpoint 0..{n - 1}, or leave it empty for a random start" in stepper.start_note.value
+        assert not stepper.out.outputs and m.viewpoint == start_v and m.steps == 0
+    move = next(k for k in (1, 2, 8, 3, 7, 4, 6, 5) if m.available_moves()[k])
+    stepper.turn.value = 4
+    stepper.move_buttons[move].click()  # the move, then turn around: one action
+    assert stepper.turn.value == 0 and stepper.start_note.value == ""
+    m.rotate(4)
+    assert stepper.step_label.value == "step 2"
+    assert m.viewpoint != start_v and stepper.rgb.value != start_image
+    action = m.policy_step()
+    assert stepper.instruction.value == "policy: " + describe_action(action) and m.steps == 3
+    actions = m.policy_episode(delay=0)
+    assert m.done and stepper.step_label.value.startswith(f"step {m.steps}")
+    assert len(m.policy_instructions) == len(actions) + 1
+    assert all(f"<li value='{t}'>{text}</li>" in stepper.policy_log.value for t, text in m.policy_instructions)
+    assert "episode over" in stepper.summary.value
+    stepper.start.value = str(start_v)
+    stepper.reset_button.click()
+    stepper.look_around_button.click()  # the no-learning yardstick, played from the same start
+    assert m.actions == look_around(m.world, start_v) and m.terminated
+    headings = m.world.score[start_v // 8 * 8:start_v // 8 * 8 + 8]
+    assert m.world.score[m.viewpoint] == headings.max()
+    assert "stand-in" in stepper.policy_label.value
+    stepper.reset_button.click()
+    stepper.stop_button.click()
+    assert "episode over" in stepper.summary.value and "after <b>1</b> step at" in stepper.summary.value
+    stepper.reset_button.click()
+    stepper.start.value = ""
+    assert stepper.step_label.value == "step 0" and stepper.rgb.value == start_image and not m.done
+    assert stepper.summary.value == "" and stepper.policy_log.value == "" and not stepper.out.outputs
