@@ -199,6 +199,7 @@ print(f"look around from viewpoint {start_v}: {len(m.actions)} actions, ends at 
 assert ("stand-in" in stepper.policy_label.value) == stand_in, "the app must say when its policy is a stand-in"
 stepper.reset_button.click()
 stepper.start.value = ""
+print("the app is back at its start, ready for you")
 
 # %% [markdown]
 # ## How much the heading matters

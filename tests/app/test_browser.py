@@ -37,7 +37,7 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run"
                  "--disable-component-update", "--disable-sync"]
 SERVER_TIMEOUT_S = 90
 RUN_ALL_TIMEOUT_S = 300  # the notebook loads 4 scored rooms and may train a tiny policy first
-PASSED_MARK = "manual agent self-check passed"  # printed by the notebook's self-check cell
+PASSED_MARK = "the app is back at its start, ready for you"  # printed by 07's "Driving the app from code"
 WINDOWS = ((1280, 800), (1440, 900))  # laptop windows; JupyterLab's file browser stays open beside the notebook
 MIN_VIEW_PX = 256  # the agent's 64 px view must be shown at least this large
 MAX_APP_HEIGHT_PX = 660  # the whole app within a 1280x800 window below JupyterLab's bars
