@@ -236,8 +236,7 @@ def lookahead_section() -> str:
                  f"{pr['look-ahead stepping to a random neighbour']['test']['over_look_around']:+.4f} and the true "
                  "scores ahead "
                  f"{pr['look-ahead with the true scores ahead (privileged)']['test']['over_look_around']:+.4f}. "
-                 "The paper preset's committed table (`data/results/paper/`) has no `Learned (kit recipe)` row: it was "
-                 "run before the row existed, and its three seeds are not run (see issue 3 of 6's note)."]
+                 + paper_rows_note()]
     return "\n".join(text) + "\n"
 
 
@@ -294,6 +293,16 @@ def score_field_section() -> str:
             "step away in the order the seen headings predict (copying, chosen over the linear model on the "
             "selection starts, \"Learned look-ahead\" above), within 10 actions.", ""]
     return "\n".join(text)
+
+
+def paper_rows_note() -> str:
+    """Which seeds of the committed paper table hold the kit's rows (README, "Results table, paper preset")."""
+    path = REPO / "data" / "results" / "paper" / "results.json"
+    rows = json.loads(path.read_text()) if path.exists() else {}
+    if KIT in rows and isinstance(rows[KIT].get("seeds"), str):
+        return (f"The committed paper table (README, \"Results table, paper preset\") has `{KIT}` and `{PROBE}` "
+                f"from seeds {rows[KIT]['seeds']}, run by the current training code.")
+    return f"The committed paper table (`data/results/paper/`) has no `{KIT}` row yet."
 
 
 def timings_section(run: Path) -> str:
