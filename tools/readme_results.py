@@ -390,16 +390,23 @@ def main() -> None:
     parser.add_argument("--run", default=str(REPO / "runs" / "quick"))
     parser.add_argument("--paper", default=str(REPO / "data" / "results" / "paper"),
                         help="the pooled paper table (python -m esd_lib table)")
+    parser.add_argument("--keep-times", action="store_true",
+                        help="leave \"Measured times\" as it is (the run's timings.json holds partial or loaded runs)")
     args = parser.parse_args()
-    quick, lookahead, times = quick_section(Path(args.run)), lookahead_section(), timings_section(Path(args.run))
-    paper, field = paper_section(Path(args.paper)), score_field_section()
-    texts = dict(zip(SECTIONS, (quick, paper, lookahead, field, times)))
-    files = {name: (REPO / name).read_text() for name in dict.fromkeys(SECTIONS.values())}
-    for heading, name in SECTIONS.items():  # every file checked before any is written
+    sections = {"### Results table, quick preset": lambda: quick_section(Path(args.run)),
+                "### Results table, paper preset": lambda: paper_section(Path(args.paper)),
+                "### Learned look-ahead": lookahead_section, "### The score field": score_field_section,
+                "### Measured times, quick preset": lambda: timings_section(Path(args.run))}
+    assert set(sections) == set(SECTIONS)
+    if args.keep_times:
+        del sections["### Measured times, quick preset"]
+    texts = {heading: make() for heading, make in sections.items()}
+    files = {name: (REPO / name).read_text() for name in dict.fromkeys(SECTIONS[h] for h in texts)}
+    for heading, name in ((h, SECTIONS[h]) for h in texts):  # every file checked before any is written
         files[name] = replace_section(files[name], heading, texts[heading], name)
     for name, text in files.items():
         (REPO / name).write_text(text)
-    print(quick + "\n" + paper + "\n" + lookahead + "\n" + field + "\n" + times)
+    print("\n".join(texts.values()))
 
 
 if __name__ == "__main__":
