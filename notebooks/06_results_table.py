@@ -61,7 +61,6 @@ from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
 from esd_lib.evaluation.methods import REGISTRY, YARDSTICKS, method_colour
 from esd_lib.evaluation.seeds import git_commit, write_starts
-from esd_lib.evaluation.statistics import paired_difference
 from esd_lib.evaluation.table import (
     METHODS,
     PAPER_ROWS,
@@ -402,11 +401,10 @@ if walked.any() and (gain[walked] > 1e-9).any():
 
 # %%
 probe = "Look around, then probe"
-probe_ep = run_episodes(REGISTRY[probe].policy(), test_worlds, test_starts)
-assert (probe_ep.sol >= around_ep.sol - 1e-6).all(), "probing must never end below Look around"
-probe_gain = (probe_ep.sol - around_ep.sol) / probe_ep.s_max
-probe_vs_around = paired_difference(probe_ep.sol / probe_ep.s_max, around_ep.sol / around_ep.s_max,
-                                    results["Look around"]["_starts"]["room"], probe, "Look around")
+# the table's own per-start values: the rows were run on these test starts above
+probe_gain = results[probe]["_starts"]["SoL/s_max"] - results["Look around"]["_starts"]["SoL/s_max"]
+assert (probe_gain >= -1e-6).all(), "probing must never end below Look around"
+probe_vs_around = compare(results, probe, "Look around")
 probe_vs_kit = compare(results, kit, probe)
 print(f"{probe}: better than Look around on {(probe_gain > 1e-9).mean():.0%} of the test starts; "
       f"{probe_vs_around}\n{kit} against it: {probe_vs_kit}")
