@@ -240,13 +240,27 @@ def lookahead_section() -> str:
     return "\n".join(text) + "\n"
 
 
+def paper_predictors_sentence(paper: dict | None) -> list[str]:
+    """The paper preset's predictor R² on its test rooms, as one sentence (none without the study)."""
+    if paper is None:
+        return []
+    r2 = paper["test rooms"]["predictors_R2"]
+    net = next((k for k in r2 if k.startswith("network")), None)
+    return [f"On the paper preset's test rooms: copying {r2['copy the seen heading']:.3f}, the linear model "
+            f"{r2['linear on the seen eight']:.3f}" + (f", the kit recipe's network {r2[net]:.3f} (`{net}`)." if net
+                                                       else ".")]
+
+
 def score_field_section() -> str:
     """The section "### The score field ..." from ``benchmarks/results/score_field_quick.json``
     (``benchmarks/bench_score_field.py``, with ``--variant`` runs for the other describers)."""
-    study = json.loads((REPO / "benchmarks" / "results" / "score_field_quick.json").read_text())
+    results = REPO / "benchmarks" / "results"
+    study = json.loads((results / "score_field_quick.json").read_text())
     variants = {"captioner, greedy (the kit's default)": study, **{
         {"beam": "captioner, beam", "dense": "dense captions", "paragraph": "paragraphs"}.get(k, k): v
         for k, v in study.get("variants", {}).items()}}
+    if (results / "score_field_paper.json").is_file():  # the paper preset's 120 rooms, default describer
+        variants["captioner, greedy, **paper preset**"] = json.loads((results / "score_field_paper.json").read_text())
     rows = ["| describer | rooms | move forward | move right | turn 45 | turn 90 | copy the seen heading R² "
             "| linear on the seen eight R² |", "|---|---|---|---|---|---|---|---|"]
     for name, v in variants.items():
@@ -263,10 +277,11 @@ def score_field_section() -> str:
     r2 = test["predictors_R2"]
     net = next((k for k in test["predictors_R2"] if k.startswith("network")), None)
     within = test["within_k"]
-    text = ["### The score field (quick preset)", "",
+    text = ["### The score field (quick preset; the paper preset's rooms in its own rows)", "",
             "How a view's score relates to its neighbours' decides what walking can gain (issue 34). "
             "`python benchmarks/bench_score_field.py` (and `--variant NAME --set describer=...` for the other "
-            "describers; `benchmarks/results/score_field_quick.json`) correlates each view's score with the "
+            "describers; `benchmarks/results/score_field_quick.json`, and `--preset paper` for "
+            "`score_field_paper.json`) correlates each view's score with the "
             "score after one action, taken from the transition table (so \"one step forward\" is the agent's own "
             "move; `tests/agent/test_score_field.py` pins the geometry on hand-computed pairs), in units of each "
             "room's s_max, and measures how well simple predictors of the 8 views one step forward do (R²):", "",
@@ -289,6 +304,7 @@ def score_field_section() -> str:
             + " beat copying"
             + (f"; the kit recipe's network, which sees one view at a time, {r2[net]:.3f} (`{net}`): it reads the "
                "image, not the scores the agent has already computed." if net else "."),
+            *paper_predictors_sentence(variants.get("captioner, greedy, **paper preset**")),
             "The table's row *Look around, then probe* acts on this: after looking around it visits the views one "
             "step away in the order the seen headings predict (copying, chosen over the linear model on the "
             "selection starts, \"Learned look-ahead\" above), within 10 actions.", ""]
