@@ -2,9 +2,15 @@
 
     .venv/bin/python benchmarks/bench_score_field.py [--preset quick] [--out benchmarks/results/score_field_quick.json]
     .venv/bin/python benchmarks/bench_score_field.py --variant "beam" --set describe.method=beam
+    .venv/bin/python benchmarks/bench_score_field.py --references
 
 A ``--variant`` (another describer, decoding or score setting, given by ``--set``) is written into
 the preset's file under ``variants`` beside the default's figures: the field of each describer.
+``--references`` scores every view with its first reference caption in place of the describer's
+(:func:`esd_lib.scoring.scored_views.reference_scores`, the same detections and score): a
+**privileged** describer, written from the ground-truth contents of the view, so its field is that
+of a perfect captioner of the references' style; it is the variant "reference captions
+(privileged)" unless ``--variant`` names it otherwise.
 
 On the preset's train rooms and test rooms (all in units of each room's s_max):
 
@@ -41,13 +47,25 @@ from esd_lib.agent.lookahead import (
     r_squared,
 )
 from esd_lib.agent.navigation import nav_graph
+from esd_lib.agent.world import with_scores
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.paper import NUM_HEADINGS
 from esd_lib.pipeline import load_worlds
+from esd_lib.renders.views import views_file
+from esd_lib.scoring.scored_views import reference_scores
 from esd_lib.sim import room_category
 
 FORWARD = action_index(Move.FORWARD, 0)
+REFERENCES = "reference captions (privileged)"
+
+
+def reference_worlds(worlds, config) -> list:
+    """The worlds judged by their reference captions (privileged: written from the ground-truth
+    contents, :func:`esd_lib.scoring.scored_views.reference_scores`), with the run's caption reading
+    ``config.score`` and each world's own detections; renders and transitions shared."""
+    return [with_scores(w, reference_scores(views_file(w.room_id, config.render, w.cache_dir).load(), w.scores,
+                                            config.score)) for w in worlds]
 
 
 def within_k(world, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -136,13 +154,19 @@ def main() -> None:
     parser.add_argument("--out", default=None)
     parser.add_argument("--variant", default=None, help="name of a variant (with --set), kept under 'variants'")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--references", action="store_true",
+                        help=f"score each view with its first reference caption (privileged; variant {REFERENCES!r})")
     args = parser.parse_args()
+    if args.references and not args.variant:
+        args.variant = REFERENCES
     import torch
 
     torch.set_num_threads(1)
     out = Path(args.out or REPO / "benchmarks" / "results" / f"score_field_{args.preset}.json")
     config = load_config(args.preset, args.overrides)
     train, test = load_worlds(config, "train"), load_worlds(config, "valtest")
+    if args.references:
+        train, test = reference_worlds(train, config), reference_worlds(test, config)
     predictors = {"copy the seen heading": lambda w: copy_seen_heading(w)[0],
                   "neighbours' mean": neighbours_mean,
                   "linear on the seen eight": SeenLinear.fit(train),
@@ -158,7 +182,8 @@ def main() -> None:
     result = {"preset": args.preset, "train rooms": field(train, predictors), "test rooms": field(test, predictors)}
     if args.variant:  # kept beside the default's figures, which stay as they are
         base = json.loads(out.read_text()) if out.exists() else {"preset": args.preset}
-        base.setdefault("variants", {})[args.variant] = {"overrides": args.overrides, **result}
+        described = {"describer": "the first reference caption of each view (privileged)"} if args.references else {}
+        base.setdefault("variants", {})[args.variant] = {"overrides": args.overrides, **described, **result}
         result = base
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1) + "\n")

@@ -8,6 +8,7 @@ captioning happens inside a training loop.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -136,6 +137,18 @@ class RoomWorld(ScoreBand):
         for a in (self.rgb, self.class_ids, self.segmentation):
             if isinstance(a, LazyArray):
                 a.release()
+
+
+def with_scores(world: RoomWorld, scores: RoomScores, vocab: BowVocabulary | None = None) -> RoomWorld:
+    """The same world judged by other scores of its viewpoints (e.g.
+    :func:`esd_lib.scoring.scored_views.reference_scores`): ``scores``, ``score`` (float32 (V,))
+    and the bag of words of their captions replaced, everything else (renders, transitions) shared.
+    s_max, the best viewpoint and the targets follow, being computed from ``score``."""
+    if len(scores.score) != world.num_viewpoints:
+        raise ValueError(f"{len(scores.score)} scores for the {world.num_viewpoints} viewpoints of {world.room_id}")
+    vocab = default_bow_vocabulary() if vocab is None else vocab
+    return dataclasses.replace(world, scores=scores, score=scores.score.astype(np.float32),
+                               bow=np.stack([vocab.encode(c) for c in scores.captions]))
 
 
 def load_world(room_id: str, describer, spec: RenderSpec = RenderSpec(), detector: DetectorConfig = DetectorConfig(),

@@ -7,7 +7,8 @@ of a room with a :class:`~esd_lib.describers.interface.Describer`, detects its o
 
 One file per room under ``cache/scores/``, keyed by the render key, the describer's key (its
 weights), the detector config, the word vectors and the score config, so changing any of them
-recomputes the scores instead of reusing old ones. Also holds s_max and the best viewpoint.
+recomputes the scores instead of reusing old ones. Also holds s_max and the best viewpoint, and
+:func:`reference_scores`, the privileged score of every view with its reference caption as U(I).
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from esd_lib.annotations.references import references_for_views
 from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
 from esd_lib.core.cache import CacheError, cache_root, check_npz, content_key, get_or_build, key_hash, load_npz
 from esd_lib.describers.interface import Description, Region, regions_array, regions_from_arrays
@@ -183,6 +185,46 @@ def rescore(scores: RoomScores, config: ScoreConfig, vectors=None) -> dict[str, 
         out[0, v], out[1, v] = memo[key]
     out[2] = out[0] + out[1]
     return {"sim": out[0], "richness": out[1], "score": out[2]}
+
+
+def reference_scores(views: RoomViews, scores: RoomScores, config: ScoreConfig = ScoreConfig(), vectors=None,
+                     seed: int = 0) -> RoomScores:
+    """The room's scores with each view's reference caption as U(I): **privileged**.
+
+    The reference caption is written from what the view really shows (the renderer's exact
+    segmentation and the room's instance classes, :func:`esd_lib.annotations.references.references_for_views`),
+    so this is not a describer the agent could run: it is the ground truth's own description, a
+    yardstick of the score field a perfect captioner (of the kit's reference style) would give.
+
+    Of the references of a view it takes the first one: references are drawn one after another
+    from the view's own generator (``view_rng(room_id, v, seed)``), so the first of one is the first
+    of the caption corpus's five (:func:`esd_lib.annotations.corpus.caption_corpus`, same ``seed``),
+    deterministic, and one caption per view like any describer's U(I) (averaging the five would
+    smooth the field beyond what one caption gives).
+
+    The detections O(I) are ``scores``' own (the same detector output as the world's score) and
+    each view is scored by :func:`rescore` (:func:`score_description` with k = 1, references being
+    captions), so score = sim + lam * |O(I)| / N as for every describer.
+
+    Args:
+        views: the room's renders (class_ids, instance_ids, rgb; :meth:`ViewsFile.load`).
+        scores: the room's scores by some describer (their detections are kept).
+        config: the score reading (for a caption: the run's ``score``).
+        vectors: word vectors (default :func:`esd_lib.scoring.vectors.load_default`).
+        seed: the references' seed (0: the caption corpus's).
+
+    Returns:
+        RoomScores of the same room and V: captions the (V,) first references, noun_terms theirs,
+        object_terms and detections as in ``scores``, regions None, float32 (V,) sim, richness and
+        score (score = sim + richness, in the score's units).
+    """
+    room = get_backend(views.backend).load_room(views.room_id)
+    captions = np.array([refs[0] for refs in references_for_views(views, room, n=1, seed=seed)], dtype=str)
+    if len(captions) != len(scores.captions):
+        raise ValueError(f"{len(captions)} views but {len(scores.captions)} scored viewpoints of {views.room_id}")
+    nouns = np.array([TERM_SEP.join(noun_terms(c, config)) for c in captions], dtype=str)
+    described = dataclasses.replace(scores, captions=captions, noun_terms=nouns, regions=None)
+    return dataclasses.replace(described, **rescore(described, config, vectors))
 
 
 def scores_key(views: ViewsFile, describer, detector: DetectorConfig, config: ScoreConfig) -> str:

@@ -2,9 +2,19 @@
 import numpy as np
 import pytest
 
+from esd_lib.annotations.references import references_for_views
 from esd_lib.config import DetectorConfig, RenderSpec, ScoreConfig
-from esd_lib.renders.views import load_views, views_file
-from esd_lib.scoring.scored_views import build_scores, load_scores, rescore, scores_key, scores_path
+from esd_lib.renders.views import load_spec_room, load_views, views_file
+from esd_lib.scoring.matching import resolved_n
+from esd_lib.scoring.scored_views import (
+    build_scores,
+    load_scores,
+    reference_scores,
+    rescore,
+    scores_key,
+    scores_path,
+    split_terms,
+)
 
 from worlds import MeanColourDescriber
 
@@ -85,3 +95,33 @@ def test_rescore_keeps_dense_regions(tmp_path):
         again = rescore(scores, config)
         fresh = load_scores(views_file(ROOM, SPEC, tmp_path), d, config=config)
         np.testing.assert_allclose(again["sim"], fresh.sim, rtol=1e-6)  # k = IoU * C, not 1
+
+
+def test_reference_scores_score_the_first_reference_caption_by_hand(small_worlds):
+    world = small_worlds[0]  # FloorPlan401 at 16 px, scored with the stand-in describer
+    views = views_file(world.room_id, SPEC, world.cache_dir).load()
+    refs = reference_scores(views, world.scores)
+    assert refs.score.shape == world.score.shape and refs.score.dtype == np.float32
+    # U(I) is the first of the caption corpus's five references of each view (privileged)
+    firsts = [r[0] for r in references_for_views(views, load_spec_room(world.room_id, SPEC), n=5)]
+    assert list(refs.captions) == firsts
+    # the world's own detections: the same objects, the same richness
+    np.testing.assert_array_equal(refs.object_terms, world.scores.object_terms)
+    np.testing.assert_allclose(refs.richness, world.scores.richness, rtol=1e-6)
+    # by hand: a reference naming exactly the detected objects matches them all (sim = 1), so
+    # score = 1 + lambda * |O| / N with lambda = 1, N = 44 (e.g. "a shower curtain next to a
+    # bathtub" with a shower curtain and a bathtub detected: 1 + 2 / 44)
+    assert resolved_n(ScoreConfig()) == 44
+    exact = [v for v in range(len(refs.score))
+             if (objs := set(split_terms(refs.object_terms[v]))) and objs == set(split_terms(refs.noun_terms[v]))]
+    assert exact
+    for v in exact:
+        n = len(split_terms(refs.object_terms[v]))
+        assert refs.sim[v] == pytest.approx(1.0) and refs.score[v] == pytest.approx(1 + n / 44)
+    # a reference naming no object ("a close up of a white wall") matches nothing: score = richness
+    bare = [v for v in range(len(refs.score)) if not split_terms(refs.noun_terms[v])]
+    assert bare and np.all(refs.sim[bare] == 0) and np.array_equal(refs.score[bare], refs.richness[bare])
+    # other references (seed 1) give another score field of the same shape
+    other = reference_scores(views, world.scores, seed=1)
+    assert other.score.shape == refs.score.shape
+    assert (other.captions != refs.captions).any() and (other.score != refs.score).any()
