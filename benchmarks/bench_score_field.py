@@ -185,6 +185,8 @@ def main() -> None:
         described = {"describer": "the first reference caption of each view (privileged)"} if args.references else {}
         base.setdefault("variants", {})[args.variant] = {"overrides": args.overrides, **described, **result}
         result = base
+    elif out.exists() and "variants" in json.loads(out.read_text()):  # the default re-run keeps the variants
+        result["variants"] = json.loads(out.read_text())["variants"]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1) + "\n")
     shown = result["variants"][args.variant] if args.variant else result
