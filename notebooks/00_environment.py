@@ -38,7 +38,13 @@ import time
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esd_lib.app.plots import colorize_segmentation, plot_room_map, segmentation_legend, show_views, use_style
+from esd_lib.app.plots import (
+    colorize_segmentation,
+    plot_room_map,
+    segmentation_legend,
+    show_views,
+    use_style,
+)
 from esd_lib.config import load_config
 from esd_lib.evaluation.perception import segmentation_figures, write_perception
 from esd_lib.perception.segmentation import load_predicted_classes
@@ -61,7 +67,8 @@ run_dir = run_folder(run_dir)
 
 # %%
 rooms = [load_room(r) for r in tour_rooms]
-nrows = -(-len(rooms) // 2)  # two maps a row: the labels stay at 8 pt in a notebook column (about 850 px)
+# two maps a row: the labels stay at 8 pt in a notebook column (about 850 px)
+nrows = -(-len(rooms) // 2)
 fig, axes = plt.subplots(nrows, 2, figsize=(8.5, 4.4 * nrows), squeeze=False)
 for ax in axes.flat[len(rooms):]:
     ax.axis("off")
@@ -71,7 +78,8 @@ fig.tight_layout()
 for room in rooms:
     objects = sorted({CLASS_NAMES[c] for c in room.instance_class if c not in STRUCTURAL})
     print(f"{room.room_id:13s} {room.category:12s} {room.width:.2f} x {room.depth:.2f} m, "
-          f"{len(room.boxes):3d} boxes, {len(room.reachable_positions()):3d} reachable points: {', '.join(objects)}")
+          f"{len(room.boxes):3d} boxes, {len(room.reachable_positions()):3d} reachable points: "
+          f"{', '.join(objects)}")
 
 # %% [markdown]
 # ## What the agent sees: all 8 headings from the middle of each room
@@ -89,7 +97,8 @@ for room in rooms:
     p = int(np.argmin(np.linalg.norm(room.reachable_positions() - centre, axis=1)))
     chosen = centres[room.room_id] = views[p * 8:(p + 1) * 8]
     frames = render(room, chosen, size=image_size)
-    show_views(frames["rgb"], frames["class_ids"], [f"{room.room_id} {int(h)}°" for h in chosen[:, 2]], legend=True,
+    show_views(frames["rgb"], frames["class_ids"],
+               [f"{room.room_id} {int(h)}°" for h in chosen[:, 2]], legend=True,
                ncols=4, size=2.1);  # 4 a row: 8.4 in, readable in a notebook column
 
 # %% [markdown]
@@ -111,15 +120,16 @@ for v in range(len(views)):
     counts[v] = int(((n >= 0.01 * inst.shape[1]) & ~structural[ids]).sum())
 order = np.argsort(counts, kind="stable")
 pick = np.concatenate([order[:4], order[-4:]])
-show_views(frames["rgb"][pick], frames["class_ids"][pick], [f"{counts[i]} objects" for i in pick], legend=True,
-           ncols=4, size=2.1);
+show_views(frames["rgb"][pick], frames["class_ids"][pick], [f"{counts[i]} objects" for i in pick],
+           legend=True, ncols=4, size=2.1);
 plt.figure(figsize=(5, 3))
 plt.hist(counts, bins=np.arange(counts.max() + 2) - 0.5)
 plt.xlabel("objects covering >= 1% of the view")
 plt.ylabel("viewpoints")
 plt.title(room.room_id);
 print(f"{len(views)} viewpoints of {room.room_id}: {(counts == 0).mean():.0%} see no object, "
-      f"{(counts <= 1).mean():.0%} at most one, the median sees {np.median(counts):.0f} and the richest {counts.max()}")
+      f"{(counts <= 1).mean():.0%} at most one, the median sees {np.median(counts):.0f} "
+      f"and the richest {counts.max()}")
 assert counts.max() > np.median(counts) + 2, "the richest views must stand out"
 
 # %% [markdown]
@@ -139,8 +149,8 @@ files = build_views(room_ids, spec)  # room id -> ViewsFile (key, path, layout)
 elapsed = time.perf_counter() - start
 n_views = sum(len(load_room(r).all_viewpoints()) for r in room_ids)
 size_mb = sum(views.path.stat().st_size for views in files.values()) / 2**20
-print(f"preset {config.name}: {len(room_ids)} rooms, {n_views} viewpoints, {size_mb:.1f} MiB on disk, "
-      f"{elapsed:.1f} s (0 s means everything was cached already)")
+print(f"preset {config.name}: {len(room_ids)} rooms, {n_views} viewpoints, {size_mb:.1f} MiB "
+      f"on disk, {elapsed:.1f} s (0 s means everything was cached already)")
 cached = load_views(room_ids[0], spec)
 assert cached.rgb.shape == (len(cached), spec.size, spec.size, 3)
 
@@ -158,8 +168,10 @@ assert cached.rgb.shape == (len(cached), spec.size, spec.size, 3)
 # %%
 test_rooms = config.rooms("valtest")
 seg = segmentation_figures(test_rooms, spec)
-print(f"segmenter {seg['file']} ({seg['sha256']}): mIoU {seg['mIoU']:.3f}, pixel accuracy {seg['pixel_accuracy']:.3f} "
-      f"over {seg['num_pixels']:,} pixels of {len(test_rooms)} val/test rooms ({seg['num_classes']} classes present)")
+print(f"segmenter {seg['file']} ({seg['sha256']}): mIoU {seg['mIoU']:.3f}, "
+      f"pixel accuracy {seg['pixel_accuracy']:.3f} "
+      f"over {seg['num_pixels']:,} pixels of {len(test_rooms)} val/test rooms "
+      f"({seg['num_classes']} classes present)")
 worst = sorted(seg["per_class_IoU"].items(), key=lambda kv: kv[1])[:5]
 print("hardest classes:", ", ".join(f"{name} {iou:.2f}" for name, iou in worst))
 write_perception(run_dir, "segmentation", seg)
@@ -170,7 +182,8 @@ handles = segmentation_legend(np.stack([predicted[pick], views.class_ids[pick]])
 legend_h = 0.2 * -(-len(handles) // 5) + 0.1  # inches for the legend's rows, below the views
 fig, axes = plt.subplots(3, len(pick), figsize=(8.5, 4.6 + legend_h))
 for j, v in enumerate(pick):
-    for i, (img, name) in enumerate([(views.rgb[v], "RGB"), (colorize_segmentation(predicted[v]), "predicted"),
+    for i, (img, name) in enumerate([(views.rgb[v], "RGB"),
+                                     (colorize_segmentation(predicted[v]), "predicted"),
                                      (colorize_segmentation(views.class_ids[v]), "exact")]):
         axes[i, j].imshow(img, interpolation="nearest")
         axes[i, j].axis("off")

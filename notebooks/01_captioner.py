@@ -45,7 +45,12 @@ from esd_lib.annotations.references import references_for_views
 from esd_lib.app.plots import plot_score_curves, show_views
 from esd_lib.app.tables import Table
 from esd_lib.config import load_config
-from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, CaptionerConfig, caption_images, load_captioner
+from esd_lib.describers.show_and_tell import (
+    DEFAULT_CAPTIONER,
+    CaptionerConfig,
+    caption_images,
+    load_captioner,
+)
 from esd_lib.describers.show_and_tell_training import assert_loss_fell, train_captioner
 from esd_lib.evaluation.caption_metrics import caption_metrics
 from esd_lib.pipeline import run_folder
@@ -70,7 +75,8 @@ room_id = config.rooms("train")[2]
 views = load_views(room_id, spec)
 refs = references_for_views(views, load_room(room_id), n=5)
 pick = np.linspace(0, len(views) - 1, 8).astype(int)
-show_views(views.rgb[pick], titles=[f"v{v}" for v in pick], ncols=4, size=2.1);  # 8.4 in: a notebook column
+# 8.4 in: a notebook column
+show_views(views.rgb[pick], titles=[f"v{v}" for v in pick], ncols=4, size=2.1);
 for v in pick:
     print(f"v{v:<5d}", " | ".join(refs[v][:2]))
 
@@ -83,7 +89,8 @@ for v in pick:
 
 # %%
 rooms = config.rooms("train")
-stride = max(stride, int(np.ceil(sum(len(load_room(r).all_viewpoints()) for r in rooms) / max_train_views)))
+stride = max(stride, int(np.ceil(sum(len(load_room(r).all_viewpoints()) for r in rooms)
+                                 / max_train_views)))
 train = caption_corpus(rooms, spec, stride=stride)
 val = caption_corpus(config.rooms("valtest"), spec, stride=4)
 print(f"{len(train)} train views, {len(val)} val/test views")
@@ -103,13 +110,15 @@ print(f"{history['num_parameters']} parameters, {np.mean(history['images_per_s']
 
 # %%
 shipped, meta = load_captioner(DEFAULT_CAPTIONER)
-print("report of the shipped weights:", json.dumps(meta["report"].get("metrics_on_valtest_views", {}), indent=1))
+print("report of the shipped weights:",
+      json.dumps(meta["report"].get("metrics_on_valtest_views", {}), indent=1))
 cand_small = caption_images(model, val.images)
 cand_shipped = caption_images(shipped, val.images)
 table = {}
 for name, cands in [("small run (this notebook)", cand_small), ("shipped weights", cand_shipped)]:
     references, candidates = val.as_dicts(cands)
-    table[name] = caption_metrics(references, candidates, metrics=("BLEU-1", "BLEU-4", "ROUGE_L", "CIDEr"))
+    table[name] = caption_metrics(references, candidates,
+                                  metrics=("BLEU-1", "BLEU-4", "ROUGE_L", "CIDEr"))
 for name, row in table.items():
     print(f"{name:28s}", "  ".join(f"{k} {v:.3f}" for k, v in row.items()))
 assert table["shipped weights"]["CIDEr"] > table["small run (this notebook)"]["CIDEr"] * 0.9
@@ -132,10 +141,12 @@ from esd_lib.describers.decoder import BOS_ID, EOS_ID, PAD_ID
 @torch.no_grad()
 def greedy_caption(model, image, max_len=16):
     """Caption of one uint8 (H, W, 3) image, one LSTM step per word."""
-    _, state = model.lstm(model.encode_images(torch.as_tensor(image)[None]).unsqueeze(1))  # h_0 = LSTM(CNN(I))
+    # h_0 = LSTM(CNN(I))
+    _, state = model.lstm(model.encode_images(torch.as_tensor(image)[None]).unsqueeze(1))
     word, words = BOS_ID, []
     for _ in range(max_len):
-        h, state = model.lstm(model.embed(torch.tensor([[word]])), state)  # h_{t+1} = LSTM(E w_t, h_t)
+        # h_{t+1} = LSTM(E w_t, h_t)
+        h, state = model.lstm(model.embed(torch.tensor([[word]])), state)
         logits = model.out(h[0, 0])                                          # W_o h_{t+1}
         logits[[PAD_ID, BOS_ID]] = -float("inf")                             # not words
         word = int(F.softmax(logits, dim=-1).argmax())
@@ -170,7 +181,8 @@ from esd_lib.sim import CLASS_NAMES, STRUCTURAL
 room_id = config.rooms("valtest")[1]
 views = load_views(room_id, spec)
 room = load_room(room_id)
-counts = np.array([len(view_contents(views.class_ids[v], views.instance_ids[v], room.instance_class).objects)
+counts = np.array([len(view_contents(views.class_ids[v], views.instance_ids[v],
+                                     room.instance_class).objects)
                    for v in range(len(views))])
 rich, bare = np.argsort(-counts, kind="stable")[:6], np.argsort(counts, kind="stable")[:6]
 shown = np.concatenate([rich, bare])
@@ -189,13 +201,15 @@ titles = [f"{k} v{v}: {counts[v]} objects. {c}" for k, v, c in zip(kinds, shown,
 show_views(views.rgb[shown], titles=titles, ncols=4, size=2.1);
 for k, v, c in zip(kinds, shown, captions):
     small = smaller_objects(v)
-    print(f"{k} v{v:<5d} {counts[v]} objects" + (f" (+ smaller: {', '.join(small)})" if small else "") + f": {c}")
+    print(f"{k} v{v:<5d} {counts[v]} objects"
+          + (f" (+ smaller: {', '.join(small)})" if small else "") + f": {c}")
 # object nouns as the score reads them (walls, floors, doors and windows are not objects)
 names_object = [bool(noun_terms(c, config.score)) for c in captions]
 rich_named, bare_named = sum(names_object[:len(rich)]), sum(names_object[len(rich):])
 bare_said = Counter(captions[len(rich):]).most_common(1)[0]
-print(f"\n{rich_named} of the {len(rich)} rich views' captions name an object, {bare_named} of the {len(bare)} bare "
-      f"views' do; the barest views are most often called {bare_said[0]!r} ({bare_said[1]} of {len(bare)})")
+print(f"\n{rich_named} of the {len(rich)} rich views' captions name an object, "
+      f"{bare_named} of the {len(bare)} bare views' do; the barest views are most often called "
+      f"{bare_said[0]!r} ({bare_said[1]} of {len(bare)})")
 assert rich_named > bare_named, (rich_named, bare_named)
 
 # %% [markdown]
@@ -209,8 +223,9 @@ found = mistakes(val, cand_shipped, limit=5)
 display(Table(["kind", "view", "caption", "a reference", "wrong nouns"],
               [[m["kind"], m["view"], m["caption"], m["reference"], m["wrong"]] for m in found]))
 kinds = Counter(mistake_kind(refs, c)[0] for refs, c in zip(val.references, cand_shipped))
-print(f"of the {len(val)} val/test views: {kinds['hallucination']} captions name a noun no reference "
-      f"names, {kinds['omission']} rich views are described without any of their objects")
+print(f"of the {len(val)} val/test views: {kinds['hallucination']} captions name a noun "
+      f"no reference names, {kinds['omission']} rich views are described without any of "
+      f"their objects")
 assert all(bool(m["wrong"]) == (m["kind"] == "hallucination") for m in found), found
 
 # %% [markdown]

@@ -43,7 +43,14 @@ import numpy as np
 from IPython.display import Markdown, display
 from scipy.optimize import linear_sum_assignment
 
-from esd_lib.app.plots import best_per_position, clipped_scale, draw_matching, plot_room_map, use_style, wrap
+from esd_lib.app.plots import (
+    best_per_position,
+    clipped_scale,
+    draw_matching,
+    plot_room_map,
+    use_style,
+    wrap,
+)
 from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.evaluation.perception import (
@@ -66,8 +73,8 @@ run_dir = run_folder(run_dir)
 V = vectors.load_default()
 worlds = load_worlds(config, "valtest")
 print(f"score setting of this run: {config.score}")
-print(f"{len(worlds)} val/test rooms; word vectors: {len(V.index_to_key)} words x {V.vector_size} (GloVe 6B); "
-      f"N = {resolved_n(config.score)}")
+print(f"{len(worlds)} val/test rooms; word vectors: {len(V.index_to_key)} words x {V.vector_size} "
+      f"(GloVe 6B); N = {resolved_n(config.score)}")
 
 # %% [markdown]
 # ## Word vectors bridge the two vocabularies
@@ -79,7 +86,8 @@ print(f"{len(worlds)} val/test rooms; word vectors: {len(V.index_to_key)} words 
 
 # %%
 pairs = [("sofa", "couch"), ("television", "tv"), ("fridge", "refrigerator"), ("desk", "table"),
-         ("coffee table", "table"), ("floor lamp", "lamp"), ("floor lamp", "sofa"), ("desk", "banana")]
+         ("coffee table", "table"), ("floor lamp", "lamp"), ("floor lamp", "sofa"),
+         ("desk", "banana")]
 for a, b in pairs:
     print(f"cos({a:>12s}, {b:<12s}) = {vectors.cosine(V, a, b):.3f}")
 assert vectors.cosine(V, "floor lamp", "lamp") > vectors.cosine(V, "floor lamp", "sofa")
@@ -106,15 +114,18 @@ def score_of(objects, nouns, lam, N):
     return sim_by_nouns(objects, nouns) + lam * len(set(objects)) / N
 
 
-objects = object_terms(["Sofa", "Television", "CoffeeTable", "Window"], config.score)  # the window is structural
+# the window is structural
+objects = object_terms(["Sofa", "Television", "CoffeeTable", "Window"], config.score)
 nouns = noun_terms("a living room with a couch and a tv next to a window", config.score)
 N = resolved_n(config.score)
 mine = score_of(objects, nouns, config.score.lam, N)
 kit = viewpoint_score(objects, nouns, V, config.score)
 print(f"O(I) = {objects}\nW(U(I)) = {nouns}")
 print(f"sim = (cos(sofa, couch) + cos(television, tv)) / 2 = "
-      f"({vectors.cosine(V, 'sofa', 'couch'):.3f} + {vectors.cosine(V, 'television', 'tv'):.3f}) / 2 = {kit.sim:.3f}")
-print(f"score = {kit.sim:.3f} + {config.score.lam:g} * {len(objects)} / {N} = {kit.score:.3f} (this notebook: {mine:.3f})")
+      f"({vectors.cosine(V, 'sofa', 'couch'):.3f} + "
+      f"{vectors.cosine(V, 'television', 'tv'):.3f}) / 2 = {kit.sim:.3f}")
+print(f"score = {kit.sim:.3f} + {config.score.lam:g} * {len(objects)} / {N} = {kit.score:.3f} "
+      f"(this notebook: {mine:.3f})")
 assert abs(mine - kit.score) < 1e-6
 
 # %% [markdown]
@@ -136,7 +147,8 @@ a0.axis("off")
 a0.set_title(f"{world.room_id}, best viewpoint v{best}")
 for d in world.scores.detections[best]:
     x0, y0, x1, y1 = d.box
-    a0.add_patch(plt.Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, ec="yellow", lw=1))
+    a0.add_patch(plt.Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0,
+                               fill=False, ec="yellow", lw=1))
 draw_matching(m, ax=a1)
 fig.tight_layout()
 print("caption U(I):", world.scores.captions[best])
@@ -160,26 +172,34 @@ print(f"sim = {world.scores.sim[best]:.3f}, richness = {world.scores.richness[be
 train_worlds = load_worlds(config, "train")
 truths = truths_of(train_worlds, lambda r: load_views(r, config.render))
 readings = candidate_readings(config.score)
-figures = {name: reading_figures(train_worlds, truths, reading) for name, reading in readings.items()}
-cols = [("band_grounded_fraction", "(a) grounded", ".2f"), ("band_mean_visible_objects", "(b) band objects", ".2f"),
+figures = {name: reading_figures(train_worlds, truths, reading)
+           for name, reading in readings.items()}
+cols = [("band_grounded_fraction", "(a) grounded", ".2f"),
+        ("band_mean_visible_objects", "(b) band objects", ".2f"),
         ("room_median_visible_objects", "room median objects", ".2f"),
-        ("rooms_with_band_above_median", "rooms above median", "d"), ("band_size", "band size", ".1f"),
+        ("rooms_with_band_above_median", "rooms above median", "d"),
+        ("band_size", "band size", ".1f"),
         ("no_object_share", "(c) no object", ".1%"), ("stay_sol_over_smax", "(d) Stay", ".3f"),
         ("random_sol_over_smax", "(d) Random", ".3f")]
 display(Table(["reading"] + [label for _, label, _ in cols],
               [[name] + [f"{f[k]:{fmt}}" for k, _, fmt in cols] for name, f in figures.items()],
               align="l" + "r" * len(cols)))
 default = figures["default"]
-print(f"visible = at least {MIN_VISIBLE_PIXELS} pixels of the {config.render.size} x {config.render.size} view")
+print(f"visible = at least {MIN_VISIBLE_PIXELS} pixels of the {config.render.size} x "
+      f"{config.render.size} view")
 assert default["band_grounded_fraction"] >= 0.85, default
 if config.describer == "captioner":  # the default reading was chosen for captions (see above)
     assert default["rooms_with_band_above_median"] == len(train_worlds), default
-else:  # dense captions (k = IoU * C) and paragraphs score views differently: notebook 08 compares the tasks
+else:
+    # dense captions (k = IoU * C) and paragraphs score views differently: notebook 08 compares
+    # the tasks
     print(f"describer={config.describer}: the band sees more objects than the room's median in "
-          f"{default['rooms_with_band_above_median']} of {len(train_worlds)} rooms (checked for the captioner only)")
+          f"{default['rooms_with_band_above_median']} of {len(train_worlds)} rooms "
+          f"(checked for the captioner only)")
 path = write_perception(run_dir, "score", {
     "reading": dataclasses.asdict(config.score), "rooms": "train", **default,
-    "candidates": [{"name": n, **dataclasses.asdict(readings[n]), **f} for n, f in figures.items()]})
+    "candidates": [{"name": n, **dataclasses.asdict(readings[n]), **f}
+                   for n, f in figures.items()]})
 print(f"wrote the score section of {path}")
 
 # %% [markdown]
@@ -201,7 +221,8 @@ for row, (name, top, s) in enumerate(fig_rows):
     for ax, v in zip(axes[row], top):
         ax.imshow(views.rgb[v])
         ax.axis("off")
-        detected = round(float(world.scores.richness[v]) * N)  # |O(I)|, the detections the richness term counts
+        # |O(I)|, the detections the richness term counts
+        detected = round(float(world.scores.richness[v]) * N)
         ax.set_title(f"{name}: {s[v] / s.max():.2f} s_max, |O| = {detected}\n"
                      + wrap(str(world.scores.captions[v]), 22), fontsize=8)
 fig.tight_layout(h_pad=1.5)  # room for the four-line titles between the rows
@@ -223,18 +244,19 @@ fig, axes = plt.subplots(nrows, ncols, figsize=(8.5, 4.1 * nrows), squeeze=False
 for ax in axes.flat[len(worlds):]:
     ax.axis("off")
 for ax, w, rel in zip(axes.flat, worlds, best_rel):
-    plot_room_map(w.room, ax=ax, values=rel, vmin=lo, vmax=hi, best=w.viewpoint(w.best), label_objects=False,
-                  colorbar_label="best heading's score / s_max", extend="min", legend=ax is axes[0, 0])
+    plot_room_map(w.room, ax=ax, values=rel, vmin=lo, vmax=hi, best=w.viewpoint(w.best),
+                  label_objects=False, colorbar_label="best heading's score / s_max", extend="min",
+                  legend=ax is axes[0, 0])
 fig.tight_layout()
 share = np.concatenate(best_rel)
 turn_share, turn_band = float((share >= 0.9).mean()), float((share >= 0.95).mean())
 per_room = ", ".join(f"{w.room_id} {(r >= 0.9).mean():.0%}" for w, r in zip(worlds, best_rel))
 display(Markdown(
-    f"**Turning on the spot is nearly enough.** At {turn_share:.0%} of the val/test rooms' positions "
-    f"({per_room}) one of the 8 headings scores at least 0.9 s_max, and at {turn_band:.0%} one is in the "
-    f"target band [0.95 s_max, s_max]: an agent that only turns and keeps its best view (Look around, "
-    f"notebook 06) reaches 0.9 s_max from most starts, and walking is needed for the last tenth, to the band, "
-    f"most of all from the darker cells."))
+    f"**Turning on the spot is nearly enough.** At {turn_share:.0%} of the val/test rooms' "
+    f"positions ({per_room}) one of the 8 headings scores at least 0.9 s_max, and at "
+    f"{turn_band:.0%} one is in the target band [0.95 s_max, s_max]: an agent that only turns "
+    f"and keeps its best view (Look around, notebook 06) reaches 0.9 s_max from most starts, "
+    f"and walking is needed for the last tenth, to the band, most of all from the darker cells."))
 assert 0 < turn_share <= 1
 
 # %% [markdown]
@@ -254,7 +276,8 @@ for w in train_worlds + worlds:
     by_cat[w.room.category].append((w.s_max, len(w.targets()) / w.num_viewpoints,
                                     float(np.median(w.score)) / w.s_max))
 by_cat = {cat: np.array(vals) for cat, vals in by_cat.items()}
-display(Table(["category", "rooms", "s_max mean", "s_max min", "s_max max", "band share", "median / s_max"],
+display(Table(["category", "rooms", "s_max mean", "s_max min", "s_max max", "band share",
+               "median / s_max"],
               [[cat, len(a), a[:, 0].mean(), a[:, 0].min(), a[:, 0].max(), f"{a[:, 1].mean():.1%}",
                 f"{a[:, 2].mean():.2f}"] for cat, a in by_cat.items()], align="lrrrrrr"))
 band_share = {cat: float(a[:, 1].mean()) for cat, a in by_cat.items()}
@@ -347,11 +370,12 @@ assert heading_share > 0.5 and forward > turn90
 all_sim = np.concatenate([w.scores.sim for w in train_worlds + worlds])
 all_rich = np.concatenate([w.scores.richness for w in train_worlds + worlds])
 lam = config.score.lam
-print(f"sim: median {np.median(all_sim):.3f}, max {all_sim.max():.3f}; richness |O|/N: median {np.median(all_rich):.3f}, "
-      f"max {all_rich.max():.3f} (at most {round(all_rich.max() * N)} of N = {N} classes in one view)")
+print(f"sim: median {np.median(all_sim):.3f}, max {all_sim.max():.3f}; "
+      f"richness |O|/N: median {np.median(all_rich):.3f}, max {all_rich.max():.3f} "
+      f"(at most {round(all_rich.max() * N)} of N = {N} classes in one view)")
 print(f"with lambda = {lam:g}: a view's richness bonus is at most {lam * all_rich.max():.3f}, "
-      f"{lam * all_rich.max() / max(all_sim.max(), 1e-9):.0%} of sim's largest value, so sim (a right caption) "
-      f"decides first and richness ranks the views whose captions are right")
+      f"{lam * all_rich.max() / max(all_sim.max(), 1e-9):.0%} of sim's largest value, so sim "
+      f"(a right caption) decides first and richness ranks the views whose captions are right")
 assert all_sim.max() <= 1 + 1e-9 and lam * all_rich.max() < all_sim.max()
 
 # %% [markdown]
@@ -377,7 +401,8 @@ assert all_sim.max() <= 1 + 1e-9 and lam * all_rich.max() < all_sim.max()
 # %%
 from esd_lib.app.exercises import check, hint  # noqa: F401 -- hint is for the student
 
-answer = None  # a float: mean number of viewpoints in [0.95 s_max, s_max] per val/test room with lam=5
+# a float: mean number of viewpoints in [0.95 s_max, s_max] per val/test room with lam=5
+answer = None
 check("02.1", answer, worlds=worlds, score=config.score)
 
 # %% [markdown]

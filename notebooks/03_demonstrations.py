@@ -51,7 +51,8 @@ use_style()
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
 train_worlds = load_worlds(config, "train")
-print(f"{len(train_worlds)} train rooms, {sum(w.num_viewpoints for w in train_worlds)} viewpoints, {NUM_ACTIONS} actions")
+print(f"{len(train_worlds)} train rooms, {sum(w.num_viewpoints for w in train_worlds)} viewpoints, "
+      f"{NUM_ACTIONS} actions")
 
 # %% [markdown]
 # ## The all-pairs table
@@ -67,8 +68,10 @@ fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 4.4))
 im = a0.imshow(graph.distances, cmap="magma")
 plt.colorbar(im, ax=a0, label="fewest moves between the two positions")
 a0.set(xlabel="to position", ylabel="from position")
-a0.set_title(wrap(f"Floyd-Warshall distances, {world.room_id} ({graph.num_positions} positions)", 44))
-p0 = int(np.argmin(np.linalg.norm(world.room.reachable_positions() - world.room.reachable_positions().mean(0), axis=1)))
+a0.set_title(wrap(f"Floyd-Warshall distances, {world.room_id} "
+                  f"({graph.num_positions} positions)", 44))
+p0 = int(np.argmin(np.linalg.norm(world.room.reachable_positions()
+                                  - world.room.reachable_positions().mean(0), axis=1)))
 plot_room_map(world.room, ax=a1, values=graph.distances[p0], cmap="magma_r", label_objects=False,
               colorbar_label=f"steps from position {p0}")
 fig.tight_layout()
@@ -104,7 +107,8 @@ assert np.array_equal(mine, graph.distances[p0]), "breadth-first search and Floy
 q = int(graph.neighbours[p0][graph.neighbours[p0] >= 0][0])
 far = int(np.argmax(mine))
 assert mine[q] == 1 and len(graph.path(p0, far)) - 1 == mine[far]
-print(f"from position {p0}: {int((mine == 1).sum())} positions one move away, the farthest {int(mine[far])} moves")
+print(f"from position {p0}: {int((mine == 1).sum())} positions one move away, "
+      f"the farthest {int(mine[far])} moves")
 
 # %% [markdown]
 # ## Target candidates within $0.95\, s_{max}$, written out
@@ -121,19 +125,22 @@ gamma = config.demos.gamma
 shown = train_worlds[::max(1, len(train_worlds) // 4)][:4]
 # most positions have a heading near s_max: a colour scale clipped to the data shows the differences
 lo, hi = clipped_scale([best_per_position(w.score) / w.s_max for w in shown])
-fig, axes = plt.subplots(-(-len(shown) // 2), 2, figsize=(8.5, 4.3 * -(-len(shown) // 2)), squeeze=False)
+fig, axes = plt.subplots(-(-len(shown) // 2), 2, figsize=(8.5, 4.3 * -(-len(shown) // 2)),
+                         squeeze=False)
 for ax in axes.flat[len(shown):]:
     ax.axis("off")
 for ax, w in zip(axes.flat, shown):
     band = target_band(w.score, gamma)
     assert np.array_equal(band, w.targets(gamma))
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
-                  targets=w.viewpoint(band)[:, :2], best=w.viewpoint(w.best), label_objects=False,
-                  colorbar_label="best heading's score / s_max", legend=ax is axes[0, 0])
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi,
+                  extend="min", targets=w.viewpoint(band)[:, :2], best=w.viewpoint(w.best),
+                  label_objects=False, colorbar_label="best heading's score / s_max",
+                  legend=ax is axes[0, 0])
     ax.set_title(wrap(f"{w.room_id}: {len(band)} of {w.num_viewpoints} viewpoints in the band", 40))
 fig.tight_layout()
 sizes = [len(w.targets(gamma)) for w in train_worlds]
-print(f"band size per train room: min {min(sizes)}, median {int(np.median(sizes))}, max {max(sizes)} viewpoints")
+print(f"band size per train room: min {min(sizes)}, median {int(np.median(sizes))}, "
+      f"max {max(sizes)} viewpoints")
 
 # %% [markdown]
 # ## Two experts on one map
@@ -148,16 +155,18 @@ print(f"band size per train room: min {min(sizes)}, median {int(np.median(sizes)
 w = train_worlds[0]
 graph = nav_graph(w.room)
 rng = np.random.default_rng(3)
-far = [int(v) for v in rng.permutation(w.num_viewpoints) if graph.viewpoint_distance(int(v), w.best) >= 5][:1]
+far = [int(v) for v in rng.permutation(w.num_viewpoints)
+       if graph.viewpoint_distance(int(v), w.best) >= 5][:1]
 start = far[0] if far else 0
 lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)
 fig, axes = plt.subplots(1, 2, figsize=(10, 5.4))
 for ax, expert in zip(axes, ("face-motion", "keep-heading")):
     actions = graph.shortest_actions(start, w.best, expert)
     path = rollout(w.room, start, actions)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
-                  trajectory=w.viewpoint(path), target=w.viewpoint(w.best), label_objects=False,
-                  colorbar_label="best heading's score / s_max", legend=expert == "face-motion")
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi,
+                  extend="min", trajectory=w.viewpoint(path), target=w.viewpoint(w.best),
+                  label_objects=False, colorbar_label="best heading's score / s_max",
+                  legend=expert == "face-motion")
     ax.set_title(f"{expert}: {len(actions) - 1} move{'s' * (len(actions) != 2)} + STOP")
     print(f"{expert:12s}:", "; ".join(describe_action(a) for a in actions))
 fig.tight_layout()
@@ -174,24 +183,27 @@ fig.tight_layout()
 demos = load_demonstrations(train_worlds, config.demos)
 check_demonstrations(demos, train_worlds, config.demos.gamma)
 turning = np.mean([any(a % 8 for a in demos.trajectory(i)[1][:-2]) for i in range(len(demos))])
-print(f"{len(demos)} demonstrations ({config.demos.expert} expert), {demos.lengths.sum()} steps, mean length "
-      f"{demos.lengths.mean():.2f} (max {demos.lengths.max()}), {len(demos) // len(train_worlds)} per room; "
-      f"{turning:.0%} turn before their last move")
+print(f"{len(demos)} demonstrations ({config.demos.expert} expert), {demos.lengths.sum()} steps, "
+      f"mean length {demos.lengths.mean():.2f} (max {demos.lengths.max()}), "
+      f"{len(demos) // len(train_worlds)} per room; {turning:.0%} turn before their last move")
 w = train_worlds[0]
 lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)
 fig, axes = plt.subplots(2, 2, figsize=(8.5, 8.8))  # three maps and the length histogram
 axes = axes.ravel()
 in_room = np.nonzero(demos.world_index == 0)[0]
 by_length = in_room[np.argsort(demos.lengths[in_room], kind="stable")]
-for ax, i in zip(axes, by_length[[-1, len(by_length) // 2, 0]]):  # the longest, a median one, the shortest
+# the longest, a median one, the shortest
+for ax, i in zip(axes, by_length[[-1, len(by_length) // 2, 0]]):
     views, acts = demos.trajectory(i)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
-                  trajectory=w.viewpoint(views), target=w.viewpoint(demos.target[i]), label_objects=False,
-                  colorbar_label="best heading's score / s_max", legend=ax is axes[0])
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi,
+                  extend="min", trajectory=w.viewpoint(views), target=w.viewpoint(demos.target[i]),
+                  label_objects=False, colorbar_label="best heading's score / s_max",
+                  legend=ax is axes[0])
     ax.set_title(f"demonstration {i}: {len(acts) - 1} move{'s' * (len(acts) != 2)} + STOP")
     print(f"demonstration {i}:", "; ".join(describe_action(a) for a in acts))
 axes[3].hist(demos.lengths, bins=np.arange(demos.lengths.max() + 2) - 0.5)
-axes[3].set(xlabel="steps (STOP included)", ylabel="demonstrations", title="all demonstrations' lengths")
+axes[3].set(xlabel="steps (STOP included)", ylabel="demonstrations",
+            title="all demonstrations' lengths")
 fig.tight_layout();
 
 # %% [markdown]
@@ -225,7 +237,8 @@ def draw_demonstrations(world, demo_config):
             target = int(rng.choice(band[d == d.min()]))
         else:
             target = int(rng.choice(band))
-            start = int(rng.choice(starts[graph.viewpoint_distance(starts, target) + 1 <= demo_config.max_len]))
+            start = int(rng.choice(starts[graph.viewpoint_distance(starts, target) + 1
+                                          <= demo_config.max_len]))
         actions = graph.shortest_actions(start, target, demo_config.expert)
         views = [start]
         for a in actions[:-1]:
@@ -237,8 +250,10 @@ def draw_demonstrations(world, demo_config):
 for target in ("nearest", "random"):
     few = dataclasses.replace(config.demos, target=target, per_room=min(4, config.demos.per_room))
     mine, kit = draw_demonstrations(train_worlds[0], few), room_demonstrations(train_worlds[0], few)
-    assert [(t, v, list(a)) for t, v, a in mine] == [(t, list(v), list(a)) for t, v, a in kit], target
-    print(f"target={target:7s}: " + "; ".join(f"v{v[0]} -> v{t} in {len(a) - 1} moves" for t, v, a in mine)
+    assert ([(t, v, list(a)) for t, v, a in mine]
+            == [(t, list(v), list(a)) for t, v, a in kit]), target
+    print(f"target={target:7s}: "
+          + "; ".join(f"v{v[0]} -> v{t} in {len(a) - 1} moves" for t, v, a in mine)
           + " (the same as room_demonstrations)")
 
 # %% [markdown]
@@ -257,13 +272,16 @@ bins = np.arange(max(d.lengths.max() for d in draws.values()) + 2) - 0.5
 for (target, d), colour in zip(draws.items(), ("#cb181d", "#2171b5")):
     used = " (this run)" if target == config.demos.target else ""
     moves = d.lengths - 1
-    print(f"target={target:7s}{used}: {len(d)} demonstrations, mean {moves.mean():.2f} moves before STOP "
+    print(f"target={target:7s}{used}: {len(d)} demonstrations, "
+          f"mean {moves.mean():.2f} moves before STOP "
           f"(median {np.median(moves):.0f}, max {moves.max()}), {d.lengths.sum()} steps in all")
-    ax.hist(d.lengths, bins=bins, histtype="step", lw=2, color=colour, label=f"target={target}{used}")
+    ax.hist(d.lengths, bins=bins, histtype="step", lw=2, color=colour,
+            label=f"target={target}{used}")
 ax.set_xlabel("steps per demonstration (STOP included)")
 ax.set_ylabel("demonstrations")
 ax.legend()
-assert draws["random"].lengths.mean() > draws["nearest"].lengths.mean()  # the paper's draw walks farther
+# the paper's draw walks farther
+assert draws["random"].lengths.mean() > draws["nearest"].lengths.mean()
 
 # %% [markdown]
 # ## Takeaway

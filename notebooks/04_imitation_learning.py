@@ -38,8 +38,9 @@ preset = "quick"
 # settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
 overrides = []
 run_dir = "runs/quick"
-# where the training jobs run: 1 = one after the other in this kernel, with progress bars; N = a local
-# dask cluster of N single-threaded worker processes; scheduler = a running dask scheduler's address
+# where the training jobs run: 1 = one after the other in this kernel, with progress bars;
+# N = a local dask cluster of N single-threaded worker processes; scheduler = a running dask
+# scheduler's address
 workers = 1
 scheduler = None
 
@@ -56,7 +57,14 @@ from esd_lib.agent.episodes import RandomPolicy, StayPolicy, run_episodes
 from esd_lib.agent.lookahead import lookahead_targets
 from esd_lib.agent.policy import NavPolicy, ObservationBank, load_policy
 from esd_lib.agent.yardsticks import LookAroundPolicy
-from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, run_styles, use_style
+from esd_lib.app.plots import (
+    best_per_position,
+    clipped_scale,
+    map_grid,
+    plot_room_map,
+    run_styles,
+    use_style,
+)
 from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
@@ -83,13 +91,15 @@ use_style()
 config = load_config(preset, overrides)
 run_dir = run_folder(run_dir)
 seeds = config.seeds
-predict_segmentations(config, "train", workers, scheduler)  # the learned Segm. input of the train rooms, once
-worlds = load_worlds_by_segmentation(config, "train", [config.segmentation] + [s for _, s in IL_METHODS.values()])
+# the learned Segm. input of the train rooms, once
+predict_segmentations(config, "train", workers, scheduler)
+worlds = load_worlds_by_segmentation(config, "train",
+                                     [config.segmentation] + [s for _, s in IL_METHODS.values()])
 train_worlds = worlds[config.segmentation]
 demos = load_demonstrations(train_worlds, config.demos)
 select = evaluation_starts(train_worlds, "select")
-print(f"{len(demos)} demonstrations ({config.demos.expert} expert) in {len(train_worlds)} train rooms; "
-      f"{len(select)} held-out selection starts; seeds {seeds}; IL settings: {config.il}")
+print(f"{len(demos)} demonstrations ({config.demos.expert} expert) in {len(train_worlds)} train "
+      f"rooms; {len(select)} held-out selection starts; seeds {seeds}; IL settings: {config.il}")
 
 # %% [markdown]
 # ## The loss, written out
@@ -117,8 +127,9 @@ batch = make_batch(first_demos, np.arange(len(first_demos)), bank, table)
 with torch.no_grad():
     mine = il_loss(batch_logits(net, bank, batch), torch.as_tensor(batch["targets"]))
     kit = batch_loss(net, bank, batch)
-print(f"{len(first_demos)} demonstrations, {int(batch['valid'].sum())} steps: loss {mine:.4f} (library {kit:.4f}); "
-      f"an untrained policy is near log of the available actions, {np.log(batch['mask'][batch['valid']].sum(1)).mean():.2f}")
+print(f"{len(first_demos)} demonstrations, {int(batch['valid'].sum())} steps: loss {mine:.4f} "
+      f"(library {kit:.4f}); an untrained policy is near log of the available actions, "
+      f"{np.log(batch['mask'][batch['valid']].sum(1)).mean():.2f}")
 assert abs(float(mine) - float(kit)) < 1e-5
 
 # %% [markdown]
@@ -147,7 +158,8 @@ from esd_lib.agent.policy import START_ACTION
 def forward_by_hand(net, obs, mask, prev):
     """Logits (T, 72) of one episode: observations (T, ...), mask (T, 72), previous actions (T,)."""
     x = (obs.images.float() / 255.0 - 0.5) / 0.25
-    s = torch.cat([net.cnn(x), net.bow(obs.bow), net.prev_action(prev)], dim=-1)  # s_t, one row per step
+    # s_t, one row per step
+    s = torch.cat([net.cnn(x), net.bow(obs.bow), net.prev_action(prev)], dim=-1)
     w_ih, w_hh = net.lstm.weight_ih_l0, net.lstm.weight_hh_l0
     b = net.lstm.bias_ih_l0 + net.lstm.bias_hh_l0
     h = c = torch.zeros(net.config.hidden)
@@ -165,7 +177,8 @@ seed_everything(0)
 net = NavPolicy(config.policy).eval()
 assert net.config.use_prev_action and net.config.image_size == bank.size
 in_room = np.flatnonzero(demos.world_index == 0)
-views, acts = demos.trajectory(int(in_room[np.argmax(demos.lengths[in_room])]))  # the room's longest
+# the room's longest
+views, acts = demos.trajectory(int(in_room[np.argmax(demos.lengths[in_room])]))
 obs = bank(np.zeros(len(views), dtype=np.int64), views)
 mask = torch.as_tensor(table[bank.keys(0, views)] >= 0)
 prev = torch.as_tensor(np.concatenate([[START_ACTION], acts[:-1]]))
@@ -173,12 +186,15 @@ with torch.no_grad():
     mine = forward_by_hand(net, obs, mask, prev)
     state, stepped = None, []
     for t in range(len(views)):  # the rollout's way: one step at a time, carrying (h, c)
-        logits, state = net.step(type(obs)(obs.images[t:t + 1], obs.bow[t:t + 1]), mask[t:t + 1], prev[t:t + 1], state)
+        logits, state = net.step(type(obs)(obs.images[t:t + 1], obs.bow[t:t + 1]), mask[t:t + 1],
+                                 prev[t:t + 1], state)
         stepped.append(logits[0])
     whole, _ = net.forward_features(net.encode(obs)[None], mask[None], prev[None])  # training's way
-assert torch.allclose(mine, torch.stack(stepped), atol=1e-5) and torch.allclose(mine, whole[0], atol=1e-5)
+assert (torch.allclose(mine, torch.stack(stepped), atol=1e-5)
+        and torch.allclose(mine, whole[0], atol=1e-5))
 print(f"a {len(views)}-step demonstration: logits by hand = NavPolicy.step = forward_features "
-      f"(max difference {float((mine - whole[0]).abs().max()):.1e}); {int(mask.sum(1).float().mean())} "
+      f"(max difference {float((mine - whole[0]).abs().max()):.1e}); "
+      f"{int(mask.sum(1).float().mean())} "
       "available actions per step on average")
 
 # %% [markdown]
@@ -200,10 +216,12 @@ from esd_lib.core.runtime import torch_threads
 from esd_lib.train.il import train_il
 
 room_demos = demos.subset(np.flatnonzero(demos.world_index == 0)[:48])
-room_demos = dataclasses.replace(room_demos, room_ids=room_demos.room_ids[:1])  # demonstrations of first_room only
+# demonstrations of first_room only
+room_demos = dataclasses.replace(room_demos, room_ids=room_demos.room_ids[:1])
 one_epoch = dataclasses.replace(config.il, epochs=1, progress=False)
 with tempfile.TemporaryDirectory() as tmp:
-    kit_net, kit_history = train_il(first_room, room_demos, [], [], one_epoch, run_dir=Path(tmp), policy=config.policy)
+    kit_net, kit_history = train_il(first_room, room_demos, [], [], one_epoch, run_dir=Path(tmp),
+                                    policy=config.policy)
 
 with torch_threads(one_epoch.threads):
     seed_everything(one_epoch.seed)
@@ -225,9 +243,11 @@ with torch_threads(one_epoch.threads):
         losses.append(loss.item())
 kit_state = kit_net.state_dict()
 off = max(float((v - kit_state[k]).abs().max()) for k, v in net.state_dict().items())
-assert np.allclose(losses, kit_history["step_loss"], atol=1e-5) and off < 1e-5, (losses, kit_history["step_loss"], off)
-print(f"{len(train)} demonstrations ({len(held)} held out), {len(losses)} Adam steps of K = {K}: losses "
-      f"{', '.join(f'{x:.3f}' for x in losses)}, as train_il's; the weights agree to {off:.1e}")
+assert np.allclose(losses, kit_history["step_loss"], atol=1e-5) and off < 1e-5, \
+    (losses, kit_history["step_loss"], off)
+print(f"{len(train)} demonstrations ({len(held)} held out), {len(losses)} Adam steps of K = {K}: "
+      f"losses {', '.join(f'{x:.3f}' for x in losses)}, as train_il's; "
+      f"the weights agree to {off:.1e}")
 del bank, batch, kit_net  # train_il builds its own bank
 
 # %% [markdown]
@@ -243,16 +263,19 @@ del bank, batch, kit_net  # train_il builds its own bank
 # %%
 for w in worlds.get("learned", []):
     w.prepare_images()  # build the segmenter's predictions into the cache (not into memory)
-jobs = il_jobs(config, run_dir)  # every IL row (and the kit recipe) x seed, each an independent training job
-done = run_training_jobs(jobs, workers, scheduler, worlds_of=lambda job: worlds[segmentation_of(job.method, config)])
+# every IL row (and the kit recipe) x seed, each an independent training job
+jobs = il_jobs(config, run_dir)
+done = run_training_jobs(jobs, workers, scheduler,
+                         worlds_of=lambda job: worlds[segmentation_of(job.method, config)])
 histories = {}
 for job, out in zip(jobs, done):
     history = out["history"]
     assert_loss_fell(history)
     histories[(job.method, job.seed)] = history
     best = int(np.nanargmax([x if x is not None else np.nan for x in history["val_SoL/s_max"]]))
-    print(f"{job.method:22s} seed {job.seed}: loss {history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}, "
-          f"best selection SoL/s_max {history['val_SoL/s_max'][best]:.3f} at epoch {best + 1} ({job_time(out)})")
+    print(f"{job.method:22s} seed {job.seed}: loss {history['train_loss'][0]:.3f} -> "
+          f"{history['train_loss'][-1]:.3f}, best selection SoL/s_max "
+          f"{history['val_SoL/s_max'][best]:.3f} at epoch {best + 1} ({job_time(out)})")
 
 # %%
 stay = run_episodes(StayPolicy(), train_worlds, select).summary()
@@ -271,7 +294,8 @@ for name, s, ls in (("Stay", stay, ":"), ("Random", rand, "-.")):
     axes[1].axhline(s["SoL/s_max"], color=method_colour(name), ls=ls, lw=1, label=name)
 axes[0].set(xlabel="epoch", ylabel="cross-entropy", title="solid: train, dashed: held-out")
 axes[1].set(xlabel="epoch", ylabel="SoL / s_max, selection starts")
-fig.legend(*axes[1].get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0), ncol=3, frameon=False)
+fig.legend(*axes[1].get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0),
+           ncol=3, frameon=False)
 fig.tight_layout()
 
 # %% [markdown]
@@ -284,8 +308,9 @@ fig.tight_layout()
 # %%
 main = load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0]))
 mine = run_episodes(main, train_worlds, select).summary()
-print(f"IL (RGB+Segm.) on the selection starts: SoL/s_max {mine['SoL/s_max']:.3f} (NoS {mine['NoS']:.1f}, "
-      f"stopped {mine['stopped']:.0%}) vs Stay {stay['SoL/s_max']:.3f} and Random {rand['SoL/s_max']:.3f}")
+print(f"IL (RGB+Segm.) on the selection starts: SoL/s_max {mine['SoL/s_max']:.3f} "
+      f"(NoS {mine['NoS']:.1f}, stopped {mine['stopped']:.0%}) vs Stay {stay['SoL/s_max']:.3f} "
+      f"and Random {rand['SoL/s_max']:.3f}")
 assert mine["SoL/s_max"] > max(stay["SoL/s_max"], rand["SoL/s_max"])
 
 # %% [markdown]
@@ -301,13 +326,14 @@ w = val_worlds[w_idx]
 starts = evaluation_starts(val_worlds, "val")
 starts = starts[starts[:, 0] == w_idx][:3]
 ep = run_episodes(main, val_worlds, starts)
-lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)  # most cells are near 1: spend the colours there
+# most cells are near 1: spend the colours there
+lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)
 fig, axes = map_grid([w.room] * len(starts))
 for i, ax in enumerate(axes):
     traj = ep.trajectory(i)
-    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi, extend="min",
-                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,
-                  colorbar_label="best heading's score / s_max", legend=i == 0)
+    plot_room_map(w.room, ax=ax, values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi,
+                  extend="min", trajectory=w.viewpoint(traj), best=w.viewpoint(w.best),
+                  label_objects=False, colorbar_label="best heading's score / s_max", legend=i == 0)
     ax.set_title(f"NoS {ep.nos[i]}, SoL {ep.sol[i] / w.s_max:.2f} s_max")
     print(f"start v{starts[i, 1]}: ends at {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()
@@ -327,14 +353,17 @@ fig.tight_layout()
 # %%
 study = json.loads((REPO / "benchmarks" / "results" / "il_study.json").read_text())
 rows = {name: row for name, row in study["rows"].items() if "SoL/s_max" in row}
-print(f"preset {study['preset']} {' '.join(study['overrides'])}, {study['test_starts']} test starts")
+print(f"preset {study['preset']} {' '.join(study['overrides'])}, "
+      f"{study['test_starts']} test starts")
 display(Table(["variant", "selection", "test", "± se", "NoS", "train s"],
-              [[name, row.get("select_SoL/s_max"), row["SoL/s_max"], row["SoL/s_max_se"], f"{row['NoS']:.1f}",
-                "" if "train_seconds" not in row else f"{row['train_seconds']:.1f}"] for name, row in rows.items()],
+              [[name, row.get("select_SoL/s_max"), row["SoL/s_max"], row["SoL/s_max_se"],
+                f"{row['NoS']:.1f}",
+                "" if "train_seconds" not in row else f"{row['train_seconds']:.1f}"]
+               for name, row in rows.items()],
               align="lrrrrr"))
 stay_gap = stay["SoL/s_max"] - rows["Stay"]["SoL/s_max"]
-print(f"Stay: selection {stay['SoL/s_max']:.3f} (this run's train rooms), test {rows['Stay']['SoL/s_max']:.3f}: "
-      f"the starts alone make a gap of {stay_gap:+.3f}")
+print(f"Stay: selection {stay['SoL/s_max']:.3f} (this run's train rooms), "
+      f"test {rows['Stay']['SoL/s_max']:.3f}: the starts alone make a gap of {stay_gap:+.3f}")
 names = [n for n in rows if "select_SoL/s_max" in rows[n]]
 for name in names:
     gap = rows[name]["select_SoL/s_max"] - rows[name]["SoL/s_max"]
@@ -343,13 +372,16 @@ fig, ax = plt.subplots(figsize=(8, 0.36 * len(names) + 1.2))
 y = np.arange(len(names))[::-1]
 ax.barh(y + 0.2, [rows[n]["select_SoL/s_max"] for n in names], 0.4, color="#2171b5",
         label="selection (train rooms' held-out starts): chooses")
-ax.barh(y - 0.2, [rows[n]["SoL/s_max"] for n in names], 0.4, xerr=[rows[n]["SoL/s_max_se"] for n in names],
+ax.barh(y - 0.2, [rows[n]["SoL/s_max"] for n in names], 0.4,
+        xerr=[rows[n]["SoL/s_max_se"] for n in names],
         color="#bdbdbd", label="test (val/test rooms): reported only")
 for base in ("Stay", "Random"):
-    ax.axvline(rows[base]["SoL/s_max"], color=method_colour(base), ls="--", lw=1, label=f"{base}, test")
+    ax.axvline(rows[base]["SoL/s_max"], color=method_colour(base), ls="--", lw=1,
+               label=f"{base}, test")
 ax.set_yticks(y, names)
 ax.set(xlim=(0.6, 0.9), xlabel="SoL / s_max", title="IL (RGB+Segm.), one change at a time")
-ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)  # below the bars, not over them
+# below the bars, not over them
+ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)
 fig.tight_layout()
 assert rows["preset"]["SoL/s_max"] > max(rows["Stay"]["SoL/s_max"], rows["Random"]["SoL/s_max"])
 
@@ -362,7 +394,8 @@ assert rows["preset"]["SoL/s_max"] > max(rows["Stay"]["SoL/s_max"], rows["Random
 # further on the selection starts, at a proportional cost in time.
 
 # %%
-study_config = load_config(study["preset"], study["overrides"])  # the settings the study started from
+# the settings the study started from
+study_config = load_config(study["preset"], study["overrides"])
 for name in ("preset", "100 trajectories per step (paper's K)"):
     k = dict(x.split("=") for x in rows[name]["settings"]).get("il.batch_trajectories",
                                                                 study_config.il.batch_trajectories)
@@ -371,12 +404,15 @@ for name in ("preset", "100 trajectories per step (paper's K)"):
 for alternative in ("paper's band target (random)", "100 trajectories per step (paper's K)"):
     sel = {n: rows[n]["select_SoL/s_max"] for n in ("preset", alternative)}
     chosen = max(sel, key=sel.get)
-    print(f"preset {sel['preset']:.3f} vs {alternative} {sel[alternative]:.3f} on selection: {chosen} chosen "
-          f"(test, not used: {rows['preset']['SoL/s_max']:.3f} vs {rows[alternative]['SoL/s_max']:.3f})")
-    assert chosen == "preset", f"the selection starts favour {alternative}: the quick preset should use it"
+    print(f"preset {sel['preset']:.3f} vs {alternative} {sel[alternative]:.3f} on selection: "
+          f"{chosen} chosen (test, not used: {rows['preset']['SoL/s_max']:.3f} vs "
+          f"{rows[alternative]['SoL/s_max']:.3f})")
+    assert chosen == "preset", \
+        f"the selection starts favour {alternative}: the quick preset should use it"
 for name in ("twice the demonstrations", "twice the epochs"):
     gain = rows[name]["select_SoL/s_max"] - rows["preset"]["select_SoL/s_max"]
-    print(f"{name}: {gain:+.3f} on selection, {rows[name]['train_seconds'] / rows['preset']['train_seconds']:.1f}x "
+    print(f"{name}: {gain:+.3f} on selection, "
+          f"{rows[name]['train_seconds'] / rows['preset']['train_seconds']:.1f}x "
           "the training time")
 
 # %% [markdown]
@@ -406,25 +442,33 @@ kit = "Learned (kit recipe)"
 kit_worlds = worlds[segmentation_of(kit, config)]
 target, valid = lookahead_targets(kit_worlds[0])
 pred = torch.zeros(len(target), 8)
-by_hand = float((((pred - torch.from_numpy(target)) ** 2) * torch.from_numpy(valid)).sum() / valid.sum())
-assert abs(by_hand - float(masked_mse(pred, torch.from_numpy(target), torch.from_numpy(valid).float()))) < 1e-6
-print(f"{kit_worlds[0].room_id}: {valid.mean():.0%} of the (view, heading ahead) pairs are free steps; "
-      f"predicting 0 everywhere costs L = {by_hand:.4f}")
+by_hand = float((((pred - torch.from_numpy(target)) ** 2) * torch.from_numpy(valid)).sum()
+                / valid.sum())
+assert abs(by_hand - float(masked_mse(pred, torch.from_numpy(target),
+                                      torch.from_numpy(valid).float()))) < 1e-6
+print(f"{kit_worlds[0].room_id}: {valid.mean():.0%} of the (view, heading ahead) pairs are "
+      f"free steps; predicting 0 everywhere costs L = {by_hand:.4f}")
 kit_history = histories[(kit, seeds[0])]
 kit_ep = run_episodes(load_method_policy(run_dir, kit, seeds[0], config), kit_worlds, select)
 around_ep = run_episodes(LookAroundPolicy(), kit_worlds, select)
 assert (kit_ep.sol >= around_ep.sol - 1e-6).all(), "the look-ahead must never end below Look around"
-walked = np.array([kit_ep.trajectory(i)[-1] // 8 != kit_ep.trajectory(i)[0] // 8 for i in range(len(kit_ep.sol))])
+walked = np.array([kit_ep.trajectory(i)[-1] // 8 != kit_ep.trajectory(i)[0] // 8
+                   for i in range(len(kit_ep.sol))])
 gain = (kit_ep.sol - around_ep.sol) / kit_ep.s_max
-print(f"{kit} on the selection starts: SoL/s_max {kit_ep.summary()['SoL/s_max']:.4f} vs Look around "
-      f"{around_ep.summary()['SoL/s_max']:.4f}; it ends at another position from {walked.mean():.0%} of the "
-      f"starts, gaining {gain[walked].mean() if walked.any() else 0.0:+.4f} s_max there (NoS {kit_ep.nos.mean():.1f})")
+print(f"{kit} on the selection starts: SoL/s_max {kit_ep.summary()['SoL/s_max']:.4f} "
+      f"vs Look around {around_ep.summary()['SoL/s_max']:.4f}; it ends at another position "
+      f"from {walked.mean():.0%} of the starts, gaining "
+      f"{gain[walked].mean() if walked.any() else 0.0:+.4f} s_max there "
+      f"(NoS {kit_ep.nos.mean():.1f})")
 fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.2))
-axes[0].plot(kit_history["epoch"], kit_history["train_loss"], marker="o", ms=4, color=method_colour(kit))
-axes[0].set(xlabel="epoch", ylabel="masked MSE of the scores ahead", title="look-ahead regression, train")
-axes[1].plot(kit_history["epoch"], kit_history["val_SoL/s_max"], marker="o", ms=4, color=method_colour(kit),
-             label=kit)
-axes[1].axhline(around_ep.summary()["SoL/s_max"], color=method_colour("Look around"), ls=":", label="Look around")
+axes[0].plot(kit_history["epoch"], kit_history["train_loss"], marker="o", ms=4,
+             color=method_colour(kit))
+axes[0].set(xlabel="epoch", ylabel="masked MSE of the scores ahead",
+            title="look-ahead regression, train")
+axes[1].plot(kit_history["epoch"], kit_history["val_SoL/s_max"], marker="o", ms=4,
+             color=method_colour(kit), label=kit)
+axes[1].axhline(around_ep.summary()["SoL/s_max"], color=method_colour("Look around"), ls=":",
+                label="Look around")
 axes[1].set(xlabel="epoch", ylabel="SoL / s_max, selection starts")
 axes[1].legend(fontsize=8)
 fig.tight_layout()
@@ -460,8 +504,10 @@ check("04.1", answer, worlds=train_worlds, demos=config.demos)
 # policy trained with it stop earlier (NoS) or better?
 
 # %%
-bank = ObservationBank(first_room, config.policy.variant, config.policy.image_size)  # the first room's batch again
-batch = make_batch(demos.subset(np.flatnonzero(demos.world_index == 0)[:8]), np.arange(8), bank, bank.transitions)
+# the first room's batch again
+bank = ObservationBank(first_room, config.policy.variant, config.policy.image_size)
+batch = make_batch(demos.subset(np.flatnonzero(demos.world_index == 0)[:8]), np.arange(8),
+                   bank, bank.transitions)
 answer = None  # a function loss(logits, targets, stop_weight)
 check("04.2", answer, net=net, bank=bank, batch=batch)
 

@@ -35,8 +35,9 @@ preset = "quick"
 # settings changed for the whole run, each "key=value", e.g. ["score.lam=1", "il.epochs=4"]
 overrides = []
 run_dir = "runs/quick"
-# where the training jobs run: 1 = one after the other in this kernel, with progress bars; N = a local
-# dask cluster of N single-threaded worker processes; scheduler = a running dask scheduler's address
+# where the training jobs run: 1 = one after the other in this kernel, with progress bars;
+# N = a local dask cluster of N single-threaded worker processes; scheduler = a running dask
+# scheduler's address
 workers = 1
 scheduler = None
 
@@ -56,7 +57,14 @@ from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
 from esd_lib.evaluation.table import evaluation_starts
-from esd_lib.pipeline import best_checkpoint, job_time, load_worlds, rl_jobs, run_folder, run_training_jobs
+from esd_lib.pipeline import (
+    best_checkpoint,
+    job_time,
+    load_worlds,
+    rl_jobs,
+    run_folder,
+    run_training_jobs,
+)
 from esd_lib.train.rl import episode_returns, literature_recipe, policy_shift, reinforce_loss
 
 use_style()
@@ -70,7 +78,8 @@ paper = config.rl
 tuned = literature_recipe(paper)
 print("paper recipe:", paper)
 print("literature recipe (the extra row):", tuned)
-assert (tuned.updates, tuned.episodes_per_update) == (paper.updates, paper.episodes_per_update), tuned
+assert ((tuned.updates, tuned.episodes_per_update)
+        == (paper.updates, paper.episodes_per_update)), tuned
 
 # %% [markdown]
 # ## Returns, baseline and loss, written out
@@ -82,7 +91,8 @@ assert (tuned.updates, tuned.episodes_per_update) == (paper.updates, paper.episo
 
 # %%
 def returns_of(scores, rho, beta):
-    """Scores s_0..s_T of one episode (the STOP step repeats the last) -> rewards and returns G_t."""
+    ("""Scores s_0..s_T of one episode (the STOP step repeats the last) -> rewards and returns """
+     """G_t.""")
     p = np.array(scores) - rho * np.arange(len(scores))
     r = np.diff(p)
     g = np.zeros_like(r)
@@ -116,7 +126,8 @@ lp = torch.log(torch.tensor([[0.5, 0.25, 0.9, 0.0]])).clamp(min=-50).requires_gr
 G = torch.tensor([[0.37, 0.18, -0.01, 0.0]])
 b = torch.tensor([0.1, 0.1, 0.0, 0.0])
 mask = torch.tensor([[1.0, 1.0, 1.0, 0.0]])
-three = dataclasses.replace(ep, step_mask=mask.bool().numpy(), log_probs=lp, entropies=torch.zeros_like(lp))
+three = dataclasses.replace(ep, step_mask=mask.bool().numpy(), log_probs=lp,
+                            entropies=torch.zeros_like(lp))
 assert torch.allclose(reinforce(lp, G, b, mask), reinforce_loss(three, G, b, entropy_coef=0.0))
 
 # %% [markdown]
@@ -146,7 +157,8 @@ one_room = train_worlds[:1]
 room_starts = all_starts(one_room, "train")
 one_update = dataclasses.replace(paper, updates=1, episodes_per_update=8, progress=False)
 with tempfile.TemporaryDirectory() as tmp:
-    kit_net, kit_history = train_rl(one_room, room_starts, [], [], one_update, run_dir=Path(tmp), init=il_checkpoint)
+    kit_net, kit_history = train_rl(one_room, room_starts, [], [], one_update, run_dir=Path(tmp),
+                                    init=il_checkpoint)
 
 with torch_threads(one_update.threads):
     seed_everything(one_update.seed)
@@ -156,8 +168,8 @@ with torch_threads(one_update.threads):
     bank = ObservationBank(one_room, net.config.variant, net.config.image_size)
     rng = np.random.default_rng([one_update.seed, 0])  # update 0's generator
     picked = room_starts[rng.integers(len(room_starts), size=one_update.episodes_per_update)]
-    ep = run_episodes(net, one_room, picked, greedy=False, seed=int(rng.integers(2**31)), batch=len(picked),
-                      train=True, observations=bank)
+    ep = run_episodes(net, one_room, picked, greedy=False, seed=int(rng.integers(2**31)),
+                      batch=len(picked), train=True, observations=bank)
     _, G = episode_returns(ep, one_update.rho, one_update.beta)
     baseline = torch.zeros(HORIZON)  # b_t before the first update
     mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
@@ -174,26 +186,30 @@ with torch_threads(one_update.threads):
     baseline = one_update.baseline_decay * baseline + (1 - one_update.baseline_decay) * mean_g
 kit_state = kit_net.state_dict()
 off = max(float((v - kit_state[k]).abs().max()) for k, v in net.state_dict().items())
-assert off < 1e-5 and abs(float(baseline[0]) - kit_history["baseline"][0]) < 1e-6, (off, baseline[0], kit_history)
-print(f"{len(ep)} episodes (NoS {ep.nos.tolist()}), mean G_0 {float(G[:, 0].mean()):+.4f}, loss {float(loss.detach()):+.4f}; "
-      f"b_0 after the update {float(baseline[0]):+.5f} (train_rl: {kit_history['baseline'][0]:+.5f}); "
+assert off < 1e-5 and abs(float(baseline[0]) - kit_history["baseline"][0]) < 1e-6, \
+    (off, baseline[0], kit_history)
+print(f"{len(ep)} episodes (NoS {ep.nos.tolist()}), mean G_0 {float(G[:, 0].mean()):+.4f}, "
+      f"loss {float(loss.detach()):+.4f}; b_0 after the update {float(baseline[0]):+.5f} "
+      f"(train_rl: {kit_history['baseline'][0]:+.5f}); "
       f"the weights agree to {off:.1e}")
 
 # %% [markdown]
 # ## Three REINFORCE runs
 
 # %%
-jobs = rl_jobs(config, run_dir)  # IL+RL, RL from scratch, IL+RL with the literature's recipe, per seed
+# IL+RL, RL from scratch, IL+RL with the literature's recipe, per seed
+jobs = rl_jobs(config, run_dir)
 done = run_training_jobs(jobs, workers, scheduler, worlds_of=lambda job: train_worlds)
 runs = {}
 for job, out in zip(jobs, done):
     history = out["history"]
     runs[(job.method, job.seed)] = history
     v = history["val_SoL/s_max"]
-    print(f"{job.method:36s} seed {job.seed}: mean return {np.mean(history['mean_return'][:5]):+.3f} -> "
+    print(f"{job.method:36s} seed {job.seed}: mean return "
+          f"{np.mean(history['mean_return'][:5]):+.3f} -> "
           f"{np.mean(history['mean_return'][-5:]):+.3f}; selection SoL/s_max {v[0]:.3f} at update "
-          f"{history['val_update'][0]} (the initial policy) -> {v[-1]:.3f} at update {history['val_update'][-1]} "
-          f"(best of updates >= 1: {max(v[1:]):.3f}; {job_time(out)})")
+          f"{history['val_update'][0]} (the initial policy) -> {v[-1]:.3f} at update "
+          f"{history['val_update'][-1]} (best of updates >= 1: {max(v[1:]):.3f}; {job_time(out)})")
 
 # %% [markdown]
 # ## How far did fine-tuning move the policy?
@@ -208,11 +224,13 @@ shifts = {}
 for job in jobs:
     if job.init is None:
         continue
-    shifts[(job.method, job.seed)] = policy_shift(load_policy(job.init), load_policy(job.folder / "best.pt"),
+    shifts[(job.method, job.seed)] = policy_shift(load_policy(job.init),
+                                                  load_policy(job.folder / "best.pt"),
                                                   train_worlds, select)
     s = shifts[(job.method, job.seed)]
-    print(f"{job.method:36s} seed {job.seed}: KL(IL || fine-tuned) at t = 0 {s['kl_first_action']:.2e} nats; "
-          f"greedy first action changed at {s['greedy_first_action_changed']:.1%} of {s['starts']} selection starts")
+    print(f"{job.method:36s} seed {job.seed}: KL(IL || fine-tuned) at t = 0 "
+          f"{s['kl_first_action']:.2e} nats; greedy first action changed at "
+          f"{s['greedy_first_action_changed']:.1%} of {s['starts']} selection starts")
 
 # %% [markdown]
 # ## Learning curves
@@ -226,7 +244,8 @@ for job in jobs:
 
 # %%
 # one colour, line style and marker per run (the method's colour first), so no two curves look alike
-styles = run_styles([f"{m} s{seed}" for m, seed in runs], {f"{m} s{seed}": method_colour(m) for m, seed in runs})
+styles = run_styles([f"{m} s{seed}" for m, seed in runs],
+                    {f"{m} s{seed}": method_colour(m) for m, seed in runs})
 fig, axes = plt.subplots(2, 2, figsize=(8.5, 6.2))
 axes = axes.ravel()
 for (method, seed), h in runs.items():
@@ -234,9 +253,11 @@ for (method, seed), h in runs.items():
     axes[0].plot(h["update"], h["mean_return"], color=st["color"], ls=st["ls"], alpha=0.8)
     axes[1].plot(h["update"], h["baseline"], color=st["color"], ls=st["ls"])
     axes[2].plot(h["val_update"], h["val_SoL/s_max"], **st, ms=4, label=f"{method} s{seed}")
-il_start = run_episodes(load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0])), train_worlds, select)
+il_start = run_episodes(load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0])),
+                        train_worlds, select)
 axes[2].axhline(il_start.summary()["SoL/s_max"], color="k", lw=1, ls=":", label="IL start")
-for ax, title in zip(axes, ["mean return G_0 per update", "moving-average baseline b_0", "SoL / s_max, selection starts"]):
+for ax, title in zip(axes, ["mean return G_0 per update", "moving-average baseline b_0",
+                            "SoL / s_max, selection starts"]):
     ax.set(title=title, xlabel="update")
 axes[3].axis("off")  # the fourth panel holds the legend, so the curves keep the full width
 axes[3].legend(*axes[2].get_legend_handles_labels(), loc="center", frameon=False)
@@ -262,12 +283,14 @@ assert all(np.isfinite(h["mean_return"]).all() for h in runs.values())
 # %%
 from esd_lib.train.rl import DIAGNOSTICS
 
-recorded = {k: h for k, h in runs.items() if all(len(h[d]) == len(h["update"]) for d in DIAGNOSTICS)}
+recorded = {k: h for k, h in runs.items()
+            if all(len(h[d]) == len(h["update"]) for d in DIAGNOSTICS)}
 if not recorded:
     print("these checkpoints were trained before the diagnostics were recorded: rerun notebook 05 "
           "with a fresh run folder to see them")
 else:
-    panels = (("grad_norm", "gradient norm (before clipping)"), ("param_change", "parameter step norm"),
+    panels = (("grad_norm", "gradient norm (before clipping)"),
+              ("param_change", "parameter step norm"),
               ("entropy", "policy entropy (nats)"), ("p_greedy", "p(greedy action)"),
               ("stop_at_once", "share of episodes that STOP at once"))
     fig, axes = plt.subplots(2, 3, figsize=(8.5, 5.2))
@@ -279,16 +302,18 @@ else:
         ax.set_xlabel("update")
     axes.flat[-1].axis("off")
     axes.flat[-1].legend([plt.Line2D([], [], **styles[f"{m} s{s_}"]) for m, s_ in recorded],
-                         [f"{m} s{s_}" for m, s_ in recorded], loc="center", frameon=False, fontsize=8)
+                         [f"{m} s{s_}" for m, s_ in recorded], loc="center", frameon=False,
+                         fontsize=8)
     fig.tight_layout()
     for (method, seed), h in recorded.items():
         g_stop = np.nanmean(h["return_stopped_at_once"][:10])
         g_walk = np.nanmean(h["return_walked"][:10])
-        print(f"{method} s{seed}: p(greedy) {h['p_greedy'][0]:.3f} -> {h['p_greedy'][-1]:.3f}, entropy "
-              f"{h['entropy'][0]:.2f} -> {h['entropy'][-1]:.2f}; first 10 updates: G_0 {g_stop:+.3f} if it "
-              f"stopped at once, {g_walk:+.3f} if it walked; stops at once {h['stop_at_once'][0]:.0%} -> "
-              f"{h['stop_at_once'][-1]:.0%}")
-    assert all(np.isfinite(h["grad_norm"]).all() and min(h["param_change"]) > 0 for h in recorded.values())
+        print(f"{method} s{seed}: p(greedy) {h['p_greedy'][0]:.3f} -> {h['p_greedy'][-1]:.3f}, "
+              f"entropy {h['entropy'][0]:.2f} -> {h['entropy'][-1]:.2f}; first 10 updates: "
+              f"G_0 {g_stop:+.3f} if it stopped at once, {g_walk:+.3f} if it walked; "
+              f"stops at once {h['stop_at_once'][0]:.0%} -> {h['stop_at_once'][-1]:.0%}")
+    assert all(np.isfinite(h["grad_norm"]).all() and min(h["param_change"]) > 0
+               for h in recorded.values())
     scratch = next((h for (m, _), h in recorded.items() if m == "RL (RGB+Segm.)"), None)
     if scratch is not None:
         g_stop = np.nanmean(scratch["return_stopped_at_once"][:10])
@@ -296,20 +321,23 @@ else:
         nos = dict(zip(scratch["val_update"], scratch["val_NoS"]))
         first, last = min(nos), max(nos)
         display(Markdown(
-            "**Why RL from scratch ends up stopping at once.** Its policy starts near uniform over the "
-            f"available actions and {'stays so' if scratch['p_greedy'][-1] < 0.1 else 'sharpens'}: p(greedy) {scratch['p_greedy'][0]:.3f} -> "
-            f"{scratch['p_greedy'][-1]:.3f}, entropy {scratch['entropy'][0]:.2f} -> {scratch['entropy'][-1]:.2f} "
+            "**Why RL from scratch ends up stopping at once.** Its policy starts near uniform "
+            f"over the available actions and "
+            f"{'stays so' if scratch['p_greedy'][-1] < 0.1 else 'sharpens'}: "
+            f"p(greedy) {scratch['p_greedy'][0]:.3f} -> {scratch['p_greedy'][-1]:.3f}, "
+            f"entropy {scratch['entropy'][0]:.2f} -> {scratch['entropy'][-1]:.2f} "
             f"nats (log 72 = {np.log(72):.2f}), and its sampled episodes stop at once at "
-            f"{scratch['stop_at_once'][0]:.0%} -> {scratch['stop_at_once'][-1]:.0%}. In its first 10 updates "
-            f"an episode that stopped at once returned G_0 = {g_stop:+.3f} on average and one that walked "
-            f"{g_walk:+.3f}"
-            + (" (a random walk mostly ends worse than its start and pays the step cost), so each update "
-               "nudges STOP up. " if g_stop > g_walk else ", so the updates did not favour STOP. ")
-            + f"In a near-uniform policy a nudge is enough to make STOP the most likely action: the greedy "
-            f"policy's NoS on the selection starts went from {nos[first]:.1f} at update {first} to "
-            f"{nos[last]:.1f} at update {last}"
-            + (". The table evaluates greedily, so RL from scratch stops early while its samples still "
-               "wander. " if nos[last] < nos[first] else ". ")
+            f"{scratch['stop_at_once'][0]:.0%} -> {scratch['stop_at_once'][-1]:.0%}. In its first "
+            f"10 updates an episode that stopped at once returned G_0 = {g_stop:+.3f} on average "
+            f"and one that walked {g_walk:+.3f}"
+            + (" (a random walk mostly ends worse than its start and pays the step cost), so each "
+               "update nudges STOP up. " if g_stop > g_walk
+               else ", so the updates did not favour STOP. ")
+            + f"In a near-uniform policy a nudge is enough to make STOP the most likely action: "
+            f"the greedy policy's NoS on the selection starts went from {nos[first]:.1f} at update "
+            f"{first} to {nos[last]:.1f} at update {last}"
+            + (". The table evaluates greedily, so RL from scratch stops early while its samples "
+               "still wander. " if nos[last] < nos[first] else ". ")
             + "An IL start walks toward good views from the first update, "
             "which is why the paper fine-tunes IL instead."))
 
@@ -331,27 +359,33 @@ starts = evaluation_starts(val_worlds, "val")
 starts = starts[starts[:, 0] == 0]
 episodes = [run_episodes(pol, val_worlds, starts) for pol in (before, after)]
 differ = [i for i in range(len(starts)) if episodes[0].trajectory(i) != episodes[1].trajectory(i)]
-walk = [i for i in range(len(starts)) if max(episodes[0].nos[i], episodes[1].nos[i]) > 0 and i not in differ]
+walk = [i for i in range(len(starts))
+        if max(episodes[0].nos[i], episodes[1].nos[i]) > 0 and i not in differ]
 shown = (differ + walk + list(range(len(starts))))[:2]
-print(f"{len(differ)} of the room's {len(starts)} validation starts go different ways after fine-tuning; "
-      f"{len(walk)} more walk at all; drawn: starts {[int(starts[i, 1]) for i in shown]}")
+print(f"{len(differ)} of the room's {len(starts)} validation starts go different ways "
+      f"after fine-tuning; {len(walk)} more walk at all; "
+      f"drawn: starts {[int(starts[i, 1]) for i in shown]}")
 starts = starts[shown]
-lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)  # most cells are near 1: spend the colours there
+# most cells are near 1: spend the colours there
+lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)
 fig, axes = plt.subplots(2, len(starts), figsize=(4.25 * len(starts), 9), squeeze=False)
 same = True
 for row, (name, pol) in enumerate([("IL", before), ("IL+RL", after)]):
     ep = run_episodes(pol, val_worlds, starts)
     for i in range(len(starts)):
-        plot_room_map(w.room, ax=axes[row, i], values=best_per_position(w.score) / w.s_max, vmin=lo, vmax=hi,
-                      trajectory=w.viewpoint(ep.trajectory(i)), best=w.viewpoint(w.best), label_objects=False,
-                      colorbar_label="best heading's score / s_max", extend="min", legend=row == 0 and i == 0)
+        plot_room_map(w.room, ax=axes[row, i], values=best_per_position(w.score) / w.s_max,
+                      vmin=lo, vmax=hi, trajectory=w.viewpoint(ep.trajectory(i)),
+                      best=w.viewpoint(w.best), label_objects=False,
+                      colorbar_label="best heading's score / s_max", extend="min",
+                      legend=row == 0 and i == 0)
         axes[row, i].set_title(f"{name}: NoS {ep.nos[i]}, SoL {ep.sol[i] / w.s_max:.2f} s_max")
     if row == 0:
         first = [ep.trajectory(i) for i in range(len(starts))]
     else:
         same = all(first[i] == ep.trajectory(i) for i in range(len(starts)))
 fig.tight_layout()
-print("fine-tuning left these episodes unchanged" if same else "fine-tuning changed where these episodes go")
+print("fine-tuning left these episodes unchanged" if same
+      else "fine-tuning changed where these episodes go")
 
 # %% [markdown]
 # ## How many updates? A measured budget
@@ -369,17 +403,23 @@ styles = run_styles(list(budget["recipes"]))
 fig, ax = plt.subplots(figsize=(8.5, 4.6))
 for name, row in budget["recipes"].items():
     ax.plot(row["val_update"], row["val_SoL/s_max"], ms=4, **styles[name], label=name)
-    print(f"{name:34s} {row['seconds_per_update']:.2f} s/update, best at update {row['best_update']:3d}: "
+    print(f"{name:34s} {row['seconds_per_update']:.2f} s/update, "
+          f"best at update {row['best_update']:3d}: "
           f"selection {max(row['val_SoL/s_max']):.3f} (update 0: {row['val_SoL/s_max'][0]:.3f}), "
           f"test {row['test_SoL/s_max_of_best']:.3f}")
-ax.axvline(config.rl.updates, color="k", lw=0.8, ls=":", label=f"this run's rl.updates = {config.rl.updates}")
-ax.set(xlabel="update", ylabel="SoL / s_max, selection starts", title=f"REINFORCE budget ({budget['preset']} preset)")
-ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)  # below the curves
+ax.axvline(config.rl.updates, color="k", lw=0.8, ls=":",
+           label=f"this run's rl.updates = {config.rl.updates}")
+ax.set(xlabel="update", ylabel="SoL / s_max, selection starts",
+       title=f"REINFORCE budget ({budget['preset']} preset)")
+# below the curves
+ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
 fig.tight_layout()
-print(f"test starts: Stay {budget['baselines']['Stay']:.3f}, Random {budget['baselines']['Random']:.3f}")
+print(f"test starts: Stay {budget['baselines']['Stay']:.3f}, "
+      f"Random {budget['baselines']['Random']:.3f}")
 paper_curve = budget["recipes"]["IL+RL, paper recipe (SGD 1e-3)"]["val_SoL/s_max"]
-print(f"paper recipe: the selection score moves at most {max(abs(x - paper_curve[0]) for x in paper_curve):.3f} "
-      f"from its IL start over {budget['recipes']['IL+RL, paper recipe (SGD 1e-3)']['updates']} updates")
+print(f"paper recipe: the selection score moves at most "
+      f"{max(abs(x - paper_curve[0]) for x in paper_curve):.3f} from its IL start over "
+      f"{budget['recipes']['IL+RL, paper recipe (SGD 1e-3)']['updates']} updates")
 
 # %% [markdown]
 # ## Takeaway
@@ -431,4 +471,5 @@ check("05.3", answer, rho=paper.rho)
 one_room = train_worlds[:1]
 answer = None  # a function update(ep, returns, baseline, config)
 check("05.4", answer, init=best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0]), worlds=one_room,
-      starts=all_starts(one_room, "train"), config=dataclasses.replace(paper, episodes_per_update=4))
+      starts=all_starts(one_room, "train"),
+      config=dataclasses.replace(paper, episodes_per_update=4))

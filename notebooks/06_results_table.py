@@ -54,7 +54,14 @@ from matplotlib.patches import Patch
 
 from esd_lib.agent.episodes import run_episodes
 from esd_lib.app.instructions import describe_action
-from esd_lib.app.plots import best_per_position, clipped_scale, map_grid, plot_room_map, use_style, wrap
+from esd_lib.app.plots import (
+    best_per_position,
+    clipped_scale,
+    map_grid,
+    plot_room_map,
+    use_style,
+    wrap,
+)
 from esd_lib.app.tables import Table
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
@@ -95,8 +102,9 @@ worlds = load_worlds_by_segmentation(config, "valtest", (config.segmentation, "o
 test_worlds = worlds[config.segmentation]
 starts = {k: evaluation_starts(test_worlds, k) for k in ("val", "test")}
 metrics = ALL_METRICS if config.meteor else tuple(m for m in ALL_METRICS if m != "METEOR")
-print(f"{len(test_worlds)} val/test rooms: {len(starts['test'])} test starts, {len(starts['val'])} validation "
-      f"starts; seeds {seeds}" + ("" if config.meteor else "; METEOR left out (meteor=false)"))
+print(f"{len(test_worlds)} val/test rooms: {len(starts['test'])} test starts, "
+      f"{len(starts['val'])} validation starts; seeds {seeds}"
+      + ("" if config.meteor else "; METEOR left out (meteor=false)"))
 
 # %% [markdown]
 # ## SoL and NoS, written out
@@ -113,10 +121,11 @@ for method in METHOD_DIRS:
                         worlds[segmentation_of(method, config)], seed))
 results = evaluate_runs(runs, starts, metrics=metrics)
 random_run = next(r for r in runs if r.method == "Random")
-ep = run_episodes(random_run.policy, test_worlds, starts["test"], greedy=False, seed=random_run.seed)
+ep = run_episodes(random_run.policy, test_worlds, starts["test"], greedy=False,
+                  seed=random_run.seed)
 nos, sol = ep.nos.mean(), ep.sol.mean()
-print(f"Random seed {random_run.seed}: NoS = mean steps = {nos:.2f}, SoL = mean final score = {sol:.4f}, "
-      f"stopped {ep.stopped.mean():.0%}")
+print(f"Random seed {random_run.seed}: NoS = mean steps = {nos:.2f}, "
+      f"SoL = mean final score = {sol:.4f}, stopped {ep.stopped.mean():.0%}")
 if len(seeds) == 1:
     assert abs(results["Random"]["NoS"] - nos) < 1e-9 and abs(results["Random"]["SoL"] - sol) < 1e-9
 
@@ -130,7 +139,8 @@ if len(seeds) == 1:
 # %%
 direct = np.mean([test_worlds[w].score[v // 8 * 8:v // 8 * 8 + 8].max() / test_worlds[w].s_max
                   for w, v in starts["test"]])
-print(f"Look around SoL/s_max: table {results['Look around']['SoL/s_max']:.4f}, by hand {direct:.4f}")
+print(f"Look around SoL/s_max: table {results['Look around']['SoL/s_max']:.4f}, "
+      f"by hand {direct:.4f}")
 assert abs(results["Look around"]["SoL/s_max"] - direct) < 1e-6
 
 # %% [markdown]
@@ -142,7 +152,8 @@ assert abs(results["Look around"]["SoL/s_max"] - direct) < 1e-6
 # %%
 w = test_worlds[0]
 refs = ground_truth(w)
-print(f"{w.room_id}: {len(w.targets())} viewpoints in [0.95 s_max, s_max], {len(refs)} distinct captions:")
+print(f"{w.room_id}: {len(w.targets())} viewpoints in [0.95 s_max, s_max], "
+      f"{len(refs)} distinct captions:")
 for r in refs[:6]:
     print("  ", r)
 
@@ -153,9 +164,9 @@ for r in refs[:6]:
 fine_tuned = [m for m in METHOD_DIRS if REGISTRY[m].training in ("rl", "il+rl")]
 selections = [rl_selection(run_dir, m, seed) for m in fine_tuned for seed in seeds]
 for sel in selections:
-    print(f"{sel['method']}, seed {sel['seed']}: best.pt is update {sel['chosen_update']} (selection SoL/s_max "
-          f"{sel['selection_SoL/s_max']:.4f}); update 0, the initial policy (never chosen): "
-          f"{sel['update_0_selection_SoL/s_max']:.4f}")
+    print(f"{sel['method']}, seed {sel['seed']}: best.pt is update {sel['chosen_update']} "
+          f"(selection SoL/s_max {sel['selection_SoL/s_max']:.4f}); "
+          f"update 0, the initial policy (never chosen): {sel['update_0_selection_SoL/s_max']:.4f}")
     assert sel["chosen_update"] >= 1
 
 # %%
@@ -164,11 +175,13 @@ extra = {m: public(r) for m, r in results.items() if m not in METHODS}
 comparisons = [compare(results, m, y) for m in METHOD_DIRS for y in YARDSTICKS]
 orderings = judge_orderings(results)
 paths = write_results(main, run_dir, meta={
-    "preset": config.name, "commit": git_commit(), "seeds": list(seeds), "test starts": len(starts["test"]),
-    "val starts": len(starts["val"]), "rooms": len(test_worlds), "metrics": list(metrics),
+    "preset": config.name, "commit": git_commit(), "seeds": list(seeds),
+    "test starts": len(starts["test"]), "val starts": len(starts["val"]), "rooms": len(test_worlds),
+    "metrics": list(metrics),
     "protocol": f"demos.target={config.demos.target}, K={config.il.batch_trajectories}",
     "rl_selection": selections, "comparisons": [c.to_dict() for c in comparisons],
-    "orderings": {o.name: {"verdict": o.verdict, "pairs": [p.to_dict() for p in o.pairs]} for o in orderings}})
+    "orderings": {o.name: {"verdict": o.verdict, "pairs": [p.to_dict() for p in o.pairs]}
+                  for o in orderings}})
 (run_dir / "results_extra.json").write_text(json.dumps(extra, indent=1) + "\n")
 write_starts(results, run_dir, starts["test"])  # per-start values: seeds are pooled from them
 display(Markdown(compact_markdown(results)))  # the columns compared first; every column below
@@ -189,9 +202,9 @@ def protocol_banner(config, results) -> str:
            f"{max(theirs):.1f} in the paper")
     if not changed:
         return f"**Protocol: the paper's** (preset `{config.name}`): {nos}."
-    return (f"**Protocol: not the paper's.** Preset `{config.name}` uses {'; '.join(changed)}; {nos}. "
-            f"Compare NoS with the paper's on the paper preset (`--preset paper`), which keeps the "
-            f"paper's protocol.")
+    return (f"**Protocol: not the paper's.** Preset `{config.name}` uses {'; '.join(changed)}; "
+            f"{nos}. Compare NoS with the paper's on the paper preset (`--preset paper`), which "
+            f"keeps the paper's protocol.")
 
 
 display(Markdown(protocol_banner(config, results)))
@@ -212,7 +225,8 @@ committed_path = REPO / "data" / "results" / "paper" / "results.json"
 committed = json.loads(committed_path.read_text()) if committed_path.exists() else {}
 committed_meta_path = committed_path.with_name("results_meta.json")
 committed_meta = json.loads(committed_meta_path.read_text()) if committed_meta_path.exists() else {}
-made_by = sorted(set((committed_meta.get("commits") or {}).values()) | {committed_meta.get("commit")} - {None})
+made_by = sorted(set((committed_meta.get("commits") or {}).values())
+                 | {committed_meta.get("commit")} - {None})
 print(f"committed paper-preset table: seeds {committed_meta.get('seeds')}, made by commit "
       f"{', '.join(c[:10] for c in made_by) or 'unrecorded'}; this run: {git_commit()[:10]}"
       + ("" if git_commit() in made_by else " (another commit: the code may differ)"))
@@ -231,9 +245,12 @@ for ax, key in ((axes[0], "SoL/s_max"), (axes[1], "contrast")):
     ax.set_xlim(0 if key == "contrast" else 0.5, 1.02)
 axes[0].set_yticks(y)
 axes[0].set_yticklabels([row_label(m) for m in names], fontsize=8)
-fig.legend(handles=[Patch(facecolor="white", edgecolor="k", label=f"bar: this run ({config.name}), coloured by method"),
-                    Line2D([], [], marker="D", ls="", color="k", mfc="none", label="committed paper-preset run"),
-                    Line2D([], [], ls=":", color=method_colour("Look around"), label="Look around, this run")],
+fig.legend(handles=[Patch(facecolor="white", edgecolor="k",
+                          label=f"bar: this run ({config.name}), coloured by method"),
+                    Line2D([], [], marker="D", ls="", color="k", mfc="none",
+                           label="committed paper-preset run"),
+                    Line2D([], [], ls=":", color=method_colour("Look around"),
+                           label="Look around, this run")],
            loc="lower center", ncol=3, fontsize=8, bbox_to_anchor=(0.5, -0.02))
 fig.tight_layout(rect=(0, 0.06, 1, 1))
 
@@ -258,7 +275,8 @@ for m in METHOD_DIRS:
                   f"tied with {', '.join(tied) or 'none'}; below {', '.join(below) or 'none'}.")
 best_learned = max(METHOD_DIRS, key=lambda m: results[m]["SoL/s_max"])
 display(Markdown("\n".join(stands) + f"\n\nThe best learned row, {best_learned}, reaches "
-                 f"{results[best_learned]['SoL/s_max']:.3f} against Look around's {results['Look around']['SoL/s_max']:.3f} "
+                 f"{results[best_learned]['SoL/s_max']:.3f} against Look around's "
+                 f"{results['Look around']['SoL/s_max']:.3f} "
                  f"({around[best_learned].diff:+.3f}, interval [{around[best_learned].low:+.3f}, "
                  f"{around[best_learned].high:+.3f}]: {around[best_learned].verdict})."))
 
@@ -293,23 +311,25 @@ captions = np.array([f"{test_worlds[w].room_id}|{test_worlds[w].scores.captions[
 ceiling = best_agreement(captions, allowed)
 expert_stops = float(allowed[:, 0].mean())
 display(Table(["", "SoL/s_max", "first-action agreement with the expert"], [
-    ["Nearest band (privileged), the expert", results["Nearest band (privileged)"]["SoL/s_max"], "1.000"],
+    ["Nearest band (privileged), the expert", results["Nearest band (privileged)"]["SoL/s_max"],
+     "1.000"],
     [f"{il_row}, seed {seeds[0]}", results[il_row]["SoL/s_max"], f"{agreement:.3f}"],
     ["best a policy reading only the start's caption can do", "", f"{ceiling:.3f}"],
 ], align="lrr"))
 display(Markdown(
-    f"On the {len(first)} test starts the expert STOPs at once at {expert_stops:.0%} (the start is in "
-    f"the band) and walks at the others. {il_row}'s first action is one the expert may take at "
-    f"{agreement:.0%} of the starts. A policy that knew only the start's caption and room could be right "
-    f"at no more than {ceiling:.0%}: "
-    + ("starts whose views read alike want different first moves, because where the band lies is not "
-       "in the view. The imitator also sees the image, so it is not bound by this figure, but it "
-       "faces the same ambiguity: it learns the move that demonstrations from such views usually "
-       "take, not the way to the best view near it. Look around needs no such knowledge; it "
-       "compares the 8 views it sees." if ceiling < 1 else
+    f"On the {len(first)} test starts the expert STOPs at once at {expert_stops:.0%} (the start "
+    f"is in the band) and walks at the others. {il_row}'s first action is one the expert may take "
+    f"at {agreement:.0%} of the starts. A policy that knew only the start's caption and room could "
+    f"be right at no more than {ceiling:.0%}: "
+    + ("starts whose views read alike want different first moves, because where the band lies "
+       "is not in the view. The imitator also sees the image, so it is not bound by this figure, "
+       "but it faces the same ambiguity: it learns the move that demonstrations from such views "
+       "usually take, not the way to the best view near it. Look around needs no such knowledge; "
+       "it compares the 8 views it sees." if ceiling < 1 else
        "the caption alone would tell the expert's move here, so the loss is in the learning.")
     + (f" And {il_row} is {ceiling - agreement:.2f} below even that figure on rooms it never saw: "
-       "part of what it loses is generalisation, not the view's ambiguity." if agreement < ceiling else "")))
+       "part of what it loses is generalisation, not the view's ambiguity." if agreement < ceiling
+       else "")))
 assert 0 <= agreement <= 1 and 0 <= ceiling <= 1
 assert allowed.any(axis=1).all()  # the expert has a move (or STOP) at every start
 
@@ -345,12 +365,15 @@ for ax, (kind, i) in zip(axes, picks.items()):
                       f"(Look around {around_ep.sol[i] / w.s_max:.2f})", 34))
     steps = [describe_action(int(a)) for a in ep.actions[i][ep.step_mask[i]]]
     print(f"{kind}: " + ("; ".join(steps) or "stop at once"))
-    print(f"   first view: {str(w.scores.captions[traj[0]])!r} -> last view: {str(w.scores.captions[traj[-1]])!r}")
+    print(f"   first view: {str(w.scores.captions[traj[0]])!r} -> "
+          f"last view: {str(w.scores.captions[traj[-1]])!r}")
 fig.tight_layout()
 turn_share = float((np.concatenate(best_rel) >= 0.9).mean())
-display(Markdown(f"At {turn_share:.0%} of the test rooms' positions one of the 8 headings already scores at least "
-                 f"0.9 s_max (the colour scale starts at {lo:.2f}): turning on the spot is nearly enough, which is why "
-                 f"Look around ({results['Look around']['SoL/s_max']:.3f}) is the row a learned agent has to beat."))
+display(Markdown(f"At {turn_share:.0%} of the test rooms' positions one of the 8 headings already "
+                 f"scores at least 0.9 s_max (the colour scale starts at {lo:.2f}): turning on the "
+                 f"spot is nearly enough, which is why Look around "
+                 f"({results['Look around']['SoL/s_max']:.3f}) is the row a learned agent "
+                 f"has to beat."))
 
 # %% [markdown]
 # ## The kit's own agent: a walk to a view its start cannot show
@@ -370,11 +393,14 @@ ends = np.array([kit_ep.trajectory(i)[-1] for i in range(len(test_starts))])
 walked = ends // 8 != test_starts[:, 1] // 8
 gain = (kit_ep.sol - around_ep.sol) / kit_ep.s_max
 kit_cmp = compare(results, kit, "Look around")
-print(f"{kit}: ends at another position from {walked.mean():.1%} of the {len(test_starts)} test starts; there it "
-      f"gains {gain[walked].mean() if walked.any() else 0.0:+.4f} s_max on average over Look around "
-      f"(better on {(gain[walked] > 1e-9).mean() if walked.any() else 0.0:.0%} of them). Over all starts: {kit_cmp}")
+print(f"{kit}: ends at another position from {walked.mean():.1%} of the {len(test_starts)} test "
+      f"starts; there it gains {gain[walked].mean() if walked.any() else 0.0:+.4f} s_max on "
+      f"average over Look around (better on "
+      f"{(gain[walked] > 1e-9).mean() if walked.any() else 0.0:.0%} of them). "
+      f"Over all starts: {kit_cmp}")
 ok = kit_cmp.diff >= 0.02 and kit_cmp.low > 0 and results[kit]["NoS"] <= 10
-print(f"{'reached' if ok else 'MISSED'}: the target >= Look around + 0.02 (interval above 0) at NoS <= 10 "
+print(f"{'reached' if ok else 'MISSED'}: the target >= Look around + 0.02 "
+      f"(interval above 0) at NoS <= 10 "
       f"(NoS here {results[kit]['NoS']:.2f}; the target is set for the paper preset's three seeds)")
 if walked.any() and (gain[walked] > 1e-9).any():
     i = int(np.flatnonzero(walked)[np.argmax(gain[walked])])
@@ -383,14 +409,15 @@ if walked.any() and (gain[walked] > 1e-9).any():
     fig, axes = map_grid([w.room])
     rel_w = best_per_position(w.score) / w.s_max
     lo_w, hi_w = clipped_scale([rel_w])
-    plot_room_map(w.room, ax=axes[0], values=rel_w, vmin=lo_w, vmax=hi_w, trajectory=w.viewpoint(traj),
-                  best=w.viewpoint(w.best), label_objects=False, legend=True,
-                  colorbar_label="best heading's score / s_max", extend="min")
+    plot_room_map(w.room, ax=axes[0], values=rel_w, vmin=lo_w, vmax=hi_w,
+                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,
+                  legend=True, colorbar_label="best heading's score / s_max", extend="min")
     axes[0].set_title(wrap(f"{w.room_id}: {kit} {kit_ep.sol[i] / w.s_max:.2f} s_max, Look around "
                            f"{around_ep.sol[i] / w.s_max:.2f} s_max (NoS {kit_ep.nos[i]})", 40))
     fig.tight_layout()
     print("; ".join(describe_action(int(a)) for a in kit_ep.actions[i][kit_ep.step_mask[i]]))
-    print(f"   best of the start's 8 headings: {str(w.scores.captions[around_ep.trajectory(i)[-1]])!r}\n"
+    print(f"   best of the start's 8 headings: "
+          f"{str(w.scores.captions[around_ep.trajectory(i)[-1]])!r}\n"
           f"   the view it walked to:          {str(w.scores.captions[traj[-1]])!r}")
 
 # %% [markdown]
@@ -409,9 +436,11 @@ probe_vs_kit = compare(results, kit, probe)
 print(f"{probe}: better than Look around on {(probe_gain > 1e-9).mean():.0%} of the test starts; "
       f"{probe_vs_around}\n{kit} against it: {probe_vs_kit}")
 ok = probe_vs_around.diff >= 0.02 and probe_vs_around.low > 0 and results[probe]["NoS"] <= 10
-print(f"{'reached' if ok else 'MISSED'}: Look around + 0.02 at NoS <= 10 (NoS {results[probe]['NoS']:.2f}); "
+print(f"{'reached' if ok else 'MISSED'}: Look around + 0.02 at NoS <= 10 "
+      f"(NoS {results[probe]['NoS']:.2f}); "
       f"the privileged one-step bound, Best within one move, is "
-      f"{results['Best within one move (privileged)']['SoL/s_max'] - results['Look around']['SoL/s_max']:+.4f} "
+      f"""{results['Best within one move (privileged)']['SoL/s_max']
+           - results['Look around']['SoL/s_max']:+.4f} """
       "over Look around")
 
 # %% [markdown]
@@ -433,11 +462,14 @@ if study_path.exists():
     ax.errorbar(diffs, y, xerr=[diffs - lows, highs - diffs], fmt="o", color="k", capsize=3)
     ax.axvline(0, color=method_colour("Look around"), ls=":")
     ax.set_yticks(y)
-    ax.set_yticklabels([n + (" (chosen)" if n == study["chosen"] else "") for n in rows], fontsize=8)
-    ax.set_xlabel(f"SoL / s_max over Look around, {study['test_starts']} test starts (95 % paired interval)")
+    ax.set_yticklabels([n + (" (chosen)" if n == study["chosen"] else "") for n in rows],
+                       fontsize=8)
+    ax.set_xlabel(f"SoL / s_max over Look around, {study['test_starts']} test starts "
+                  f"(95 % paired interval)")
     fig.tight_layout()
 else:
-    print(f"no committed study for the {config.name!r} preset ({study_path.name}): run benchmarks/bench_agent_study.py")
+    print(f"no committed study for the {config.name!r} preset ({study_path.name}): "
+          f"run benchmarks/bench_agent_study.py")
 
 # %% [markdown]
 # ## The checks this table must pass, and the paper's orderings
@@ -455,14 +487,16 @@ else:
 r = {m: results[m]["SoL/s_max"] for m in METHODS}
 margin = 0.0 if config.describer == "dense" else 0.05
 checked = ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)")
-others = [m for m in METHODS if REGISTRY[m].kind == "learned" and m not in checked and not m.startswith("IL (")]
+others = [m for m in METHODS
+          if REGISTRY[m].kind == "learned" and m not in checked and not m.startswith("IL (")]
 learned = [*checked, *others]  # the asserted rows, then RL from scratch and the kit's own agent
 for m in learned:
     verdict = f"asserted >= {margin:+.2f}" if m in checked else "not asserted"
     print(f"{m:30s} SoL/s_max {r[m]:.3f}: {r[m] - r['Random']:+.3f} over Random, "
           f"{r[m] - r['Stay']:+.3f} over Stay ({verdict})")
 for m in checked:
-    assert r[m] >= max(r["Random"], r["Stay"]) + margin, f"{m} is not {margin} above Random and Stay"
+    assert r[m] >= max(r["Random"], r["Stay"]) + margin, \
+        f"{m} is not {margin} above Random and Stay"
 assert r["Oracle"] >= max(r.values()), "the oracle must be on top"
 best_il = PAPER_ROWS["IL+RL (RGB+Segm.)"]["SoL"]
 for o in orderings:
@@ -496,15 +530,17 @@ if config.name == "paper":
 # %%
 climb = compare(results, best_learned, "Look around + climb")
 display(Markdown(
-    f"On these {len(starts['test'])} test starts in {len(test_worlds)} rooms, doing nothing (Stay) reaches "
-    f"{r['Stay']:.3f} of s_max and chance (Random) {r['Random']:.3f}. Turning on the spot and keeping the best "
-    f"view (Look around, no learning) reaches {r['Look around']:.3f}, and also climbing toward better views "
-    f"{r['Look around + climb']:.3f}. The best learned row, {best_learned}, reaches {r[best_learned]:.3f}: "
+    f"On these {len(starts['test'])} test starts in {len(test_worlds)} rooms, doing nothing (Stay) "
+    f"reaches {r['Stay']:.3f} of s_max and chance (Random) {r['Random']:.3f}. Turning on the spot "
+    f"and keeping the best view (Look around, no learning) reaches {r['Look around']:.3f}, and "
+    f"also climbing toward better views {r['Look around + climb']:.3f}. The best learned row, "
+    f"{best_learned}, reaches {r[best_learned]:.3f}: "
     f"{around[best_learned].verdict} against Look around ({around[best_learned].diff:+.3f}) and "
     f"{climb.verdict} against Look around + climb ({climb.diff:+.3f}). Knowing the score table "
     f"(privileged) gives {r['Best within one move (privileged)']:.3f} within one move and "
-    f"{r['Nearest band (privileged)']:.3f} at the nearest band viewpoint. Checkpoints were chosen on the "
-    "train rooms' selection starts; the protocol's choices for this preset are set out in notebooks 03 and 04."))
+    f"{r['Nearest band (privileged)']:.3f} at the nearest band viewpoint. Checkpoints were chosen "
+    "on the train rooms' selection starts; the protocol's choices for this preset are set out in "
+    "notebooks 03 and 04."))
 
 # %% [markdown]
 # ## Exercises

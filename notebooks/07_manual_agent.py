@@ -87,11 +87,14 @@ use_style()
 describer = make_describer(config)
 test_rooms = list(config.rooms("valtest"))
 room_id = room_id or test_rooms[0]
-assert room_id in test_rooms, f"{room_id} is not a val/test room of preset {config.name}: {test_rooms}"
+assert room_id in test_rooms, \
+    f"{room_id} is not a val/test room of preset {config.name}: {test_rooms}"
 start = time.perf_counter()
 worlds = load_worlds(config, "valtest", describer)
-print(f"{len(worlds)} val/test rooms of preset {config.name} ({time.perf_counter() - start:.1f} s): "
-      + ", ".join(f"{w.room_id} ({w.num_viewpoints} viewpoints, s_max {w.s_max:.3f})" for w in worlds))
+print(f"{len(worlds)} val/test rooms of preset {config.name} "
+      f"({time.perf_counter() - start:.1f} s): "
+      + ", ".join(f"{w.room_id} ({w.num_viewpoints} viewpoints, s_max {w.s_max:.3f})"
+                  for w in worlds))
 
 # %% [markdown]
 # ## The policy
@@ -109,7 +112,8 @@ PAPER_RECIPE = "IL+RL (RGB+Segm.)"
 
 
 def find_checkpoint(run_dir: Path):
-    """(method, checkpoint) of the run's first seed: the paper-recipe IL+RL policy, else IL (RGB+Segm.), else None."""
+    ("""(method, checkpoint) of the run's first seed: the paper-recipe IL+RL policy, else """
+     """IL (RGB+Segm.), else None.""")
     for method in (PAPER_RECIPE, "IL (RGB+Segm.)"):
         try:
             return method, best_checkpoint(run_dir, method, config.seeds[0])
@@ -121,28 +125,35 @@ def find_checkpoint(run_dir: Path):
 method, checkpoint = find_checkpoint(run_dir)
 if checkpoint is None:
     method = "tiny IL (trained here)"
-    tiny_dir = run_dir / "manual_agent" / "tiny_il"  # outside checkpoints/: not mistaken for a method
+    # outside checkpoints/: not mistaken for a method
+    tiny_dir = run_dir / "manual_agent" / "tiny_il"
     train_worlds = load_worlds(config, "train", describer)
     demos = load_demonstrations(train_worlds, config.demos)
     tiny = dataclasses.replace(config.il, epochs=2, batch_trajectories=50, progress=True)
-    _, history = train_il(train_worlds, demos, [], np.zeros((0, 2), np.int64), tiny, run_dir=tiny_dir,
-                          policy=dataclasses.replace(config.policy, hidden=64))
+    _, history = train_il(train_worlds, demos, [], np.zeros((0, 2), np.int64), tiny,
+                          run_dir=tiny_dir, policy=dataclasses.replace(config.policy, hidden=64))
     print(f"no checkpoint under {run_dir / 'checkpoints'}: trained a tiny IL policy, loss "
           f"{history['train_loss'][0]:.3f} -> {history['train_loss'][-1]:.3f}")
     checkpoint = tiny_dir / "best.pt"
-elif method == PAPER_RECIPE:  # check the file's own record: trained with the paper's recipe (config.rl)
+elif method == PAPER_RECIPE:
+    # check the file's own record: trained with the paper's recipe (config.rl)
     recipe = load_checkpoint(checkpoint)[1]["rl_config"]
     keys = ("optimizer", "lr", "entropy_coef", "episodes_per_update", "baseline_decay")
     paper = {k: getattr(config.rl, k) for k in keys}
     assert {k: recipe[k] for k in keys} == paper, \
-        f"{checkpoint} was trained with {recipe}, not this run's paper recipe {paper} (same overrides as notebook 05?)"
+        f"{checkpoint} was trained with {recipe}, not this run's paper recipe {paper} " \
+        f"(same overrides as notebook 05?)"
     print("RL recipe of the checkpoint:", ", ".join(f"{k} {recipe[k]}" for k in keys))
 policy = load_policy(checkpoint, device="cpu")
-print(f"policy: {method}, {checkpoint.relative_to(run_dir)} ({policy.config.variant}, {policy.config.image_size} px)")
+print(f"policy: {method}, {checkpoint.relative_to(run_dir)} "
+      f"({policy.config.variant}, {policy.config.image_size} px)")
 stand_in = method.startswith("tiny")
-# one short line: it stays beside the room picker (a longer one wraps and pushes the app past 660 px)
-policy_note = ("<b style='color:#b00020'>stand-in policy</b>: a tiny IL (run 04–05 for the trained one)" if stand_in else
-               f"policy: <b>{method}</b>, seed {config.seeds[0]} ({policy.config.image_size} px input)")
+# one short line: it stays beside the room picker (a longer one wraps and pushes the app past
+# 660 px)
+policy_note = ("<b style='color:#b00020'>stand-in policy</b>: "
+               "a tiny IL (run 04–05 for the trained one)" if stand_in else
+               f"policy: <b>{method}</b>, seed {config.seeds[0]} "
+               f"({policy.config.image_size} px input)")
 
 # %% [markdown]
 # ## Your turn
@@ -152,8 +163,9 @@ policy_note = ("<b style='color:#b00020'>stand-in policy</b>: a tiny IL (run 04�
 # and compare with the policy in the summary.
 
 # %%
-stepper = AgentStepper(worlds, policy=policy, starts="test", seed=0, max_steps=max_steps, spec=config.render,
-                       human_px=human_px, policy_delay=step_delay, policy_note=policy_note)
+stepper = AgentStepper(worlds, policy=policy, starts="test", seed=0, max_steps=max_steps,
+                       spec=config.render, human_px=human_px, policy_delay=step_delay,
+                       policy_note=policy_note)
 stepper.model.pick_room(room_id)
 display(stepper)
 
@@ -185,10 +197,11 @@ click_s = time.perf_counter() - clicked
 actions = m.policy_episode(delay=0)  # the button waits step_delay between steps; no need here
 summary = m.summary()
 print(f"after 1 manual step the policy took {len(actions)} step(s) and ended at "
-      f"{summary['you']['percent']:.0f}% of s_max ({summary['you']['score']:.3f} of {m.world.s_max:.3f}): "
-      f"{m.caption()!r}; alone from the same start it reaches {summary['policy']['percent']:.0f}% in "
-      f"{summary['policy']['steps']} step(s)")
-print(f"one click (a move and a turn) redraws the app in {click_s:.2f} s, the {human_px} px human view included")
+      f"{summary['you']['percent']:.0f}% of s_max ({summary['you']['score']:.3f} of "
+      f"{m.world.s_max:.3f}): {m.caption()!r}; alone from the same start it reaches "
+      f"{summary['policy']['percent']:.0f}% in {summary['policy']['steps']} step(s)")
+print(f"one click (a move and a turn) redraws the app in {click_s:.2f} s, "
+      f"the {human_px} px human view included")
 stepper.start.value = str(start_v)
 stepper.reset_button.click()
 stepper.policy_delay, delay = 0, stepper.policy_delay  # the button animates; not needed headless
@@ -196,7 +209,8 @@ stepper.look_around_button.click()  # the no-learning yardstick, played from the
 stepper.policy_delay = delay
 print(f"look around from viewpoint {start_v}: {len(m.actions)} actions, ends at "
       f"{m.world.score[m.viewpoint] / m.world.s_max:.0%} of s_max")
-assert ("stand-in" in stepper.policy_label.value) == stand_in, "the app must say when its policy is a stand-in"
+assert ("stand-in" in stepper.policy_label.value) == stand_in, \
+    "the app must say when its policy is a stand-in"
 stepper.reset_button.click()
 stepper.start.value = ""
 print("the app is back at its start, ready for you")
@@ -210,8 +224,8 @@ print("the app is back at its start, ready for you")
 # %%
 by_heading = m.world.score.reshape(-1, 8) / m.world.s_max  # (positions, headings), share of s_max
 spread = by_heading.max(1) - by_heading.min(1)
-print(f"{m.room_id}: the best and the worst of the 8 headings of a position differ by {np.median(spread):.0%} "
-      f"of s_max at the median position, by {spread.max():.0%} at most")
+print(f"{m.room_id}: the best and the worst of the 8 headings of a position differ by "
+      f"{np.median(spread):.0%} of s_max at the median position, by {spread.max():.0%} at most")
 
 # %% [markdown]
 # ## Takeaway

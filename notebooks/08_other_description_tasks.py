@@ -107,9 +107,11 @@ dense_terms, _, _ = score_description([sofa], Description("a sofa", [region]), c
 plain_terms, _, _ = score_description([sofa], Description("a sofa"), config.score, V)
 print(f"k = {k[0, 0]:.4f}; sim dense = {dense_terms.sim:.4f}, sim caption = {plain_terms.sim:.4f}; "
       f"richness {dense_terms.richness:.4f} both")
-assert abs(k[0, 0] - 0.8 / 3) < 1e-9 and abs(dense_terms.sim - 0.8 / 3) < 1e-6 and abs(plain_terms.sim - 1) < 1e-6
+assert (abs(k[0, 0] - 0.8 / 3) < 1e-9 and abs(dense_terms.sim - 0.8 / 3) < 1e-6
+        and abs(plain_terms.sim - 1) < 1e-6)
 paragraph = "a living room with a sofa. there is a lamp on the left. the wall is white."
-print(f"paragraph nouns W(U(I)) = {noun_terms(paragraph, config.score)} (k = 1; the wall is structural)")
+print(f"paragraph nouns W(U(I)) = {noun_terms(paragraph, config.score)} "
+      f"(k = 1; the wall is structural)")
 
 # %% [markdown]
 # ## 2 · What each describer says, measured on its own task
@@ -142,39 +144,46 @@ for rid in rooms:  # the captioner's own references of the same views
     room_refs = references_for_views(views, load_spec_room(rid, config.render), n=5)
     captions_refs.extend(room_refs[v] for r, v in corpus.index if r == rid)
 outputs = {name: d.describe(corpus.images) for name, d in describers.items()}
-print(f"{len(corpus)} views of {len(rooms)} val/test rooms, {sum(len(r) for r in corpus.regions)} true regions")
+print(f"{len(corpus)} views of {len(rooms)} val/test rooms, "
+      f"{sum(len(r) for r in corpus.regions)} true regions")
 
 # %%
 common = Counter(r.phrases[0] for regs in train_corpus.regions for r in regs).most_common(1)[0][0]
 ap = dense_ap([d.regions for d in outputs["dense"]], corpus.regions)
 ap_base = dense_ap(whole_view_baseline(len(corpus), common, config.render.size), corpus.regions)
 rows = [f"| {c} | " + " | ".join(f"{v:.3f}" for v in ap["AP"][c].values()) +
-        f" | **{ap['per_criterion'][c]:.3f}** | {ap_base['per_criterion'][c]:.3f} |" for c in ap["AP"]]
-display(Markdown("| text criterion | " + " | ".join(f"IoU {t}" for t in ap["AP"]["any"]) + " | mean | baseline |\n"
-                 + "|---" * 8 + "|\n" + "\n".join(rows)))
-print(f"dense captioner mean AP {ap['mAP']:.3f} ({ap['n_predicted']} regions for {ap['n_true']} true ones); "
-      f"whole-view baseline '{common}': {ap_base['mAP']:.3f}")
+        f" | **{ap['per_criterion'][c]:.3f}** | {ap_base['per_criterion'][c]:.3f} |"
+        for c in ap["AP"]]
+display(Markdown("| text criterion | " + " | ".join(f"IoU {t}" for t in ap["AP"]["any"])
+                 + " | mean | baseline |\n" + "|---" * 8 + "|\n" + "\n".join(rows)))
+print(f"dense captioner mean AP {ap['mAP']:.3f} ({ap['n_predicted']} regions for "
+      f"{ap['n_true']} true ones); whole-view baseline '{common}': {ap_base['mAP']:.3f}")
 assert ap["mAP"] > ap_base["mAP"] + 0.05, "the dense captioner must beat the whole-view baseline"
-assert ap["per_criterion"]["noun"] > ap_base["per_criterion"]["noun"], "its phrases must name objects"
+assert ap["per_criterion"]["noun"] > ap_base["per_criterion"]["noun"], \
+    "its phrases must name objects"
 
 # %%
 keys = [f"{r}/{v}" for r, v in corpus.index]
 par_refs = {k: [join_sentences(p) for p in ps] for k, ps in zip(keys, corpus.paragraphs)}
 fixed = Counter(join_sentences(ps[0]) for ps in train_corpus.paragraphs).most_common(1)[0][0]
 corpora = {
-    "paragraph describer vs reference paragraphs": (par_refs, {k: d.caption for k, d in zip(keys, outputs["paragraph"])}),
-    "captioner vs reference paragraphs": (par_refs, {k: d.caption for k, d in zip(keys, outputs["captioner"])}),
+    "paragraph describer vs reference paragraphs":
+        (par_refs, {k: d.caption for k, d in zip(keys, outputs["paragraph"])}),
+    "captioner vs reference paragraphs":
+        (par_refs, {k: d.caption for k, d in zip(keys, outputs["captioner"])}),
     f"fixed paragraph '{fixed}'": (par_refs, {k: fixed for k in keys}),
     "captioner vs reference captions": (dict(zip(keys, captions_refs)),
                                         {k: d.caption for k, d in zip(keys, outputs["captioner"])}),
 }
 text_scores = caption_metrics_many(corpora, metrics=metrics)
-display(Markdown("| describer vs references | " + " | ".join(metrics) + " |\n" + "|---" * (len(metrics) + 1) + "|\n"
+display(Markdown("| describer vs references | " + " | ".join(metrics) + " |\n"
+                 + "|---" * (len(metrics) + 1) + "|\n"
                  + "\n".join(f"| {name} | " + " | ".join(f"{s[m]:.3f}" for m in metrics) + " |"
                              for name, s in text_scores.items())))
 par = text_scores["paragraph describer vs reference paragraphs"]
 for other in list(text_scores)[1:3]:
-    assert par["CIDEr"] > text_scores[other]["CIDEr"], f"the paragraph describer must beat {other} on CIDEr"
+    assert par["CIDEr"] > text_scores[other]["CIDEr"], \
+        f"the paragraph describer must beat {other} on CIDEr"
 
 # %% [markdown]
 # ### Good and bad outputs
@@ -202,7 +211,8 @@ def region_f1(pred, true):
 
 def noun_f1(text, true):
     """F1 of a text's nouns against the nouns of a view's true regions' phrases."""
-    said, there = set(caption_nouns(text)), {n for t in true for p in t.phrases for n in caption_nouns(p)}
+    said, there = (set(caption_nouns(text)),
+                   {n for t in true for p in t.phrases for n in caption_nouns(p)})
     if not said and not there:
         return 1.0
     return 2 * len(said & there) / (len(said) + len(there))
@@ -218,8 +228,10 @@ for c, i in enumerate(picks):
     tag = "good" if c < 3 else "bad"
     row, col = 2 * (c // 3), c % 3
     draw_regions(axes[row, col], corpus.images[i], outputs["dense"][i].regions,
-                 f"{tag}: {corpus.index[i][0]}/{corpus.index[i][1]}, F1 {f1[list(rich).index(i)]:.2f}")
-    draw_regions(axes[row + 1, col], corpus.images[i], corpus.regions[i], "true regions", colour="#7fe7ff")
+                 f"{tag}: {corpus.index[i][0]}/{corpus.index[i][1]}, "
+                 f"F1 {f1[list(rich).index(i)]:.2f}")
+    draw_regions(axes[row + 1, col], corpus.images[i], corpus.regions[i], "true regions",
+                 colour="#7fe7ff")
 fig.tight_layout()
 
 # %%
@@ -231,13 +243,15 @@ for c, (ax, i) in enumerate(zip(axes.flat, picks)):
     ax.imshow(corpus.images[i], interpolation="nearest")
     ax.set_xticks([])
     ax.set_yticks([])
-    ax.set_title(f"{'good' if c < 3 else 'bad'} (noun F1 {pf1[list(rich).index(i)]:.2f})", fontsize=9)
+    ax.set_title(f"{'good' if c < 3 else 'bad'} (noun F1 {pf1[list(rich).index(i)]:.2f})",
+                 fontsize=9)
     sentences = [wrap(s.strip(), 40) for s in outputs["paragraph"][i].caption.split(". ")]
     ax.set_xlabel("\n".join(sentences), fontsize=8, loc="left")
 fig.tight_layout()
 print("a bad paragraph beside one of its references:")
 i = picks[-1]
-print("  said:", outputs["paragraph"][i].caption, "\n  reference:", join_sentences(corpus.paragraphs[i][0]))
+print("  said:", outputs["paragraph"][i].caption,
+      "\n  reference:", join_sentences(corpus.paragraphs[i][0]))
 
 # %% [markdown]
 # ## 3 · The score and the baselines under each describer (val/test rooms, computed now)
@@ -257,16 +271,19 @@ print("  said:", outputs["paragraph"][i].caption, "\n  reference:", join_sentenc
 # then both readings' bands on this run's val/test rooms.
 
 # %%
-study = [json.loads(line) for line in (REPO / "benchmarks" / "results" / "score_readings_quick_dense.jsonl")
+study = [json.loads(line)
+         for line in (REPO / "benchmarks" / "results" / "score_readings_quick_dense.jsonl")
          .read_text().splitlines()]
 chosen = study[-1]["chosen"]
 by_name = {row["reading"]: row for row in study if "reading" in row}
 for name_ in dict.fromkeys(("lam=1", "lam=3", "default", chosen)):
     row = by_name[name_]
-    print(f"{name_:10s} lambda {row['settings']['lam']:g}: grounded {row['band_grounded_fraction']:.3f}, band richer than "
-          f"the median in {row['rooms_with_band_above_median']} of {study[-1]['num_rooms']} train rooms, "
+    print(f"{name_:10s} lambda {row['settings']['lam']:g}: "
+          f"grounded {row['band_grounded_fraction']:.3f}, band richer than the median in "
+          f"{row['rooms_with_band_above_median']} of {study[-1]['num_rooms']} train rooms, "
           f"{row['band_size']:.1f} band viewpoints per room")
-assert by_name[chosen]["settings"]["lam"] == config.dense_score.lam, "the dense reading is the one the study chose"
+assert by_name[chosen]["settings"]["lam"] == config.dense_score.lam, \
+    "the dense reading is the one the study chose"
 
 # %%
 def true_regions_at(views_of_rooms):
@@ -276,7 +293,8 @@ def true_regions_at(views_of_rooms):
         by_room.setdefault(rid, set()).add(v)
     for rid, vs in by_room.items():
         keep = sorted(vs)
-        regs, _ = room_targets(load_views(rid, config.render), load_spec_room(rid, config.render), keep=keep)
+        regs, _ = room_targets(load_views(rid, config.render), load_spec_room(rid, config.render),
+                               keep=keep)
         out.update({(rid, v): r for v, r in zip(keep, regs)})
     return [out[p] for p in views_of_rooms]
 
@@ -284,36 +302,44 @@ def true_regions_at(views_of_rooms):
 ended_ap, all_runs, dense_bands = {}, [], {}
 for name in TASKS:
     worlds = load_worlds(config.replace(describer=name), "valtest", describer=describers[name])
-    runs = baseline_runs(worlds, config.seeds[:1], methods=("Stay", "Random", "Look around", "Oracle"))
+    runs = baseline_runs(worlds, config.seeds[:1],
+                         methods=("Stay", "Random", "Look around", "Oracle"))
     all_runs += [dataclasses.replace(r, method=f"{name}|{r.method}") for r in runs]
     if name == "dense":
         per_view = np.array([len(r) for w in worlds for r in w.scores.regions])
         for reading_name, reading in (("lambda = 1, as for captions", config.score),
-                                      (f"lambda = {config.dense_score.lam:g}, the dense reading", config.dense_score)):
+                                      (f"lambda = {config.dense_score.lam:g}, the dense reading",
+                                       config.dense_score)):
             bands = [(w, np.flatnonzero(s >= 0.95 * s.max())) for w in worlds
                      for s in [rescore(w.scores, reading, V)["score"]]]
             at_best = np.array([len(w.scores.regions[v]) for w, band in bands for v in band])
             dense_bands[reading_name] = at_best
             print(f"dense, {reading_name}: {at_best.mean():.2f} regions per band viewpoint against "
-                  f"{per_view.mean():.2f} per viewpoint ({np.mean(at_best <= 1):.0%} of the band's views "
-                  f"have at most one region)")
+                  f"{per_view.mean():.2f} per viewpoint ({np.mean(at_best <= 1):.0%} of the band's "
+                  f"views have at most one region)")
         starts = {s: evaluation_starts(worlds, s) for s in ("val", "test")}
         for run in runs:
             ep = run_episodes(run.policy, worlds, starts["test"], greedy=run.greedy, seed=run.seed)
-            last = [(worlds[int(ep.world_index[i])], int(ep.trajectory(i)[-1])) for i in range(len(ep))]
+            last = [(worlds[int(ep.world_index[i])], int(ep.trajectory(i)[-1]))
+                    for i in range(len(ep))]
             truths = true_regions_at([(w.room_id, v) for w, v in last])
-            ended_ap[run.method] = dense_ap([list(w.scores.regions[v]) for w, v in last], truths)["mAP"]
+            ended_ap[run.method] = dense_ap([list(w.scores.regions[v]) for w, v in last],
+                                            truths)["mAP"]
 rows_all = evaluate_runs(all_runs, metrics=metrics)  # one METEOR start for all nine rows
-live = {name: {m.split("|")[1]: r for m, r in rows_all.items() if m.startswith(name + "|")} for name in TASKS}
+live = {name: {m.split("|")[1]: r for m, r in rows_all.items() if m.startswith(name + "|")}
+        for name in TASKS}
 cols = ("SoL/s_max", "NoS", "stop_rate", "BLEU-4", "CIDEr")
-lines = ["| describer | method | " + " | ".join(cols) + " | region mAP at the end |", "|---" * (len(cols) + 3) + "|"]
+lines = ["| describer | method | " + " | ".join(cols) + " | region mAP at the end |",
+         "|---" * (len(cols) + 3) + "|"]
 for name, rows in live.items():
     for method in ("Stay", "Random", "Look around", "Oracle"):
         extra = f"{ended_ap[method]:.3f}" if name == "dense" else ""
-        lines.append(f"| {name} | {method} | " + " | ".join(f"{rows[method][c]:.3f}" for c in cols) + f" | {extra} |")
+        lines.append(f"| {name} | {method} | " + " | ".join(f"{rows[method][c]:.3f}" for c in cols)
+                     + f" | {extra} |")
 display(Markdown("\n".join(lines)))
 for name, rows in live.items():
-    assert rows["Oracle"]["SoL/s_max"] >= max(rows["Stay"]["SoL/s_max"], rows["Random"]["SoL/s_max"]), name
+    assert (rows["Oracle"]["SoL/s_max"]
+            >= max(rows["Stay"]["SoL/s_max"], rows["Random"]["SoL/s_max"])), name
     assert rows["Oracle"]["SoL/s_max"] > 0.99, f"{name}: the oracle reaches the best viewpoint"
 
 # %% [markdown]
@@ -339,7 +365,8 @@ for name in TASKS:
 for name, (_, src) in tables.items():
     print(f"{name:10s} from {src}")
 print("missing:", [n for n in TASKS if n not in tables] or "none")
-assert tables, "no results table of any describer: run notebook 06 or the commands of docs/tasks.md first"
+assert tables, \
+    "no results table of any describer: run notebook 06 or the commands of docs/tasks.md first"
 methods = ("Stay", "Random", "IL (RGB+Segm.)", "RL (RGB+Segm.)", "IL+RL (RGB+Segm.)", "Oracle")
 cols = ("SoL/s_max", "NoS", "stop_rate", "BLEU-4", "METEOR", "ROUGE_L", "CIDEr")
 lines = ["| method | describer | " + " | ".join(cols) + " |", "|---" * (len(cols) + 2) + "|"]
@@ -348,7 +375,8 @@ for m in methods:
         rows = table.get("rows", table)
         if m in rows:
             lines.append(f"| {m} | {name} | " + " | ".join(
-                f"{rows[m][c]:.3f}" if isinstance(rows[m].get(c), (int, float)) else "–" for c in cols) + " |")
+                f"{rows[m][c]:.3f}" if isinstance(rows[m].get(c), (int, float)) else "–"
+                for c in cols) + " |")
 display(Markdown("\n".join(lines)))
 for name, (table, _) in tables.items():
     rows = table.get("rows", table)
@@ -367,19 +395,23 @@ for name, (table, _) in tables.items():
 # %%
 lines = []
 for name, rows in live.items():
-    lines.append(f"- **{name}**: Stay {rows['Stay']['SoL/s_max']:.3f}, Random {rows['Random']['SoL/s_max']:.3f}, "
-                 f"Look around {rows['Look around']['SoL/s_max']:.3f} of s_max (val/test rooms, section 3).")
+    lines.append(f"- **{name}**: Stay {rows['Stay']['SoL/s_max']:.3f}, "
+                 f"Random {rows['Random']['SoL/s_max']:.3f}, "
+                 f"Look around {rows['Look around']['SoL/s_max']:.3f} of s_max "
+                 f"(val/test rooms, section 3).")
 for name, (table, src) in tables.items():
     rows = table.get("rows", table)
     learned = [m for m in ("IL (RGB+Segm.)", "IL+RL (RGB+Segm.)") if m in rows]
     if learned:
         best = max(learned, key=lambda m: rows[m]["SoL/s_max"])
-        lines.append(f"- {name}, full series ({src}): best learned row {best} {rows[best]['SoL/s_max']:.3f}, "
-                     f"{rows[best]['SoL/s_max'] - max(rows['Stay']['SoL/s_max'], rows['Random']['SoL/s_max']):+.3f} "
+        lines.append(f"- {name}, full series ({src}): best learned row {best} "
+                     f"{rows[best]['SoL/s_max']:.3f}, "
+                     f"""{rows[best]['SoL/s_max']
+                          - max(rows['Stay']['SoL/s_max'], rows['Random']['SoL/s_max']):+.3f} """
                      "over the better of Stay and Random.")
 names = list(dense_bands)
-lines.append(f"- dense bands: {dense_bands[names[0]].mean():.2f} regions per band viewpoint with {names[0]}, "
-             f"{dense_bands[names[1]].mean():.2f} with {names[1]}.")
+lines.append(f"- dense bands: {dense_bands[names[0]].mean():.2f} regions per band viewpoint "
+             f"with {names[0]}, {dense_bands[names[1]].mean():.2f} with {names[1]}.")
 display(Markdown("\n".join(lines)))
 
 # %% [markdown]
@@ -406,11 +438,12 @@ check("08.1", answer, images=corpus.images[:6])
 # \mathrm{IoU} \cdot C$?
 
 # %%
-by_room = {w.room_id: w for w in load_worlds(config, "valtest")}  # the detections do not depend on the describer
+# the detections do not depend on the describer
+by_room = {w.room_id: w for w in load_worlds(config, "valtest")}
 exercise_detections = [by_room[r].scores.detections[v] for r, v in corpus.index[:6]]
 answer = None  # a list of 6 floats
-check("08.2", answer, detections=exercise_detections, descriptions=outputs["dense"][:6], score=config.score,
-      vectors=V)
+check("08.2", answer, detections=exercise_detections, descriptions=outputs["dense"][:6],
+      score=config.score, vectors=V)
 
 # %% [markdown]
 # **3.** Find a view whose paragraph names an object that none of its true regions names (a

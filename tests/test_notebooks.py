@@ -20,6 +20,8 @@ from esd_lib.reproduce import notebook_series, write_ipynb
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
 SCRIPTS = notebook_series(NOTEBOOKS)
+#: JupyterLab at 1280x800 with the file browser open shows about 100 characters of code before wrapping.
+MAX_CODE_LINE = 100
 
 
 def git(*args) -> subprocess.CompletedProcess:
@@ -66,3 +68,14 @@ def test_markdown_uses_only_mathjax_safe_macros(script):
     """JupyterLab's MathJax has no \\bm (it renders as a red error): bold symbols are \\boldsymbol."""
     text = script.read_text()
     assert "\\bm " not in text and "\\bm{" not in text, f"{script.stem}: use \\boldsymbol instead of \\bm"
+
+
+def test_notebook_code_lines_fit_a_notebook_column():
+    """Code cells are read in JupyterLab's column: no line of one is longer than MAX_CODE_LINE
+    (markdown cells are left out: they wrap on their own and may hold long equations)."""
+    long = [f"{script.name}:{c}:{i} ({len(line)})"
+            for script in SCRIPTS
+            for c, cell in enumerate(jupytext.read(script).cells, 1) if cell.cell_type == "code"
+            for i, line in enumerate(cell.source.splitlines(), 1) if len(line) > MAX_CODE_LINE]
+    assert SCRIPTS and not long, (f"code lines over {MAX_CODE_LINE} characters (file:cell:line (length), "
+                                  "counted from 1); wrap them by hand:\n" + "\n".join(long))
