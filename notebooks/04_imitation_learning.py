@@ -339,6 +339,67 @@ for i, ax in enumerate(axes):
 fig.tight_layout()
 
 # %% [markdown]
+# ## One episode, written out: the rollout loop
+#
+# What `run_episodes` does for a batch, for one episode: the LSTM starts empty and the previous
+# action is "none yet"; at every step the policy reads the current view, the available actions
+# $A_t$ (the viewpoints each action reaches, -1 where blocked; STOP is always available) and its
+# previous action; blocked actions get probability 0; the action is the most probable one
+# (greedy, how the table is made) or one sampled from $\pi(\cdot \mid h_t)$ (how REINFORCE
+# explores). STOP ends the episode where it is; an episode that never stops ends after the step
+# cap $T$ actions. The loop must reproduce `run_episodes` on the starts above: greedy, sampled
+# with the same generator, and with a short cap.
+
+# %%
+from esd_lib.agent.actions import STOP
+from esd_lib.agent.policy import masked_logits
+from esd_lib.paper import T as HORIZON
+
+
+def rollout(net, worlds, obs, world_index, start, T=HORIZON, generator=None):
+    """One episode of ``net`` in ``worlds[world_index]`` from viewpoint ``start``: the most
+    probable available action at each step, or one sampled with ``generator``. ``obs`` is the
+    worlds' ObservationBank. Returns the viewpoints visited (start included) and the actions."""
+    world, wi = worlds[world_index], np.array([world_index])
+    h = c = torch.zeros(1, 1, net.config.hidden, device=net.device)  # the LSTM starts empty
+    prev = torch.tensor([START_ACTION], device=net.device)  # "no action yet"
+    v, viewpoints, actions = start, [start], []
+    for _ in range(T):  # the step cap: an episode that never stops ends after T actions
+        nxt = world.transitions[v]  # (72,) the viewpoint each action reaches, -1 where blocked
+        mask = torch.as_tensor(nxt >= 0, device=net.device)[None]  # the available actions A_t
+        with torch.no_grad():
+            logits, (h, c) = net.step(obs(wi, np.array([v])), mask, prev, (h, c))
+        logp = torch.log_softmax(masked_logits(logits, mask), dim=-1)  # blocked: probability 0
+        if generator is None:
+            a = int(logp.argmax())
+        else:
+            a = int(torch.multinomial(logp.exp().cpu(), 1, generator=generator)[0, 0])
+        actions.append(a)
+        if a == STOP:  # "this is the viewpoint": the episode ends here
+            break
+        v = int(nxt[a])
+        viewpoints.append(v)
+        prev = torch.tensor([a], device=net.device)
+    return viewpoints, actions
+
+
+val_bank = ObservationBank(val_worlds, main.config.variant, main.config.image_size, main.device)
+some = evaluation_starts(val_worlds, "val")[::7][:16]
+cap = 1  # a cap of one action: every episode that does not STOP at once runs into it
+for kind, seed, T in (("greedy", None, HORIZON), ("sampled", 7, HORIZON), ("greedy", None, cap)):
+    lib_ep = run_episodes(main, val_worlds, some, T=T, greedy=seed is None, seed=seed or 0, batch=1,
+                          observations=val_bank)
+    gen = None if seed is None else torch.Generator().manual_seed(seed)
+    for i, (wi, v0) in enumerate(some):
+        viewpoints, actions = rollout(main, val_worlds, val_bank, int(wi), int(v0), T=T,
+                                      generator=gen)
+        assert viewpoints == lib_ep.trajectory(i), (kind, T, i, viewpoints, lib_ep.trajectory(i))
+        assert actions == lib_ep.actions[i][lib_ep.step_mask[i]].tolist(), (kind, T, i)
+    print(f"{kind:7s} T={T:2d}: {len(some)} episodes as run_episodes has them; NoS "
+          f"{lib_ep.nos.tolist()}, {int((~lib_ep.stopped).sum())} ran into the cap")
+assert (~lib_ep.stopped).any(), "with a cap of 1 some episode should be cut off by it"
+
+# %% [markdown]
 # ## What limits imitation learning: a measured study
 #
 # `benchmarks/bench_il_study.py` trains IL (RGB+Segm.) once per setting, changing one at a time
@@ -378,8 +439,14 @@ ax.barh(y - 0.2, [rows[n]["SoL/s_max"] for n in names], 0.4,
 for base in ("Stay", "Random"):
     ax.axvline(rows[base]["SoL/s_max"], color=method_colour(base), ls="--", lw=1,
                label=f"{base}, test")
+# the yardstick every learned row is measured against (notebook 06), on this run's test starts
+test_starts = evaluation_starts(val_worlds, "test")
+around = run_episodes(LookAroundPolicy(), val_worlds, test_starts).summary()["SoL/s_max"]
+ax.axvline(around, color=method_colour("Look around"), ls=":", lw=1.5,
+           label=f"Look around, test ({len(test_starts)} starts of this run)")
 ax.set_yticks(y, names)
-ax.set(xlim=(0.6, 0.9), xlabel="SoL / s_max", title="IL (RGB+Segm.), one change at a time")
+ax.set(xlim=(0.6, max(0.9, around + 0.02)), xlabel="SoL / s_max",
+       title="IL (RGB+Segm.), one change at a time")
 # below the bars, not over them
 ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)
 fig.tight_layout()

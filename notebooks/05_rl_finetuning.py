@@ -52,7 +52,15 @@ from IPython.display import Markdown, display
 
 from esd_lib.agent.episodes import StayPolicy, all_starts, run_episodes
 from esd_lib.agent.policy import load_policy
-from esd_lib.app.plots import best_per_position, clipped_scale, plot_room_map, run_styles, use_style
+from esd_lib.app.plots import (
+    best_per_position,
+    clipped_scale,
+    map_grid,
+    plot_room_map,
+    run_styles,
+    use_style,
+    wrap,
+)
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
 from esd_lib.evaluation.methods import method_colour
@@ -194,6 +202,54 @@ print(f"{len(ep)} episodes (NoS {ep.nos.tolist()}), mean G_0 {float(G[:, 0].mean
       f"the weights agree to {off:.1e}")
 
 # %% [markdown]
+# ## The paper's baseline beside the kit's
+#
+# The paper subtracts "the moving average of the reward": one number $b$ for every step. The kit
+# keeps one per time step, $b_t$ (the update above). Both leave the gradient unbiased; they differ
+# in how much of the returns' spread they take out of the advantages $G_t - b$. A moving average
+# settles at the mean it tracks, so on one batch of sampled episodes of the IL policy the two
+# baselines are, at their fixed points,
+#
+# $$\bar G_t = \frac{1}{|\{n: t<T_n\}|}\sum_{n: t<T_n} G^n_t \quad\text{(the kit's)},\qquad
+# \bar G = \frac{\sum_n \sum_{t<T_n} G^n_t}{\sum_n T_n} \quad\text{(the paper's)},$$
+#
+# and the mean square of the advantages each leaves says how noisy the gradient's weights are.
+# The per-step means are the least-squares fit of $G$ by step, so they can only leave less.
+
+# %%
+batch_starts = train_starts[np.random.default_rng(seeds[0]).choice(len(train_starts), 512,
+                                                                   replace=False)]
+sampled = run_episodes(load_policy(il_checkpoint, device="cpu"), train_worlds, batch_starts,
+                       greedy=False, seed=seeds[0])
+_, G = episode_returns(sampled, paper.rho, paper.beta)
+G, taken = G.numpy(), sampled.step_mask
+alive = taken.sum(0)
+per_step = np.array([G[taken[:, t], t].mean() if alive[t] else 0.0 for t in range(G.shape[1])])
+single = float(G[taken].mean())
+left_kit = float(((G - per_step[None]) ** 2)[taken].mean())
+left_paper = float(((G - single) ** 2)[taken].mean())
+assert left_kit <= left_paper + 1e-9, (left_kit, left_paper)
+shown = int(np.flatnonzero(alive >= 5).max()) + 1  # steps with at least 5 episodes still running
+fig, ax = plt.subplots(figsize=(8.5, 3.2))
+ax.plot(range(shown), per_step[:shown], "o-", color="k", label="kit: mean $G_t$ per step, $b_t$")
+ax.axhline(single, color="tab:red", ls="--", label="paper: one mean $b$ for every step")
+for t in range(shown):
+    ax.annotate(f"{alive[t]}", (t, per_step[t]), textcoords="offset points", xytext=(0, 6),
+                ha="center", fontsize=8)
+ax.set(xlabel="step t (numbers: episodes still running)", ylabel="return $G_t$",
+       title=f"{len(batch_starts)} sampled episodes of IL (RGB+Segm.) on the train rooms")
+ax.legend(frameon=False, fontsize=8)
+fig.tight_layout()
+display(Markdown(
+    f"Mean square advantage: {left_kit:.4f} with the kit's per-step baseline, "
+    f"{left_paper:.4f} with the paper's single one ({left_kit / left_paper:.0%} of it). The "
+    f"returns fall with $t$ (fewer rewards remain), but these episodes are short (NoS "
+    f"{sampled.nos.mean():.1f}), so most steps are the first two and the two baselines are "
+    + ("nearly the same: the kind of baseline does not explain what REINFORCE gains or loses here."
+       if left_kit / left_paper > 0.9
+       else "far apart: the per-step baseline removes much more noise.")))
+
+# %% [markdown]
 # ## Three REINFORCE runs
 
 # %%
@@ -256,9 +312,10 @@ for (method, seed), h in runs.items():
 il_start = run_episodes(load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0])),
                         train_worlds, select)
 axes[2].axhline(il_start.summary()["SoL/s_max"], color="k", lw=1, ls=":", label="IL start")
-for ax, title in zip(axes, ["mean return G_0 per update", "moving-average baseline b_0",
-                            "SoL / s_max, selection starts"]):
-    ax.set(title=title, xlabel="update")
+for ax, title, ylabel in zip(axes, ["mean return G_0 per update", "moving-average baseline b_0",
+                                    "SoL / s_max, selection starts"],
+                             ["G_0 (score units)", "b_0 (score units)", "SoL / s_max"]):
+    ax.set(title=title, xlabel="update", ylabel=ylabel)
 axes[3].axis("off")  # the fourth panel holds the legend, so the curves keep the full width
 axes[3].legend(*axes[2].get_legend_handles_labels(), loc="center", frameon=False)
 fig.tight_layout()
@@ -344,48 +401,38 @@ else:
 # %% [markdown]
 # ## Before and after
 #
-# The same validation starts of a val/test room, greedy, with the IL policy and its REINFORCE
-# fine-tuning: where does fine-tuning send the agent? Of the room's validation starts, the two
-# drawn are those where the two policies go different ways, else those where either walks at all
-# (an episode that stops at once shows nothing).
+# Greedy episodes of the IL policy and of its REINFORCE fine-tuning from the validation starts of
+# the val/test rooms: where does fine-tuning send the agent? Drawn side by side, IL and IL+RL from
+# the start where their paths differ most in where they end; when fine-tuning changed no path,
+# two starts where the shared path walks (an episode that stops at once shows nothing).
 
 # %%
 seed = seeds[0]
 val_worlds = load_worlds(config, "valtest")
 before = load_policy(best_checkpoint(run_dir, "IL (RGB+Segm.)", seed))
 after = load_policy(best_checkpoint(run_dir, "IL+RL (RGB+Segm.)", seed))
-w = val_worlds[0]
 starts = evaluation_starts(val_worlds, "val")
-starts = starts[starts[:, 0] == 0]
 episodes = [run_episodes(pol, val_worlds, starts) for pol in (before, after)]
 differ = [i for i in range(len(starts)) if episodes[0].trajectory(i) != episodes[1].trajectory(i)]
-walk = [i for i in range(len(starts))
-        if max(episodes[0].nos[i], episodes[1].nos[i]) > 0 and i not in differ]
-shown = (differ + walk + list(range(len(starts))))[:2]
-print(f"{len(differ)} of the room's {len(starts)} validation starts go different ways "
-      f"after fine-tuning; {len(walk)} more walk at all; "
-      f"drawn: starts {[int(starts[i, 1]) for i in shown]}")
-starts = starts[shown]
-# most cells are near 1: spend the colours there
-lo, hi = clipped_scale(best_per_position(w.score) / w.s_max)
-fig, axes = plt.subplots(2, len(starts), figsize=(4.25 * len(starts), 9), squeeze=False)
-same = True
-for row, (name, pol) in enumerate([("IL", before), ("IL+RL", after)]):
-    ep = run_episodes(pol, val_worlds, starts)
-    for i in range(len(starts)):
-        plot_room_map(w.room, ax=axes[row, i], values=best_per_position(w.score) / w.s_max,
-                      vmin=lo, vmax=hi, trajectory=w.viewpoint(ep.trajectory(i)),
-                      best=w.viewpoint(w.best), label_objects=False,
-                      colorbar_label="best heading's score / s_max", extend="min",
-                      legend=row == 0 and i == 0)
-        axes[row, i].set_title(f"{name}: NoS {ep.nos[i]}, SoL {ep.sol[i] / w.s_max:.2f} s_max")
-    if row == 0:
-        first = [ep.trajectory(i) for i in range(len(starts))]
-    else:
-        same = all(first[i] == ep.trajectory(i) for i in range(len(starts)))
+print(f"{len(differ)} of the {len(starts)} validation starts go different ways after fine-tuning")
+if differ:
+    i = max(differ, key=lambda i: abs(episodes[1].sol[i] - episodes[0].sol[i]) / episodes[0].s_max[i])
+    panels = [("IL", 0, i), ("IL+RL", 1, i)]
+else:
+    walks = [i for i in range(len(starts)) if episodes[0].nos[i] > 0] or list(range(len(starts)))
+    panels = [("IL = IL+RL", 0, i) for i in walks[:2]]
+fig, axes = map_grid([val_worlds[int(starts[i, 0])].room for _, _, i in panels])
+for ax, (name, k, i) in zip(axes, panels):
+    w, ep = val_worlds[int(starts[i, 0])], episodes[k]
+    rel = best_per_position(w.score) / w.s_max
+    lo, hi = clipped_scale(rel)  # most cells are near 1: spend the colours there
+    plot_room_map(w.room, ax=ax, values=rel, vmin=lo, vmax=hi,
+                  trajectory=w.viewpoint(ep.trajectory(i)), best=w.viewpoint(w.best),
+                  label_objects=False, colorbar_label="best heading's score / s_max",
+                  extend="min", legend=ax is axes[0])
+    ax.set_title(wrap(f"{name}: {w.room_id} from v{starts[i, 1]}, NoS {ep.nos[i]}, "
+                      f"SoL {ep.sol[i] / w.s_max:.2f} s_max", 40))
 fig.tight_layout()
-print("fine-tuning left these episodes unchanged" if same
-      else "fine-tuning changed where these episodes go")
 
 # %% [markdown]
 # ## How many updates? A measured budget
