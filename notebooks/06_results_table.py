@@ -68,6 +68,7 @@ from esd_lib.core.cache import REPO
 from esd_lib.evaluation.caption_metrics import ALL_METRICS
 from esd_lib.evaluation.methods import REGISTRY, YARDSTICKS, method_colour
 from esd_lib.evaluation.seeds import git_commit, write_starts
+from esd_lib.evaluation.statistics import clustered_se
 from esd_lib.evaluation.table import (
     METHODS,
     PAPER_ROWS,
@@ -235,7 +236,11 @@ fig, axes = plt.subplots(1, 2, figsize=(8.5, 5.2), sharey=True)
 y = np.arange(len(names))[::-1]
 for ax, key in ((axes[0], "SoL/s_max"), (axes[1], "contrast")):
     vals = [results[m][key] for m in names]
-    errs = [results[m].get(f"{key}_std", results[m].get(f"{key}_se_rooms", 0.0)) for m in names]
+    # one standard error clustered by room (the table has it for SoL/s_max; contrast from its
+    # per-start values)
+    errs = [results[m].get(f"{key}_std", results[m].get(f"{key}_se_rooms"))
+            or (clustered_se(results[m]["_starts"][key], results[m]["_starts"]["room"])
+                if "_starts" in results[m] else 0.0) for m in names]
     ax.barh(y, vals, xerr=errs, color=[method_colour(m) for m in names], edgecolor="k", lw=0.5)
     old = [committed.get(m, {}).get(key, np.nan) for m in names]
     if np.isfinite(old).any():
@@ -250,9 +255,10 @@ fig.legend(handles=[Patch(facecolor="white", edgecolor="k",
                     Line2D([], [], marker="D", ls="", color="k", mfc="none",
                            label="committed paper-preset run"),
                     Line2D([], [], ls=":", color=method_colour("Look around"),
-                           label="Look around, this run")],
-           loc="lower center", ncol=3, fontsize=8, bbox_to_anchor=(0.5, -0.02))
-fig.tight_layout(rect=(0, 0.06, 1, 1))
+                           label="Look around, this run"),
+                    Line2D([], [], color="k", label="± 1 se, clustered by room")],
+           loc="lower center", ncol=2, fontsize=8, bbox_to_anchor=(0.5, -0.02))
+fig.tight_layout(rect=(0, 0.1, 1, 1))
 
 # %% [markdown]
 # ## Where each learned row stands
@@ -381,8 +387,7 @@ display(Markdown(f"At {turn_share:.0%} of the test rooms' positions one of the 8
 # *Learned (kit recipe)* (trained in notebook 04) looks around, then makes one move to the
 # neighbouring view its network predicts best, and comes back if that view is worse. It ends at a
 # view it has seen, so it can never end below Look around on a start (asserted); whatever it gains
-# comes from the starts where it walked. The episode drawn is the test start where walking gained
-# most over Look around.
+# comes from the starts where it walked. Its best walk is drawn below, beside the probe's.
 
 # %%
 kit = "Learned (kit recipe)"
@@ -402,23 +407,6 @@ ok = kit_cmp.diff >= 0.02 and kit_cmp.low > 0 and results[kit]["NoS"] <= 10
 print(f"{'reached' if ok else 'MISSED'}: the target >= Look around + 0.02 "
       f"(interval above 0) at NoS <= 10 "
       f"(NoS here {results[kit]['NoS']:.2f}; the target is set for the paper preset's three seeds)")
-if walked.any() and (gain[walked] > 1e-9).any():
-    i = int(np.flatnonzero(walked)[np.argmax(gain[walked])])
-    w = kit_worlds[int(kit_ep.world_index[i])]
-    traj = kit_ep.trajectory(i)
-    fig, axes = map_grid([w.room])
-    rel_w = best_per_position(w.score) / w.s_max
-    lo_w, hi_w = clipped_scale([rel_w])
-    plot_room_map(w.room, ax=axes[0], values=rel_w, vmin=lo_w, vmax=hi_w,
-                  trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,
-                  legend=True, colorbar_label="best heading's score / s_max", extend="min")
-    axes[0].set_title(wrap(f"{w.room_id}: {kit} {kit_ep.sol[i] / w.s_max:.2f} s_max, Look around "
-                           f"{around_ep.sol[i] / w.s_max:.2f} s_max (NoS {kit_ep.nos[i]})", 40))
-    fig.tight_layout()
-    print("; ".join(describe_action(int(a)) for a in kit_ep.actions[i][kit_ep.step_mask[i]]))
-    print(f"   best of the start's 8 headings: "
-          f"{str(w.scores.captions[around_ep.trajectory(i)[-1]])!r}\n"
-          f"   the view it walked to:          {str(w.scores.captions[traj[-1]])!r}")
 
 # %% [markdown]
 # *Look around, then probe* (no learning, issue 34) builds on the score field of notebook 02: after
@@ -442,6 +430,48 @@ print(f"{'reached' if ok else 'MISSED'}: Look around + 0.02 at NoS <= 10 "
       f"""{results['Best within one move (privileged)']['SoL/s_max']
            - results['Look around']['SoL/s_max']:+.4f} """
       "over Look around")
+
+# %% [markdown]
+# Where walking pays: for each of the two agents that walk after looking around, the test start
+# where it gained most over Look around, drawn with its path (Look around ends at the start's
+# best heading, at the red circle).
+
+# %%
+def best_walk(episodes):
+    """The test start where ``episodes`` gained most over Look around by ending at another
+    position than the start's (None when they never did better)."""
+    ends = np.array([episodes.trajectory(i)[-1] for i in range(len(test_starts))])
+    gain = (episodes.sol - around_ep.sol) / episodes.s_max
+    better = np.flatnonzero((ends // 8 != test_starts[:, 1] // 8) & (gain > 1e-9))
+    return int(better[np.argmax(gain[better])]) if len(better) else None
+
+
+probe_ep = run_episodes(REGISTRY[probe].policy(), test_worlds, test_starts)
+assert np.allclose(probe_ep.sol / probe_ep.s_max, results[probe]["_starts"]["SoL/s_max"], atol=1e-6)
+walks = {name: (episodes, ep_worlds, best_walk(episodes))
+         for name, episodes, ep_worlds in ((kit, kit_ep, kit_worlds), (probe, probe_ep, test_worlds))}
+walks = {name: walk for name, walk in walks.items() if walk[2] is not None}
+if walks:
+    fig, axes = map_grid([w_[int(e.world_index[i])].room for e, w_, i in walks.values()])
+    for ax, (name, (episodes, ep_worlds, i)) in zip(axes, walks.items()):
+        w = ep_worlds[int(episodes.world_index[i])]
+        traj = episodes.trajectory(i)
+        rel_w = best_per_position(w.score) / w.s_max
+        lo_w, hi_w = clipped_scale([rel_w])
+        plot_room_map(w.room, ax=ax, values=rel_w, vmin=lo_w, vmax=hi_w,
+                      trajectory=w.viewpoint(traj), best=w.viewpoint(w.best), label_objects=False,
+                      legend=ax is axes[0], colorbar_label="best heading's score / s_max",
+                      extend="min")
+        ax.set_title(wrap(f"{name}, {w.room_id}: {episodes.sol[i] / w.s_max:.2f} s_max, Look "
+                          f"around {around_ep.sol[i] / w.s_max:.2f} (NoS {episodes.nos[i]})", 40))
+        steps = episodes.actions[i][episodes.step_mask[i]]
+        print(f"{name}: " + "; ".join(describe_action(int(a)) for a in steps))
+        print(f"   best of the start's 8 headings: "
+              f"{str(w.scores.captions[around_ep.trajectory(i)[-1]])!r}\n"
+              f"   the view it walked to:          {str(w.scores.captions[traj[-1]])!r}")
+    fig.tight_layout()
+else:
+    print("neither agent ended better than Look around at another position on any test start")
 
 # %% [markdown]
 # How the recipe was chosen: `benchmarks/bench_agent_study.py` trains each variant on the train
