@@ -9,14 +9,18 @@ import dataclasses
 import importlib.util
 import json
 import re
+import zlib
 
 import numpy as np
 import pytest
+import torch
 
 from esd_lib.agent.episodes import RandomPolicy, StayPolicy, all_starts, run_episodes
+from esd_lib.agent.navigation import nav_graph, start_viewpoints
 from esd_lib.agent.policy import NavPolicy, ObservationBank
 from esd_lib.annotations.regions import target_corpus
 from esd_lib.app.exercises import EXERCISES, check, hint, judge
+from esd_lib.app.exercises.ex05 import library_rl_update, replay_rl_update
 from esd_lib.app.stepper import StepperModel
 from esd_lib.config import load_config
 from esd_lib.core.cache import REPO
@@ -25,6 +29,7 @@ from esd_lib.core.runtime import seed_everything
 from esd_lib.describers.dense import DenseDescriber
 from esd_lib.describers.registry import describer_by_name
 from esd_lib.describers.show_and_tell import DEFAULT_CAPTIONER, load_captioner
+from esd_lib.paper import T as HORIZON
 from esd_lib.perception.segmentation import load_predicted_classes
 from esd_lib.pipeline import load_worlds
 from esd_lib.renders.views import load_views, views_file
@@ -84,7 +89,7 @@ def test_a_placeholder_or_failing_answer_is_not_yet_and_raises_nothing(capsys):
 
 
 #: The exercises whose one hint used to be the answer itself: now a nudge first, the recipe last.
-TIERED = ("02.1", "02.2", "03.3", "05.2", "06.2", "06.3", "07.2", "07.3")
+TIERED = ("02.1", "02.2", "03.3", "03.4", "05.2", "05.4", "06.2", "06.3", "07.2", "07.3")
 
 
 @pytest.mark.parametrize("eid", TIERED)
@@ -188,6 +193,44 @@ def test_03(capsys, quick, stand_ins):
     assert_right(capsys, "03.4", {"world": stand_ins[0], "demos": demos}, stem)
 
 
+def written_out_draw(world, config):
+    """Notebook 03's written-out draw (both demos.target rules), the copy 03.4 once took."""
+    rng = np.random.default_rng([config.seed, zlib.crc32(world.room_id.encode())])
+    graph = nav_graph(world.room)
+    band = world.targets(config.gamma)
+    starts = start_viewpoints(world.room, "train")
+    out = []
+    for _ in range(config.per_room):
+        if config.target == "nearest":
+            start = int(rng.choice(starts))
+            d = graph.viewpoint_distance(np.full(len(band), start), band)
+            target = int(rng.choice(band[d == d.min()]))
+        else:
+            target = int(rng.choice(band))
+            start = int(rng.choice(starts[graph.viewpoint_distance(starts, target) + 1 <= config.max_len]))
+        actions = graph.shortest_actions(start, target, config.expert)
+        views = [start]
+        for a in actions[:-1]:
+            views.append(int(world.transitions[views[-1], a]))
+        out.append((target, views, actions))
+    return out
+
+
+def test_03_4_a_copy_of_the_written_out_draw_is_not_yet(quick, stand_ins):
+    demos = dataclasses.replace(quick.demos, per_room=6)
+    for target in ("nearest", "random"):
+        ok, why = judge("03.4", written_out_draw, world=stand_ins[0], demos=dataclasses.replace(demos, target=target))
+        assert not ok and why.startswith("not the farthest draw on FloorPlan420: demonstration "), why
+    ok, why = judge("03.4", written_out_draw, world=stand_ins[0], demos=demos)
+    assert "steps from the start" in why and "the farthest band viewpoints are" in why, why  # a nearer target
+    draw = solutions("03_demonstrations").draw
+    ok, why = judge("03.4", lambda w, c: draw(w, dataclasses.replace(c, expert="keep-heading")), world=stand_ins[0],
+                    demos=demos)
+    assert not ok and "actions differ at step" in why and "expert='face-motion'" in why, why
+    ok, why = judge("03.4", lambda w, c: draw(w, c)[:-1], world=stand_ins[0], demos=demos)
+    assert not ok and why.endswith("your draw gave 5 demonstrations, config.per_room is 6"), why
+
+
 def test_04(capsys, quick, stand_ins):
     from esd_lib.agent.demonstrations import make_demonstrations
     stem = "04_imitation_learning"
@@ -214,6 +257,55 @@ def test_05(capsys, quick, stand_ins, tmp_path):
     config = dataclasses.replace(quick.rl, episodes_per_update=4)
     starts = all_starts(stand_ins[:1], "train")[:40]
     assert_right(capsys, "05.4", {"init": init, "worlds": stand_ins[:1], "starts": starts, "config": config}, stem)
+
+
+def kit_baseline_update(ep, returns, baseline, config):
+    """Notebook 05's written-out update (one b_t per step), the copy 05.4 once took."""
+    mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
+    adv = ((returns - baseline[None, :]) * mask).detach()
+    loss = -(adv * ep.log_probs * mask).sum() / len(ep)
+    alive = mask.sum(0)
+    mean_g = torch.where(alive > 0, (returns * mask).sum(0) / alive.clamp(min=1), baseline)
+    return loss, config.baseline_decay * baseline + (1 - config.baseline_decay) * mean_g
+
+
+def test_05_4_the_kit_baseline_or_a_baseline_left_out_of_the_loss_is_not_yet(quick, stand_ins, tmp_path):
+    seed_everything(0)
+    net = NavPolicy(quick.policy)
+    init = save_training(tmp_path / "init.pt", net, {"policy_config": net.config.to_dict()})
+    context = {"init": init, "worlds": stand_ins[:1], "starts": all_starts(stand_ins[:1], "train")[:40],
+               "config": dataclasses.replace(quick.rl, episodes_per_update=4)}
+    # the replay draws train_rl's episodes: the kit's own update from b_t = 0 gives train_rl's weights
+    history, kit_state = library_rl_update(**context)
+    _, b, state = replay_rl_update(**context, update_fn=kit_baseline_update)
+    assert abs(float(b[0]) - history["baseline"][0]) < 1e-6
+    assert max(float((state[k] - kit_state[k]).abs().max()) for k in kit_state) < 1e-6
+    ok, why = judge("05.4", kit_baseline_update, **context)  # indexes the 0-d b as a (T,) b_t
+    assert not ok and why.startswith("your update raised IndexError") and "not a b_t per step" in why, why
+    reinforce_update = solutions("05_rl_finetuning").reinforce_update
+
+    def per_step_mean(ep, returns, baseline, config):  # the scalar b in the loss, but b_t means
+        loss = reinforce_update(ep, returns, baseline, config)[0]
+        mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
+        return loss, 0.9 * baseline + 0.1 * (returns * mask).sum(0) / mask.sum(0).clamp(min=1)
+
+    ok, why = judge("05.4", per_step_mean, **context)
+    assert not ok and why.startswith(f"your new baseline holds {HORIZON} numbers, a b_t per step"), why
+
+    def no_baseline_in_loss(ep, returns, baseline, config):
+        loss, _ = reinforce_update(ep, returns, torch.tensor(0.0), config)
+        return loss, reinforce_update(ep, returns, baseline, config)[1]
+
+    ok, why = judge("05.4", no_baseline_in_loss, **context)
+    assert not ok and why.startswith("the new baseline is right, but the weights") and "every G_t" in why, why
+
+    def decay_backwards(ep, returns, baseline, config):  # b <- (1 - d) b + d mean G
+        loss, new = reinforce_update(ep, returns, baseline, config)
+        mean_g = (new - config.baseline_decay * baseline) / (1 - config.baseline_decay)
+        return loss, (1 - config.baseline_decay) * baseline + config.baseline_decay * mean_g
+
+    ok, why = judge("05.4", decay_backwards, **context)
+    assert not ok and why.startswith("new baseline: yours"), why
 
 
 def test_06(capsys, stand_ins):

@@ -23,21 +23,17 @@ def ex_03_3(world):
 
 
 def draw(world, config):
-    """The demonstrations of one room: a start and a band target, the expert's shortest path, STOP."""
+    """The "farthest" demonstrations of one room: a start, then a band target farthest from it
+    in steps, the expert's shortest path, STOP."""
     rng = np.random.default_rng([config.seed, zlib.crc32(world.room_id.encode())])
     graph = nav_graph(world.room)
-    targets = world.targets(config.gamma)  # the band [gamma s_max, s_max]
+    band = world.targets(config.gamma)  # the band [gamma s_max, s_max]
     starts = start_viewpoints(world.room, "train")
     out = []
     for _ in range(config.per_room):
-        if config.target == "nearest":
-            start = int(rng.choice(starts))
-            d = graph.viewpoint_distance(np.full(len(targets), start), targets)
-            target = int(rng.choice(targets[d == d.min()]))
-        else:
-            target = int(rng.choice(targets))
-            near = starts[graph.viewpoint_distance(starts, target) + 1 <= config.max_len]
-            start = int(rng.choice(near))
+        start = int(rng.choice(starts))  # the start first, as with demos.target=nearest
+        d = graph.viewpoint_distance(np.full(len(band), start), band)
+        target = int(rng.choice(band[d == d.max()]))  # the farthest, where nearest takes d.min()
         actions = graph.shortest_actions(start, target, config.expert)
         views = [start]
         for a in actions[:-1]:

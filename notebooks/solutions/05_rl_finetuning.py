@@ -29,15 +29,16 @@ def ex_05_3(rho):
 
 
 def reinforce_update(ep, returns, baseline, config):
-    """The REINFORCE loss with its baseline, and the baseline's moving-average update."""
+    """The REINFORCE loss with the paper's baseline, one number b for every step, and b's
+    moving-average update toward the mean return over all the steps taken."""
     mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
-    adv = ((returns - baseline[None, :]) * mask).detach()
+    b = torch.as_tensor(baseline, dtype=torch.float32)
+    adv = ((returns - b) * mask).detach()  # the same b subtracted from every G_t
     loss = -(adv * ep.log_probs * mask).sum() / len(ep)
     if config.entropy_coef:
         loss = loss - config.entropy_coef * (ep.entropies * mask).sum() / len(ep)
-    alive = mask.sum(0)
-    mean_g = torch.where(alive > 0, (returns * mask).sum(0) / alive.clamp(min=1), baseline)
-    return loss, config.baseline_decay * baseline + (1 - config.baseline_decay) * mean_g
+    mean_g = (returns * mask).sum() / mask.sum()  # one mean over every step of every episode
+    return loss, config.baseline_decay * b + (1 - config.baseline_decay) * mean_g
 
 
 def ex_05_4(init, worlds, starts, config):

@@ -14,7 +14,7 @@ from esd_lib.agent.policy import ObservationBank, load_policy
 from esd_lib.app.exercises_registry import as_float, close_to, exercise
 from esd_lib.core.runtime import seed_everything, torch_threads
 from esd_lib.paper import T
-from esd_lib.train.rl import episode_returns, train_rl
+from esd_lib.train.rl import episode_returns, reinforce_loss, train_rl
 
 
 def hand_episode(scores, steps: int):
@@ -72,16 +72,18 @@ def _05_3(answer, rho):
 
 def library_rl_update(init, worlds, starts, config):
     """(history, state_dict) after one REINFORCE update by :func:`esd_lib.train.rl.train_rl` from
-    checkpoint ``init`` (no validation), in a temporary run folder."""
+    checkpoint ``init`` (no validation), in a temporary run folder: what :func:`replay_rl_update` with
+    the kit's per-step baseline must give (tests/test_exercises.py checks it)."""
     cfg = dataclasses.replace(config, updates=1, progress=False)
     with tempfile.TemporaryDirectory() as tmp:
         net, history = train_rl(worlds, starts, [], [], cfg, run_dir=Path(tmp) / "rl", init=init)
     return history, copy.deepcopy(net.state_dict())
 
 
-def replay_rl_update(init, worlds, starts, config, update_fn):
+def replay_rl_update(init, worlds, starts, config, update_fn, baseline=None):
     """One REINFORCE update from ``init`` replayed outside the library: the episodes train_rl draws at
     update 0, then ``update_fn(ep, returns, baseline, config) -> (loss, new baseline)``, SGD/Adam step.
+    ``baseline`` is what ``update_fn`` is given (None: the kit's b_t = 0 of a first update, (T,)).
     Returns (loss, new baseline, state_dict)."""
     with torch_threads(config.threads):
         seed_everything(config.seed)
@@ -95,7 +97,7 @@ def replay_rl_update(init, worlds, starts, config, update_fn):
         ep = run_episodes(net, worlds, picked, greedy=False, seed=int(rng.integers(2**31)), device=net.device,
                           batch=len(picked), train=True, observations=bank)
         _, returns = episode_returns(ep, config.rho, config.beta)
-        loss, baseline = update_fn(ep, returns, torch.zeros(T), config)
+        loss, baseline = update_fn(ep, returns, torch.zeros(T) if baseline is None else baseline, config)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if config.grad_clip:
@@ -104,17 +106,63 @@ def replay_rl_update(init, worlds, starts, config, update_fn):
     return float(loss.detach()), baseline, net.state_dict()
 
 
-@exercise("05.4", "one REINFORCE update written out: update(ep, returns, baseline, config) -> (loss, new baseline)",
-          "loss = -(1/N) sum (G_t - b_t) log pi(a_t) over the steps taken (minus entropy_coef * mean entropy); "
-          "b_t <- d b_t + (1 - d) mean of G_t over the episodes alive at t (d = config.baseline_decay)")
+#: The paper's b the 05.4 check starts from: not 0, where every baseline leaves the same loss and the
+#: weights after the step would test nothing of it; as if earlier updates had moved it.
+PAPER_B0 = 0.1
+
+
+def paper_baseline_update(ep, returns, baseline, config):
+    """The answer key of exercise 05.4: one REINFORCE update with the paper's baseline, "the
+    moving average of the reward", one number b for every step (the kit keeps one b_t per step).
+
+    loss = -(1/N) sum over the steps taken of (G_t - b) log pi(a_t) (minus entropy_coef times the
+    mean entropy per episode, as the kit's), then b <- d b + (1 - d) mean of G_t over all the steps
+    taken, d = config.baseline_decay. Returns (loss, new b as a 0-d tensor)."""
+    mask = torch.as_tensor(ep.step_mask, dtype=torch.float32)
+    b = torch.as_tensor(baseline, dtype=torch.float32).reshape(())
+    loss = reinforce_loss(ep, returns, b.expand(returns.shape[1]), config.entropy_coef)
+    mean_g = (returns * mask).sum() / mask.sum().clamp(min=1)
+    return loss, config.baseline_decay * b + (1 - config.baseline_decay) * mean_g
+
+
+def as_scalar(baseline) -> np.ndarray:
+    """A returned baseline as a float64 array (a 0-d tensor, a float, or whatever shape it has)."""
+    if isinstance(baseline, torch.Tensor):
+        baseline = baseline.detach().cpu()
+    return np.asarray(baseline, dtype=np.float64)
+
+
+@exercise("05.4", "one REINFORCE update with the paper's baseline: update(ep, returns, baseline, config) -> "
+          "(loss, new baseline), b one number for every step",
+          "the written-out update keeps one b_t per step; here the baseline you are given, and the one you "
+          "return, is a single number (a 0-d tensor): the same b is subtracted from every G_t, and it moves "
+          "toward one mean taken over all the steps of all the episodes",
+          "the loss is the written-out one with b in place of b_t; the new b is d b + (1 - d) times the mean "
+          "of G_t over the steps taken (the step mask's True entries), d = config.baseline_decay",
+          "mask = torch.as_tensor(ep.step_mask, dtype=torch.float32); loss = -((returns - baseline).detach() "
+          "* ep.log_probs * mask).sum() / len(ep) (minus config.entropy_coef * (ep.entropies * mask).sum() / "
+          "len(ep)); new = config.baseline_decay * baseline + (1 - config.baseline_decay) * (returns * "
+          "mask).sum() / mask.sum()")
 def _05_4(answer, init, worlds, starts, config):
-    history, kit_state = library_rl_update(init, worlds, starts, config)
-    _, baseline, state = replay_rl_update(init, worlds, starts, config, answer)
-    if abs(float(baseline[0]) - history["baseline"][0]) > 1e-5:
-        return False, (f"baseline b_0 after the update: yours {float(baseline[0]):.5f}, "
-                       f"train_rl's {history['baseline'][0]:.5f}")
-    off = max(float((state[k].float() - kit_state[k].float()).abs().max()) for k in kit_state)
-    if off > 1e-5:
-        return False, f"the weights after your update differ from train_rl's by up to {off:.2e}"
-    return True, (f"the same weights as train_rl after one update (max difference {off:.1e}) and the same "
-                  f"baseline b_0 = {history['baseline'][0]:.4f}")
+    b0 = torch.tensor(PAPER_B0)
+    _, key_b, key_state = replay_rl_update(init, worlds, starts, config, paper_baseline_update, b0.clone())
+    try:
+        _, baseline, state = replay_rl_update(init, worlds, starts, config, answer, b0.clone())
+    except Exception as e:  # most often a per-step baseline's indexing of the 0-d b
+        return False, (f"your update raised {type(e).__name__}: {e} (it is given b = {PAPER_B0}, one number "
+                       f"as a 0-d tensor, not a b_t per step)")
+    b, key = as_scalar(baseline), float(key_b)
+    if b.size != 1:
+        return False, (f"your new baseline holds {b.size} numbers, a b_t per step (the kit's); the paper's is "
+                       f"one b for every step")
+    if abs(float(b) - key) > 1e-5:
+        return False, (f"new baseline: yours {float(b):.5f}, the paper's moving average {key:.5f} (from "
+                       f"b = {PAPER_B0}, toward the mean G_t over all the steps taken)")
+    off = max(float((state[k].float() - key_state[k].float()).abs().max()) for k in key_state)
+    if off > 1e-6:  # the same episodes and arithmetic: only the order of sums may differ (b = 0.1 moves them ~5e-5)
+        return False, (f"the new baseline is right, but the weights after your update differ from the key's "
+                       f"by up to {off:.2e}: the loss subtracts the one b (here {PAPER_B0}) from every G_t")
+    mean_g = (key - config.baseline_decay * PAPER_B0) / (1 - config.baseline_decay)
+    return True, (f"the weights of the paper-baseline update (max difference {off:.1e}) and its new "
+                  f"b = {key:.4f}, from b = {PAPER_B0} toward the mean return over all the steps taken, "
+                  f"{mean_g:+.4f}")
