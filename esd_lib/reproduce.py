@@ -182,7 +182,8 @@ def reproduce(preset: str = "quick", out_dir: str | Path | None = None, only: li
     if any(p.name.startswith("06") for p in series):
         print((out_dir / "results.md").read_text(), flush=True)
         if len(config.seeds) == 1:  # a seed is a unit of work: kept whole in seeds/N/ for `table`
-            print(f"[reproduce] seed {config.seeds[0]} kept in {write_seed_folder(out_dir, config)}", flush=True)
+            kept = write_seed_folder(out_dir, config, notebook_seconds=seconds)  # this run's notebooks only
+            print(f"[reproduce] seed {config.seeds[0]} kept in {kept}", flush=True)
     return out_dir
 
 

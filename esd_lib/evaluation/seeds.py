@@ -147,10 +147,13 @@ def _read(path: Path) -> dict:
         raise SeedError(f"{path} cannot be read ({err})") from None
 
 
-def write_seed_folder(run_dir: Path | str, config: RunConfig) -> Path:
+def write_seed_folder(run_dir: Path | str, config: RunConfig,
+                      notebook_seconds: dict[str, float] | None = None) -> Path:
     """``run_dir/seeds/<seed>/`` from what the run of one seed left in ``run_dir`` (notebook 06's
     table and per-start values, the training jobs' records, the checkpoints' run keys), written
-    whole or not at all: assembled beside it, then renamed into place (an older one is replaced)."""
+    whole or not at all: assembled beside it, then renamed into place (an older one is replaced).
+    ``notebook_seconds``: the notebooks this seed's run executed and their seconds (default: all of
+    ``run_dir/timings.json``, which also holds notebooks an earlier ``--only`` run executed)."""
     run_dir = Path(run_dir)
     if len(config.seeds) != 1:
         raise SeedError(f"a seed folder holds one seed; this run has seeds {list(config.seeds)}")
@@ -168,7 +171,9 @@ def write_seed_folder(run_dir: Path | str, config: RunConfig) -> Path:
     meta = {"seed": seed, "preset": config.name, "commit": git_commit(), "made": dt.datetime.now().isoformat(
             timespec="seconds"), "run_keys": recorded_run_keys(run_dir, seed, config),
             "training_jobs": {k: v for k, v in jobs.items() if v.get("seed") == seed},
-            "notebook_seconds": {k: v.get("seconds") for k, v in (timings.get("notebooks") or {}).items()},
+            "notebook_seconds": ({k: round(float(v), 2) for k, v in notebook_seconds.items()}
+                                 if notebook_seconds is not None else
+                                 {k: v.get("seconds") for k, v in (timings.get("notebooks") or {}).items()}),
             "table": table}
     seeds = run_dir / "seeds"
     seeds.mkdir(parents=True, exist_ok=True)

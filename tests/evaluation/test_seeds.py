@@ -139,3 +139,26 @@ def test_committed_paper_seeds_have_the_run_keys_of_the_current_paper_configurat
 
 def test_there_are_committed_paper_seeds():
     assert sorted(p.name for p in COMMITTED.glob("[0-9]*")), f"no paper seed folders in {COMMITTED}"
+
+
+def test_a_seed_folder_records_the_notebooks_its_own_run_executed(tmp_path, monkeypatch):
+    """reproduce --only 04 05 06 after a full run: timings.json holds all notebooks, the seed
+    folder only the three this run executed (and all of timings.json when it is not told)."""
+    import esd_lib.evaluation.seeds as seeds_module
+
+    made = make_seed(tmp_path, 0, 0.0)
+    run = tmp_path / "run0"
+    for name in ("results.json", "results_extra.json"):
+        shutil.copy2(made / name, run / name)
+    (run / "results_meta.json").write_text(json.dumps({"seeds": [0], "protocol": "p"}))
+    (run / "timings.json").write_text(json.dumps({"notebooks": {"00_environment": {"seconds": 30.0},
+                                                                "04_imitation_learning": {"seconds": 9.0}}}))
+    monkeypatch.setattr(seeds_module, "recorded_run_keys", lambda run_dir, seed, config: KEYS)
+    config = load_config("paper", ["seeds=0"])
+    folder = seeds_module.write_seed_folder(run, config, notebook_seconds={"04_imitation_learning": 12.345})
+    meta = json.loads((folder / "results_meta.json").read_text())
+    assert meta["notebook_seconds"] == {"04_imitation_learning": 12.35} and meta["run_keys"] == KEYS
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        ["results.json", "results_extra.json", "results_starts.npz", "results_meta.json"])
+    meta = json.loads((seeds_module.write_seed_folder(run, config) / "results_meta.json").read_text())
+    assert meta["notebook_seconds"] == {"00_environment": 30.0, "04_imitation_learning": 9.0}
