@@ -226,18 +226,29 @@ def lookahead_section() -> str:
         p = paper["rows"][paper["chosen"]]["test"]
         pr = paper["rows"]
         text += ["",
-                 f"On the paper preset (100 train rooms, the default variant only, seed 0, margins chosen among "
-                 f"{', '.join(paper['rows'][paper['chosen']]['selection_by_margin'])} before -1 was a candidate: "
-                 f"`python benchmarks/bench_agent_study.py --preset paper --only \"{paper['chosen']}\" "
-                 "--margins 0 0.05 0.1`, "
+                 f"On the paper preset (100 train rooms, the default variant only, seed 0, its margin "
+                 f"{pr[paper['chosen']]['margin']:g} chosen on the selection starts among "
+                 f"{', '.join(pr[paper['chosen']]['selection_by_margin'])}: "
+                 f"`python benchmarks/bench_agent_study.py --preset paper --only \"{paper['chosen']}\"`, "
                  f"`benchmarks/results/agent_study_paper.json`) the same agent reaches {p['SoL/s_max']:.4f} on the "
                  f"{paper['test_starts']:,} test starts, {p['over_look_around']:+.4f} [{p['interval'][0]:+.4f}, "
                  f"{p['interval'][1]:+.4f}] over Look around at NoS {p['NoS']:.2f}; the random neighbour gives "
                  f"{pr['look-ahead stepping to a random neighbour']['test']['over_look_around']:+.4f} and the true "
                  "scores ahead "
                  f"{pr['look-ahead with the true scores ahead (privileged)']['test']['over_look_around']:+.4f}. "
-                 + paper_rows_note()]
+                 + probe_rows_sentence(pr) + paper_rows_note()]
     return "\n".join(text) + "\n"
+
+
+def probe_rows_sentence(rows: dict) -> str:
+    """The study's two *Look around, then probe* rows (test figures, budget chosen on selection)."""
+    probes = {k: r for k, r in rows.items() if k.startswith("look around, then probe")}
+    if not probes:
+        return ""
+    parts = [f"{k.split('(')[-1].rstrip(')')} {r['test']['SoL/s_max']:.4f}, {r['test']['over_look_around']:+.4f} "
+             f"[{r['test']['interval'][0]:+.4f}, {r['test']['interval'][1]:+.4f}] (budget {r['budget']}, selection "
+             f"{r['selection']['SoL/s_max']:.4f})" for k, r in probes.items()]
+    return "Look around, then probe: " + "; ".join(parts) + ". "
 
 
 def paper_predictors_sentence(paper: dict | None) -> list[str]:
