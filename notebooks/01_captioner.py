@@ -96,7 +96,8 @@ val = caption_corpus(config.rooms("valtest"), spec, stride=4)
 print(f"{len(train)} train views, {len(val)} val/test views")
 model, history = train_captioner(train.images, train.references, CaptionerConfig(epochs=epochs),
                                  val=(val.images, val.references))
-plot_score_curves(history, ["train_loss", "val_loss"], title="captioner cross-entropy");
+plot_score_curves(history, ["train_loss", "val_loss"], title="captioner cross-entropy",
+                  ylabel="cross-entropy (nats per word)");
 assert_loss_fell(history)
 print(f"{history['num_parameters']} parameters, {np.mean(history['images_per_s']):.0f} images/s")
 

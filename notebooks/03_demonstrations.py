@@ -322,10 +322,14 @@ answer = None  # a pair (p, q) of position indices
 check("03.3", answer, world=train_worlds[0])
 
 # %% [markdown]
-# **4.** Write the demonstration draw yourself, `draw(world, config) -> [(target, views, actions),
-# ...]`, for both `demos.target` draws (the written-out draw above is one way); the check compares
-# it with `room_demonstrations` on the first room.
+# **4.** The hardest demonstrations: write a draw the library does not have, "farthest",
+# `draw(world, config) -> [(target, views, actions), ...]`. With the room's generator (seeded as in
+# the written-out draw above), each demonstration draws a start uniformly among the room's training
+# starts, as `nearest` does, then a target uniformly among the band viewpoints *farthest* from it in
+# steps; the expert's shortest actions (`config.expert`) and the view before each action follow, and
+# `config.target` plays no part. The check compares your draw with its own on the first room and
+# says where they first differ. How much longer are these demonstrations than the nearest ones?
 
 # %%
-answer = None  # a function draw(world, config)
+answer = None  # a function draw(world, config): the "farthest" draw
 check("03.4", answer, world=train_worlds[0], demos=dataclasses.replace(config.demos, per_room=4))

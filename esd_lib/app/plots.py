@@ -278,13 +278,17 @@ def draw_matching(matching, ax=None, title=None):
     return ax
 
 
-def plot_score_curves(history: dict, keys, ax=None, xlabel="epoch", title=None):
-    """Lines of ``history[k]`` for each key, e.g. train and val loss."""
+def plot_score_curves(history: dict, keys, ax=None, xlabel="epoch", title=None, ylabel=None):
+    """Lines of ``history[k]`` for each key against 1, 2, ... (whole units: integer ticks), e.g.
+    train and val loss per epoch."""
     ax = ax or plt.subplots(figsize=(5, 3))[1]
     for k in keys:
         if history.get(k):
             ax.plot(np.arange(1, len(history[k]) + 1), history[k], marker="o", label=k)
+    ax.xaxis.set_major_locator(mpl.ticker.MaxNLocator(integer=True))
     ax.set_xlabel(xlabel)
+    if ylabel:
+        ax.set_ylabel(ylabel)
     ax.legend()
     if title:
         ax.set_title(title)
