@@ -284,12 +284,21 @@ rand = run_episodes(RandomPolicy(), train_worlds, select, greedy=False, seed=0).
 il_histories = {k: h for k, h in histories.items() if REGISTRY[k[0]].training == "il"}
 styles = run_styles([f"{m} s{seed}" for m, seed in il_histories],
                     {f"{m} s{seed}": method_colour(m) for m, seed in il_histories})
+
+
+def validated(h, key):
+    """(epochs, values) of the epochs that were validated (the others hold None)."""
+    pairs = [(e, x) for e, x in zip(h["epoch"], h[key]) if x is not None]
+    return [e for e, _ in pairs], [x for _, x in pairs]
+
+
 fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.6))
 for (method, seed), h in il_histories.items():
     st = styles[f"{method} s{seed}"]
     axes[0].plot(h["epoch"], h["train_loss"], marker=st["marker"], ms=4, color=st["color"])
-    axes[0].plot(h["epoch"], h["val_loss"], ls="--", color=st["color"])
-    axes[1].plot(h["epoch"], h["val_SoL/s_max"], ms=4, **st, label=f"{method} s{seed}")
+    axes[0].plot(*validated(h, "val_loss"), ls="--", marker=st["marker"], ms=3, mfc="none",
+                 color=st["color"])
+    axes[1].plot(*validated(h, "val_SoL/s_max"), ms=4, **st, label=f"{method} s{seed}")
 for name, s, ls in (("Stay", stay, ":"), ("Random", rand, "-.")):
     axes[1].axhline(s["SoL/s_max"], color=method_colour(name), ls=ls, lw=1, label=name)
 axes[0].set(xlabel="epoch", ylabel="cross-entropy", title="solid: train, dashed: held-out")
@@ -536,8 +545,13 @@ axes[1].plot(kit_history["epoch"], kit_history["val_SoL/s_max"], marker="o", ms=
              color=method_colour(kit), label=kit)
 axes[1].axhline(around_ep.summary()["SoL/s_max"], color=method_colour("Look around"), ls=":",
                 label="Look around")
-axes[1].set(xlabel="epoch", ylabel="SoL / s_max, selection starts")
+# a range of at least 0.05 that holds Look around: differences of 0.001 do not fill the panel
+values = [*kit_history["val_SoL/s_max"], around_ep.summary()["SoL/s_max"]]
+mid, half = (max(values) + min(values)) / 2, max(0.025, (max(values) - min(values)) / 2 + 0.005)
+axes[1].set(xlabel="epoch", ylabel="SoL / s_max, selection starts", ylim=(mid - half, mid + half))
 axes[1].legend(fontsize=8)
+for ax in axes:
+    ax.xaxis.set_major_locator(plt.MaxNLocator(integer=True))
 fig.tight_layout()
 
 # %% [markdown]

@@ -416,7 +416,8 @@ episodes = [run_episodes(pol, val_worlds, starts) for pol in (before, after)]
 differ = [i for i in range(len(starts)) if episodes[0].trajectory(i) != episodes[1].trajectory(i)]
 print(f"{len(differ)} of the {len(starts)} validation starts go different ways after fine-tuning")
 if differ:
-    i = max(differ, key=lambda i: abs(episodes[1].sol[i] - episodes[0].sol[i]) / episodes[0].s_max[i])
+    change = np.abs(episodes[1].sol - episodes[0].sol) / episodes[0].s_max
+    i = max(differ, key=lambda i: change[i])
     panels = [("IL", 0, i), ("IL+RL", 1, i)]
 else:
     walks = [i for i in range(len(starts)) if episodes[0].nos[i] > 0] or list(range(len(starts)))
@@ -509,14 +510,18 @@ answer = None  # a pair (list of 6 scores, the return)
 check("05.3", answer, rho=paper.rho)
 
 # %% [markdown]
-# **4.** Write one REINFORCE update: `update(ep, returns, baseline, config) -> (loss, new
-# baseline)`, the loss with its baseline (and entropy bonus) and the moving-average baseline over
-# the episodes still running at each $t$. The check replays `train_rl`'s first update from the IL
-# checkpoint on one room with your function and compares the weights and $b_0$ with the library's.
+# **4.** Write one REINFORCE update with the paper's baseline instead of the kit's:
+# `update(ep, returns, baseline, config) -> (loss, new baseline)`, where the baseline is one number
+# $b$ for every step (a 0-d tensor), as in "The paper's baseline beside the kit's" above. The loss
+# subtracts the same $b$ from every $G_t$ (with the entropy bonus, as the kit's), then
+# $b \leftarrow d\, b + (1 - d)\, \bar G$, with $\bar G$ the mean of $G_t$ over all the steps taken
+# ($d$ = `rl.baseline_decay`). The check replays `train_rl`'s first update from the IL checkpoint on
+# one room with your function, starting from $b = 0.1$ (at $b = 0$ every baseline gives the same
+# loss), and compares the new $b$ and the weights with its own update with the paper's baseline.
 
 # %%
 one_room = train_worlds[:1]
-answer = None  # a function update(ep, returns, baseline, config)
+answer = None  # a function update(ep, returns, baseline, config), the baseline one number
 check("05.4", answer, init=best_checkpoint(run_dir, "IL (RGB+Segm.)", seeds[0]), worlds=one_room,
       starts=all_starts(one_room, "train"),
       config=dataclasses.replace(paper, episodes_per_update=4))

@@ -449,7 +449,8 @@ def best_walk(episodes):
 probe_ep = run_episodes(REGISTRY[probe].policy(), test_worlds, test_starts)
 assert np.allclose(probe_ep.sol / probe_ep.s_max, results[probe]["_starts"]["SoL/s_max"], atol=1e-6)
 walks = {name: (episodes, ep_worlds, best_walk(episodes))
-         for name, episodes, ep_worlds in ((kit, kit_ep, kit_worlds), (probe, probe_ep, test_worlds))}
+         for name, episodes, ep_worlds in ((kit, kit_ep, kit_worlds),
+                                           (probe, probe_ep, test_worlds))}
 walks = {name: walk for name, walk in walks.items() if walk[2] is not None}
 if walks:
     fig, axes = map_grid([w_[int(e.world_index[i])].room for e, w_, i in walks.values()])
