@@ -243,8 +243,9 @@ fig.tight_layout()
 display(Markdown(
     f"Mean square advantage: {left_kit:.4f} with the kit's per-step baseline, "
     f"{left_paper:.4f} with the paper's single one ({left_kit / left_paper:.0%} of it). The "
-    f"returns fall with $t$ (fewer rewards remain), but these episodes are short (NoS "
-    f"{sampled.nos.mean():.1f}), so most steps are the first two and the two baselines are "
+    f"returns {'fall' if per_step[0] > per_step[shown - 1] else 'do not fall'} with $t$, but "
+    f"these episodes are short (NoS {sampled.nos.mean():.1f}): {alive[:2].sum() / alive.sum():.0%} "
+    f"of the steps taken are the first two, and the two baselines are "
     + ("nearly the same: the kind of baseline does not explain what REINFORCE gains or loses here."
        if left_kit / left_paper > 0.9
        else "far apart: the per-step baseline removes much more noise.")))
